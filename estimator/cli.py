@@ -1,0 +1,138 @@
+"""The ``sunlit`` command line: one entry point, one subcommand per job.
+
+Each subcommand's module is imported only when it runs, so ``sunlit --help`` stays fast and the sky tools
+work without torch or bpy being imported.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from importlib.metadata import PackageNotFoundError, version
+
+from .errors import SunlitError
+
+
+def _version() -> str:
+    try:
+        return version("sunlit")
+    except PackageNotFoundError:
+        return "0+unknown"
+
+
+def _cmd_sun_position(args) -> int:
+    from .solar import solar_position
+
+    pos = solar_position(args.lat, args.lon, args.time, args.elevation, args.pressure, args.temperature,
+                         args.delta_t)
+    if args.json:
+        print(json.dumps(pos.as_dict(), indent=2))
+    else:
+        x, y, z = pos.sun_world
+        print(f"zenith_deg     {pos.zenith_deg:.5f}\nazimuth_deg    {pos.azimuth_deg:.5f}\n"
+              f"elevation_deg  {pos.elevation_deg:.5f}\nsun_world      [{x:.6f}, {y:.6f}, {z:.6f}]")
+    return 0
+
+
+def _cmd_sky(args) -> int:
+    from .exr import write_exr
+    from .geometry import sun_vector
+    from .sky import LMParams, check_turbidity, render_lm, render_preetham
+
+    if not str(args.out).lower().endswith(".exr"):
+        raise SunlitError(f"--out: {args.out} must be an .exr file")
+    check_turbidity(args.turbidity)
+    if args.model == "preetham":
+        img = render_preetham(args.width, sun_vector(args.sun_elevation, args.sun_azimuth), args.turbidity)
+    else:
+        defaults = LMParams()
+        params = LMParams(args.sun_elevation, args.sun_azimuth, args.turbidity,
+                          tuple(args.w_sun) if args.w_sun else defaults.w_sun,
+                          tuple(args.w_sky) if args.w_sky else defaults.w_sky,
+                          args.beta if args.beta is not None else defaults.beta,
+                          args.kappa if args.kappa is not None else defaults.kappa)
+        img = render_lm(args.width, params)
+    path = write_exr(args.out, img)
+    print(f"wrote {path} ({img.shape[1]}x{img.shape[0]}, {args.model})")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="sunlit",
+        description="Estimate where the sun is from ordinary outdoor footage, render synthetic training data "
+                    "with Blender, and compute sun positions and skies. Angles are in degrees; the world "
+                    "frame is Blender's (+Z up, +Y north, +X east).",
+    )
+    p.add_argument("--version", action="version", version=f"sunlit {_version()}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+
+    sp = sub.add_parser("sun-position", help="topocentric sun position (NREL SPA via pvlib)",
+                        description="Topocentric solar position with atmospheric refraction (NREL SPA).")
+    sp.add_argument("--lat", type=float, required=True, help="latitude in degrees, north positive")
+    sp.add_argument("--lon", type=float, required=True, help="longitude in degrees, east positive")
+    sp.add_argument("--time", required=True, help="ISO 8601 time with its UTC offset, e.g. 2003-10-17T12:30:30-07:00")
+    sp.add_argument("--elevation", type=float, default=0.0, help="site elevation in metres (default 0)")
+    sp.add_argument("--pressure", type=float, default=1013.25, help="air pressure in mbar (default 1013.25)")
+    sp.add_argument("--temperature", type=float, default=12.0, help="air temperature in C (default 12)")
+    sp.add_argument("--delta-t", type=float, default=67.0, help="TT - UT1 in seconds (default 67)")
+    sp.add_argument("--json", action="store_true", help="print JSON")
+    sp.set_defaults(func=_cmd_sun_position)
+
+    sk = sub.add_parser("sky", help="render a Preetham or Lalonde-Matthews sky as an equirectangular EXR",
+                        description="Write a W x W/2 linear equirectangular EXR that loads into a Blender "
+                                    "World's Environment Texture with the sun where the sun lamp points.")
+    sk.add_argument("--model", choices=["preetham", "lm"], required=True)
+    sk.add_argument("--sun-elevation", type=float, required=True, help="degrees above the horizon")
+    sk.add_argument("--sun-azimuth", type=float, required=True, help="degrees clockwise from north")
+    sk.add_argument("--turbidity", type=float, required=True, help="Preetham turbidity, 1.7 to 10")
+    sk.add_argument("--w-sun", type=float, nargs=3, metavar=("R", "G", "B"), help="LM sun colour weight")
+    sk.add_argument("--w-sky", type=float, nargs=3, metavar=("R", "G", "B"), help="LM sky colour weight")
+    sk.add_argument("--beta", type=float, help="LM sun-shape beta (> 0)")
+    sk.add_argument("--kappa", type=float, help="LM sun-shape kappa (> 0)")
+    sk.add_argument("--width", type=int, required=True, help="image width in pixels (even); height is W/2")
+    sk.add_argument("--out", required=True, help="output .exr file")
+    sk.set_defaults(func=_cmd_sky)
+
+    for register in _EXTRA_COMMANDS:
+        register(sub)
+    return p
+
+
+_EXTRA_COMMANDS: list = []
+
+
+def _register_optional():
+    """Subcommands that live in other packages register themselves here."""
+    import importlib
+
+    for mod in ("estimator.demo", "datagen.cli", "estimator.cli_estimate", "intrinsic.cli", "blender_addon.cli"):
+        try:
+            m = importlib.import_module(mod)
+        except ModuleNotFoundError as exc:
+            if exc.name and exc.name.startswith(mod.split(".")[0]):
+                continue
+            raise
+        _EXTRA_COMMANDS.append(m.register)
+
+
+def main(argv: list[str] | None = None) -> int:
+    _register_optional()
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 0
+    try:
+        return int(args.func(args) or 0)
+    except SunlitError as exc:
+        print(f"sunlit {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"sunlit {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,138 @@
+"""Sun geometry in the project's frames (see shared/contracts.md).
+
+World frame: Blender's, +Z up, +Y north, +X east. Camera frame: Blender's, +X right, +Y up, looking down -Z.
+Sun direction: unit vector from the scene towards the sun. Elevation above the horizon, azimuth clockwise
+from north (+Y) towards east (+X), both in degrees: ``v = (sin az cos el, cos az cos el, sin el)``.
+A pose is ``R_world_from_camera`` (3x3) with ``v_world = R @ v_camera`` (Sec. 4.2.1, Calibration).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import InputError
+
+_ORTHO_TOL = 1e-4
+
+
+def as_unit(v, name: str = "vector") -> np.ndarray:
+    """Return ``v`` (shape (..., 3)) scaled to unit length; refuse NaN, infinite or zero vectors."""
+    v = np.asarray(v, dtype=np.float64)
+    if v.shape[-1:] != (3,):
+        raise InputError(f"{name}: expected 3 components, got shape {v.shape}")
+    if not np.all(np.isfinite(v)):
+        raise InputError(f"{name}: contains NaN or infinite values")
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    if np.any(n < 1e-12):
+        raise InputError(f"{name}: zero-length vector has no direction")
+    return v / n
+
+
+def sun_vector(elevation_deg, azimuth_deg) -> np.ndarray:
+    """World-frame unit vector towards the sun from elevation and azimuth in degrees (broadcasts)."""
+    el = np.radians(np.asarray(elevation_deg, dtype=np.float64))
+    az = np.radians(np.asarray(azimuth_deg, dtype=np.float64))
+    if not (np.all(np.isfinite(el)) and np.all(np.isfinite(az))):
+        raise InputError("elevation/azimuth: NaN or infinite angle")
+    if np.any(np.abs(el) > np.pi / 2 + 1e-12):
+        raise InputError("elevation: must lie in [-90, 90] degrees")
+    return np.stack([np.sin(az) * np.cos(el), np.cos(az) * np.cos(el), np.sin(el)], axis=-1)
+
+
+def elevation_azimuth(v) -> tuple[np.ndarray, np.ndarray]:
+    """(elevation_deg, azimuth_deg) of world-frame direction(s); azimuth in [0, 360)."""
+    u = as_unit(v, "sun direction")
+    el = np.degrees(np.arcsin(np.clip(u[..., 2], -1.0, 1.0)))
+    az = np.degrees(np.arctan2(u[..., 0], u[..., 1])) % 360.0
+    return el, az
+
+
+def angular_error_deg(a, b) -> np.ndarray:
+    """Angle in degrees between direction(s) a and b: ``acos(clip(a.b / (|a||b|), -1, 1))``."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    na = np.linalg.norm(a, axis=-1)
+    nb = np.linalg.norm(b, axis=-1)
+    if np.any(na < 1e-12) or np.any(nb < 1e-12) or not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+        raise InputError("angular error: NaN or zero-length direction")
+    c = np.sum(a * b, axis=-1) / (na * nb)
+    return np.degrees(np.arccos(np.clip(c, -1.0, 1.0)))
+
+
+def rotation_x(deg: float) -> np.ndarray:
+    t = np.radians(deg)
+    c, s = np.cos(t), np.sin(t)
+    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]], dtype=np.float64)
+
+
+def rotation_y(deg: float) -> np.ndarray:
+    t = np.radians(deg)
+    c, s = np.cos(t), np.sin(t)
+    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]], dtype=np.float64)
+
+
+def rotation_z(deg: float) -> np.ndarray:
+    t = np.radians(deg)
+    c, s = np.cos(t), np.sin(t)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]], dtype=np.float64)
+
+
+def check_rotation(R, name: str = "R_world_from_camera") -> np.ndarray:
+    """Return R as a float array after checking it is a finite, orthonormal, right-handed 3x3 matrix."""
+    R = np.asarray(R, dtype=np.float64)
+    if R.shape != (3, 3):
+        raise InputError(f"{name}: expected a 3x3 matrix, got shape {R.shape}")
+    if not np.all(np.isfinite(R)):
+        raise InputError(f"{name}: contains NaN or infinite values")
+    if np.abs(R @ R.T - np.eye(3)).max() > _ORTHO_TOL or np.linalg.det(R) < 0:
+        raise InputError(f"{name}: not an orthonormal right-handed rotation (R R^T != I or det < 0)")
+    return R
+
+
+def camera_pose(yaw_deg: float, pitch_deg: float = 0.0, roll_deg: float = 0.0) -> np.ndarray:
+    """``R_world_from_camera`` for a camera looking along heading ``yaw_deg`` (clockwise from north),
+    tilted up by ``pitch_deg`` and rolled by ``roll_deg`` about its viewing axis.
+
+    With all angles zero the camera looks north (+Y) with its up (+Y camera) along world +Z. Roll turns
+    the camera about its own viewing axis, so it changes neither heading nor pitch.
+    """
+    return rotation_z(-yaw_deg) @ rotation_x(90.0 + pitch_deg) @ rotation_z(roll_deg)
+
+
+def camera_yaw_deg(R_world_from_camera) -> float:
+    """Heading of the camera's viewing direction (-Z camera) about world +Z, clockwise from north, degrees.
+
+    Falls back to the camera's up axis when it looks straight up or down.
+    """
+    R = check_rotation(R_world_from_camera)
+    fwd = -R[:, 2]
+    if np.hypot(fwd[0], fwd[1]) < 1e-6:
+        fwd = R[:, 1] * np.sign(-fwd[2])
+    return float(np.degrees(np.arctan2(fwd[0], fwd[1])) % 360.0)
+
+
+def camera_to_world(v_camera, R_world_from_camera) -> np.ndarray:
+    """Move camera-frame direction(s) (..., 3) into the world frame: ``v_world = R @ v_camera``."""
+    R = check_rotation(R_world_from_camera)
+    return np.asarray(v_camera, dtype=np.float64) @ R.T
+
+
+def world_to_camera(v_world, R_world_from_camera) -> np.ndarray:
+    """Inverse of :func:`camera_to_world`: ``v_camera = R^T @ v_world``."""
+    R = check_rotation(R_world_from_camera)
+    return np.asarray(v_world, dtype=np.float64) @ R
+
+
+def pixel_direction_camera(u, v, width: int, height: int, hfov_deg: float) -> np.ndarray:
+    """Camera-frame unit ray through pixel centre coordinates (u right, v down, in pixels) of a pinhole
+    camera with horizontal field of view ``hfov_deg``; row 0 is the top row."""
+    f = 0.5 * width / np.tan(np.radians(hfov_deg) / 2)
+    x = (np.asarray(u, dtype=np.float64) - width / 2) / f
+    y = -(np.asarray(v, dtype=np.float64) - height / 2) / f
+    d = np.stack([x, y, -np.ones_like(x)], axis=-1)
+    return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+
+def vfov_deg(hfov_deg: float, width: int, height: int) -> float:
+    """Vertical field of view of a pinhole camera with square pixels."""
+    return float(np.degrees(2 * np.arctan(np.tan(np.radians(hfov_deg) / 2) * height / width)))
