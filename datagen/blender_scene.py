@@ -10,7 +10,10 @@ panorama camera with ``rotation_euler = (90, 0, 0)`` looks along +Y.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +41,7 @@ def reset_scene() -> "bpy.types.Scene":
 
 
 def setup_render(scene, width: int, height: int, samples: int, passes: bool = True, denoise: bool = False,
-                 threads: int = 0, light_bounces: int = 3) -> None:
+                 threads: int = 0, light_bounces: int = 3, filter_width_px: float = 1.5) -> None:
     """Cycles on the CPU with the diffuse passes that datagen writes (see PASSES)."""
     scene.render.engine = "CYCLES"
     scene.cycles.device = "CPU"
@@ -52,6 +55,9 @@ def setup_render(scene, width: int, height: int, samples: int, passes: bool = Tr
     scene.cycles.volume_bounces = 0
     scene.cycles.transparent_max_bounces = 2
     scene.cycles.seed = 0
+    # A pixel filter averages different surface points into one pixel, where the mean of albedo * shading
+    # is not the product of the means; the smallest width (0.01 px) keeps image = albedo * shading exact.
+    scene.cycles.filter_width = float(filter_width_px)
     scene.render.resolution_x = int(width)
     scene.render.resolution_y = int(height)
     scene.render.resolution_percentage = 100
@@ -74,10 +80,32 @@ def setup_render(scene, width: int, height: int, samples: int, passes: bool = Tr
     settings.exr_codec = "ZIP"
 
 
-def render(scene, path: str | Path) -> Path:
+@contextlib.contextmanager
+def _quiet_stdout():
+    """Blender's C code prints a line per render to fd 1; keep it off the progress bar."""
+    try:
+        sys.stdout.flush()
+        saved = os.dup(1)
+    except (OSError, ValueError):
+        yield
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+
+
+def render(scene, path: str | Path, quiet: bool = True) -> Path:
     """Render the scene's camera to a multilayer EXR at ``path``."""
     scene.render.filepath = str(path)
-    bpy.ops.render.render(write_still=True)
+    with _quiet_stdout() if quiet else contextlib.nullcontext():
+        bpy.ops.render.render(write_still=True)
+    if not Path(path).is_file():
+        raise RuntimeError(f"Blender did not write {path}")
     return Path(path)
 
 
@@ -176,3 +204,191 @@ def add_panorama_camera(scene, location=(0.0, 0.0, 1.7), name: str = "Panorama")
     obj.location = location
     scene.camera = obj
     return obj
+
+
+# ---------------------------------------------------------------------------------------------- scenes
+
+
+def _socket(sockets, identifier):
+    for s in sockets:
+        if s.identifier == identifier:
+            return s
+    raise KeyError(identifier)
+
+
+def make_material(spec, name: str):
+    """A pure-diffuse (Lambertian) material from a :class:`datagen.scenes.Material`, patterns in object
+    coordinates scaled in metres. Pure diffuse keeps ``Combined = DiffCol * (DiffDir + DiffInd)``."""
+    mat = bpy.data.materials.new(name)
+    mat.use_nodes = True
+    nt = mat.node_tree
+    nt.nodes.clear()
+    out = nt.nodes.new("ShaderNodeOutputMaterial")
+    bsdf = nt.nodes.new("ShaderNodeBsdfDiffuse")
+    bsdf.inputs["Roughness"].default_value = 0.0
+    nt.links.new(bsdf.outputs["BSDF"], out.inputs["Surface"])
+    c = [tuple(col) + (1.0,) for col in spec.colors]
+    if spec.kind == "flat":
+        bsdf.inputs["Color"].default_value = c[0]
+        return mat
+    coord = nt.nodes.new("ShaderNodeTexCoord")
+    mapping = nt.nodes.new("ShaderNodeMapping")
+    mapping.inputs["Location"].default_value = spec.offset
+    s = 1.0 / max(spec.scale, 1e-3)
+    mapping.inputs["Scale"].default_value = (s, s, s)
+    vec = coord.outputs["Object"]
+    if spec.kind == "windows":  # (along-facade, height) for axis-aligned boxes: x + y, z
+        sep = nt.nodes.new("ShaderNodeSeparateXYZ")
+        add = nt.nodes.new("ShaderNodeMath")
+        comb = nt.nodes.new("ShaderNodeCombineXYZ")
+        nt.links.new(vec, sep.inputs[0])
+        nt.links.new(sep.outputs["X"], add.inputs[0])
+        nt.links.new(sep.outputs["Y"], add.inputs[1])
+        nt.links.new(add.outputs[0], comb.inputs["X"])
+        nt.links.new(sep.outputs["Z"], comb.inputs["Y"])
+        vec = comb.outputs[0]
+        mapping.inputs["Scale"].default_value = (1.0, 1.0, 1.0)
+    nt.links.new(vec, mapping.inputs["Vector"])
+    vec = mapping.outputs["Vector"]
+
+    def mix(fac_socket):
+        m = nt.nodes.new("ShaderNodeMix")
+        m.data_type = "RGBA"
+        nt.links.new(fac_socket, _socket(m.inputs, "Factor_Float"))
+        _socket(m.inputs, "A_Color").default_value = c[0]
+        _socket(m.inputs, "B_Color").default_value = c[1]
+        nt.links.new(_socket(m.outputs, "Result_Color"), bsdf.inputs["Color"])
+
+    if spec.kind == "noise":
+        tex = nt.nodes.new("ShaderNodeTexNoise")
+        tex.inputs["Scale"].default_value = 2.0
+        tex.inputs["Detail"].default_value = 3.0
+        nt.links.new(vec, tex.inputs["Vector"])
+        ramp = nt.nodes.new("ShaderNodeMapRange")
+        ramp.inputs["From Min"].default_value = 0.35
+        ramp.inputs["From Max"].default_value = 0.65
+        nt.links.new(tex.outputs["Fac"], ramp.inputs["Value"])
+        mix(ramp.outputs["Result"])
+    elif spec.kind == "voronoi":
+        tex = nt.nodes.new("ShaderNodeTexVoronoi")
+        tex.inputs["Scale"].default_value = 3.0
+        nt.links.new(vec, tex.inputs["Vector"])
+        mix(tex.outputs["Distance"])
+    elif spec.kind == "wave":
+        tex = nt.nodes.new("ShaderNodeTexWave")
+        tex.inputs["Scale"].default_value = 2.0
+        tex.inputs["Distortion"].default_value = 4.0
+        nt.links.new(vec, tex.inputs["Vector"])
+        mix(tex.outputs["Fac"])
+    elif spec.kind == "checker":
+        tex = nt.nodes.new("ShaderNodeTexChecker")
+        tex.inputs["Color1"].default_value = c[0]
+        tex.inputs["Color2"].default_value = c[1]
+        tex.inputs["Scale"].default_value = 1.0
+        nt.links.new(vec, tex.inputs["Vector"])
+        nt.links.new(tex.outputs["Color"], bsdf.inputs["Color"])
+    elif spec.kind in ("brick", "windows"):
+        tex = nt.nodes.new("ShaderNodeTexBrick")
+        nt.links.new(vec, tex.inputs["Vector"])
+        if spec.kind == "windows":  # windows are the bricks, the wall is the mortar
+            tex.offset = 0.0
+            tex.inputs["Color1"].default_value = c[1]
+            tex.inputs["Color2"].default_value = tuple(0.8 * x for x in c[1][:3]) + (1.0,)
+            tex.inputs["Mortar"].default_value = c[0]
+            tex.inputs["Scale"].default_value = 1.0
+            tex.inputs["Brick Width"].default_value = 1.2 * spec.scale + 1.2
+            tex.inputs["Row Height"].default_value = 3.0 + 0.3 * spec.scale
+            tex.inputs["Mortar Size"].default_value = 0.8
+        else:
+            tex.inputs["Color1"].default_value = c[0]
+            tex.inputs["Color2"].default_value = tuple(0.85 * x for x in c[0][:3]) + (1.0,)
+            tex.inputs["Mortar"].default_value = c[1]
+            tex.inputs["Scale"].default_value = 3.0
+            tex.inputs["Mortar Size"].default_value = 0.02
+        nt.links.new(tex.outputs["Color"], bsdf.inputs["Color"])
+    else:
+        bsdf.inputs["Color"].default_value = c[0]
+    return mat
+
+
+def build_objects(scene, desc) -> list:
+    """Create mesh objects for a :class:`datagen.scenes.Scene`; returns them in the description's order."""
+    objs = []
+    for o in desc.objects:
+        mesh = bpy.data.meshes.new(o.name)
+        mesh.from_pydata(o.vertices.tolist(), [], o.faces.tolist())
+        mesh.validate(clean_customdata=False)
+        obj = bpy.data.objects.new(o.name, mesh)
+        obj.location = o.location
+        obj.rotation_euler = (0.0, 0.0, math.radians(o.rot_z_deg))
+        scene.collection.objects.link(obj)
+        objs.append(obj)
+    assign_materials(objs, desc)
+    return objs
+
+
+def assign_materials(objs, desc) -> None:
+    """Give each object a fresh material from the description (old ones are removed)."""
+    for obj, o in zip(objs, desc.objects):
+        old = list(obj.data.materials)
+        obj.data.materials.clear()
+        for m in old:
+            if m.users == 0:
+                bpy.data.materials.remove(m)
+        obj.data.materials.append(make_material(o.material, f"{o.name}_mat"))
+
+
+def add_camera_sun(world, sun_world, w_sun, beta: float, kappa: float) -> None:
+    """Let camera rays (only) see the sun as the Lalonde-Matthews lobe ``w_sun exp(-beta exp(-kappa/gamma))``.
+
+    Lighting comes from the Sun lamp, so the lobe is hidden from every other ray and nothing is lit twice.
+    """
+    nt = world.node_tree
+    out = next(n for n in nt.nodes if n.bl_idname == "ShaderNodeOutputWorld")
+    sky_shader = out.inputs["Surface"].links[0].from_socket
+    coord = nt.nodes.new("ShaderNodeTexCoord")
+    norm = nt.nodes.new("ShaderNodeVectorMath")
+    norm.operation = "NORMALIZE"
+    nt.links.new(coord.outputs["Generated"], norm.inputs[0])
+    dot = nt.nodes.new("ShaderNodeVectorMath")
+    dot.operation = "DOT_PRODUCT"
+    dot.inputs[1].default_value = tuple(float(x) for x in sun_world)
+    nt.links.new(norm.outputs["Vector"], dot.inputs[0])
+
+    def math_node(op, a=None, b=None):
+        n = nt.nodes.new("ShaderNodeMath")
+        n.operation = op
+        for i, v in enumerate((a, b)):
+            if v is None:
+                continue
+            if isinstance(v, (int, float)):
+                n.inputs[i].default_value = float(v)
+            else:
+                nt.links.new(v, n.inputs[i])
+        return n.outputs[0]
+
+    cosg = math_node("MINIMUM", dot.outputs["Value"], 1.0)
+    gamma = math_node("MAXIMUM", math_node("ARCCOSINE", cosg), 1e-6)
+    inner = math_node("EXPONENT", math_node("DIVIDE", -float(kappa), gamma))
+    lobe = math_node("EXPONENT", math_node("MULTIPLY", inner, -float(beta)))
+    path = nt.nodes.new("ShaderNodeLightPath")
+    vis = math_node("MULTIPLY", lobe, path.outputs["Is Camera Ray"])
+    bg = nt.nodes.new("ShaderNodeBackground")
+    bg.inputs["Color"].default_value = tuple(float(x) for x in w_sun) + (1.0,)
+    nt.links.new(vis, bg.inputs["Strength"])
+    add = nt.nodes.new("ShaderNodeAddShader")
+    nt.links.new(sky_shader, add.inputs[0])
+    nt.links.new(bg.outputs["Background"], add.inputs[1])
+    nt.links.new(add.outputs["Shader"], out.inputs["Surface"])
+
+
+def read_passes(path) -> dict:
+    """Passes of a datagen render as float32 arrays (row 0 at the top)."""
+    from estimator.exr import read_multilayer_exr
+
+    raw = read_multilayer_exr(path)
+    return {_PASS_ALIASES.get(k, k): v for k, v in raw.items()}
+
+
+# Blender 5.0 multilayer EXR part names -> the short names used in code (and in Blender 4.x files)
+_PASS_ALIASES = {"Diffuse Color": "DiffCol", "Diffuse Direct": "DiffDir", "Diffuse Indirect": "DiffInd"}

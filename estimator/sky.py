@@ -171,6 +171,24 @@ def lm_sun(gamma, beta: float, kappa: float) -> np.ndarray:
     return np.exp(-beta * np.exp(-kappa / g))
 
 
+def lm_sun_solid_angle(beta: float, kappa: float) -> float:
+    """``integral of f_sun over the sphere`` in steradians: the sun's irradiance is ``w_sun`` times this."""
+    g = np.concatenate([np.geomspace(1e-7, 0.2, 4000), np.linspace(0.2, np.pi, 2000)[1:]])
+    f = lm_sun(g, beta, kappa) * np.sin(g)
+    return float(2 * np.pi * np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(g)))
+
+
+def sky_irradiance(radiance_fn, n_theta: int = 48, n_phi: int = 96) -> np.ndarray:
+    """Irradiance on a horizontal surface, ``integral of L(d) cos(theta) d omega`` over the upper hemisphere,
+    for ``radiance_fn(directions (..., 3)) -> (..., C)`` (midpoint rule)."""
+    th = (np.arange(n_theta) + 0.5) / n_theta * (np.pi / 2)
+    ph = (np.arange(n_phi) + 0.5) / n_phi * 2 * np.pi
+    T, P = np.meshgrid(th, ph, indexing="ij")
+    d = np.stack([np.sin(T) * np.cos(P), np.sin(T) * np.sin(P), np.cos(T)], axis=-1)
+    w = (np.cos(T) * np.sin(T) * (np.pi / 2 / n_theta) * (2 * np.pi / n_phi))[..., None]
+    return np.sum(radiance_fn(d) * w, axis=(0, 1))
+
+
 def lm_radiance(directions, params: LMParams) -> np.ndarray:
     """``f_LM = w_sun f_sun(beta, kappa, l_sun) + w_sky f_P(t, l_sun)`` as linear RGB for directions (..., 3)."""
     theta, gamma, _ = _angles(directions, params.sun_dir)

@@ -49,7 +49,7 @@ def test_sky_image_sun_lies_where_the_lamp_points(bpy_scene, tmp_path):
     lamp_dir = bs.lamp_sun_direction(lamp)
     path = write_exr(tmp_path / "lm.exr", sky.render_lm(1024, params))
     bs.set_sky_image(bpy_scene, path)
-    img = _render_world(bs, bpy_scene, tmp_path, "lm")
+    img = _render_world(bs, bpy_scene, tmp_path, "render_lm")
     brightest = sky.equirect_directions(W).reshape(-1, 3)[np.argmax(sky.luminance(img))]
     assert angular_error_deg(brightest, lamp_dir) < 1.0
     assert angular_error_deg(lamp_dir, params.sun_dir) < 1e-4

@@ -1,0 +1,77 @@
+"""Camera pipeline for the sRGB preview (``image.png``): automatic exposure, white balance, blur, sensor noise,
+tone curve, highlight clipping, 8-bit quantisation and JPEG compression, all randomised and recorded.
+
+The linear EXR passes stay clean; only the preview goes through this. Real footage arrives this way, so the
+estimators can train on it (the domain gap is the main enemy).
+"""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+from PIL import Image
+from scipy.ndimage import gaussian_filter
+
+from estimator.sky import luminance
+
+
+def sample_params(cfg, rng: np.random.Generator) -> dict:
+    return {
+        "exposure_key": float(rng.uniform(*cfg.exposure_key)),
+        "white_balance": [float(x) for x in rng.uniform(*cfg.white_balance, 3)],
+        "tone": str(rng.choice(list(cfg.tone))),
+        "blur_sigma_px": float(rng.uniform(*cfg.blur_sigma_px)),
+        "shot_noise": float(rng.uniform(*cfg.shot_noise)),
+        "read_noise": float(rng.uniform(*cfg.read_noise)),
+        "jpeg_quality": int(rng.integers(cfg.jpeg_quality[0], cfg.jpeg_quality[1] + 1)),
+        "noise_seed": int(rng.integers(2**31)),
+    }
+
+
+def _srgb_oetf(x):
+    x = np.clip(x, 0.0, 1.0)
+    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+
+
+def _filmic(x):
+    """Hable's filmic curve, white point 11.2, then sRGB encoding."""
+    a, b, c, d, e, f = 0.15, 0.50, 0.10, 0.20, 0.02, 0.30
+
+    def h(v):
+        return (v * (a * v + c * b) + d * e) / (v * (a * v + b) + d * f) - e / f
+
+    return _srgb_oetf(h(2.0 * x) / h(11.2))
+
+
+def _reinhard(x):
+    return _srgb_oetf(x * (1 + x / 16.0) / (1 + x))
+
+
+TONES = {"srgb": _srgb_oetf, "filmic": _filmic, "reinhard": _reinhard}
+
+
+def apply(linear_rgb: np.ndarray, params: dict) -> np.ndarray:
+    """Linear scene-referred (H, W, 3) -> uint8 sRGB (H, W, 3) through the recorded pipeline."""
+    rng = np.random.default_rng(params["noise_seed"])
+    img = np.nan_to_num(np.asarray(linear_rgb, dtype=np.float64)[..., :3], nan=0.0, posinf=1e4)
+    img = np.maximum(img, 0.0) * np.asarray(params["white_balance"])
+    lum = luminance(img)
+    log_mean = float(np.exp(np.mean(np.log(np.clip(lum, 1e-6, None)))))
+    img = img * (params["exposure_key"] / max(log_mean, 1e-8))
+    if params["blur_sigma_px"] > 0.05:
+        img = gaussian_filter(img, sigma=(params["blur_sigma_px"], params["blur_sigma_px"], 0))
+    # Poisson-Gaussian sensor noise in linear exposure (approximated as Gaussian with signal-dependent variance)
+    var = params["shot_noise"] * np.clip(img, 0, 1) + params["read_noise"] ** 2
+    img = img + rng.normal(size=img.shape) * np.sqrt(var)
+    out = TONES[params["tone"]](img)  # clips highlights at 1
+    u8 = np.clip(np.round(out * 255.0), 0, 255).astype(np.uint8)
+    buf = io.BytesIO()
+    Image.fromarray(u8).save(buf, format="JPEG", quality=params["jpeg_quality"])
+    buf.seek(0)
+    return np.asarray(Image.open(buf).convert("RGB"))
+
+
+def linear_to_srgb_u8(linear_rgb: np.ndarray, exposure: float = 1.0) -> np.ndarray:
+    """Plain preview without the randomised pipeline (for clean pictures)."""
+    return np.clip(np.round(_srgb_oetf(np.asarray(linear_rgb)[..., :3] * exposure) * 255), 0, 255).astype(np.uint8)

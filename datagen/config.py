@@ -1,0 +1,133 @@
+"""Configuration of ``sunlit render``: typed defaults, built-in presets, YAML over them.
+
+Ranges are ``[low, high]`` pairs sampled uniformly. Angles are degrees; lengths metres.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+from estimator import config as _cfg
+from estimator.errors import InputError
+
+Range = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    kind: Literal["primitive", "realistic", "mixed"] = "primitive"  # mixed: 30 % primitive, 70 % realistic
+    objects: tuple[int, int] = (4, 10)  # primitives per scene (primitive kind)
+    texture_probability: float = 0.6  # chance that a material is a procedural texture, not a flat colour
+    albedo_value: Range = (0.05, 0.85)  # range of albedo brightness (HSV value)
+    user_meshes: str = ""  # folder of .obj/.glb/.ply meshes to scatter in (loaded with trimesh)
+    user_mesh_count: tuple[int, int] = (0, 3)
+
+
+@dataclass(frozen=True)
+class SunConfig:
+    elevation_deg: Range = (5.0, 85.0)
+    azimuth_deg: Range = (0.0, 360.0)
+    angle_deg: Range = (0.5, 2.5)  # angular diameter of the lamp: soft shadows
+    direct_to_diffuse: Range = (1.5, 6.0)  # horizontal direct irradiance / sky irradiance
+
+
+@dataclass(frozen=True)
+class SkyConfig:
+    model: Literal["preetham", "hosek_wilkie", "lm", "random"] = "preetham"  # random: one of the three per sample
+    turbidity: Range = (2.0, 6.0)
+    beta: Range = (50.0, 300.0)  # Lalonde-Matthews sun lobe, also drawn for the camera-visible sun
+    kappa: Range = (0.01, 0.05)
+    strength: float = 1.0  # multiplier on the sky; 0 gives sun-only lighting (label checks)
+    sun_visible: bool = True  # the camera sees the sun as the LM lobe (lighting uses the lamp)
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    hfov_deg: Range = (50.0, 80.0)
+    pitch_deg: Range = (-10.0, 10.0)
+    roll_deg: Range = (-2.0, 2.0)
+    height_m: Range = (1.4, 2.2)  # eye to car-roof height
+
+
+@dataclass(frozen=True)
+class ImageConfig:
+    width: int = 288
+    height: int = 288
+    samples: int = 64
+    denoise: bool = False  # off keeps image = albedo * shading exact; the preview adds sensor noise anyway
+    light_bounces: int = 3
+    filter_width_px: float = 0.01  # 0.01 keeps image = albedo * shading exact per pixel (no AA); 1.5 is Blender's
+    normal: bool = True
+    depth: bool = True
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """Camera pipeline of the sRGB preview (image.png). The EXR passes stay clean."""
+
+    enabled: bool = True
+    exposure_key: Range = (0.10, 0.22)  # mean log-luminance maps to this linear grey
+    white_balance: Range = (0.92, 1.08)  # per-channel gain jitter
+    tone: tuple[str, ...] = ("srgb", "filmic", "reinhard")
+    blur_sigma_px: Range = (0.0, 0.8)
+    shot_noise: Range = (0.0, 0.01)
+    read_noise: Range = (0.0, 0.004)
+    jpeg_quality: tuple[int, int] = (60, 95)
+
+
+@dataclass(frozen=True)
+class OutputConfig:
+    kind: Literal["triplet", "sequence", "panorama"] = "triplet"
+    frames: int = 8  # frames per sequence
+    path: Literal["random", "driving", "pan", "orbit"] = "random"
+    panorama_width: int = 512  # equirectangular renders are W x W/2
+
+
+@dataclass(frozen=True)
+class RenderConfig:
+    scene: SceneConfig = field(default_factory=SceneConfig)
+    sun: SunConfig = field(default_factory=SunConfig)
+    sky: SkyConfig = field(default_factory=SkyConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    image: ImageConfig = field(default_factory=ImageConfig)
+    pipeline: PipelineConfig = field(default_factory=PipelineConfig)
+    output: OutputConfig = field(default_factory=OutputConfig)
+
+    def validate(self) -> "RenderConfig":
+        for name, (lo, hi) in (("sun.elevation_deg", self.sun.elevation_deg), ("camera.hfov_deg", self.camera.hfov_deg),
+                               ("sky.turbidity", self.sky.turbidity)):
+            if lo > hi:
+                raise InputError(f"config key '{name}': low {lo} is above high {hi}")
+        if not (0 < self.sun.elevation_deg[0] and self.sun.elevation_deg[1] <= 90):
+            raise InputError("config key 'sun.elevation_deg': must lie in (0, 90]")
+        if not (1.7 <= self.sky.turbidity[0] and self.sky.turbidity[1] <= 10):
+            raise InputError("config key 'sky.turbidity': must lie in [1.7, 10]")
+        if self.image.width < 8 or self.image.height < 8 or self.image.samples < 1:
+            raise InputError("config key 'image': width/height must be >= 8 and samples >= 1")
+        if self.output.frames < 1:
+            raise InputError("config key 'output.frames': must be >= 1")
+        if self.output.panorama_width % 2 or self.output.panorama_width < 16:
+            raise InputError("config key 'output.panorama_width': must be even and >= 16")
+        bad = set(self.pipeline.tone) - {"srgb", "filmic", "reinhard"}
+        if bad:
+            raise InputError(f"config key 'pipeline.tone': unknown tone curve(s) {sorted(bad)}")
+        return self
+
+
+PRESET_DIR = Path(__file__).with_name("presets")
+
+
+def preset_names() -> list[str]:
+    return sorted(p.stem for p in PRESET_DIR.glob("*.yaml"))
+
+
+def load_config(path: str | Path | None = None, preset: str | None = None) -> RenderConfig:
+    """Resolve a render configuration: defaults, then the named preset, then the YAML file."""
+    base = {}
+    if preset:
+        if preset not in preset_names():
+            raise InputError(f"--preset: unknown preset {preset!r} (choose from {', '.join(preset_names())})")
+        base = _cfg.read_yaml(PRESET_DIR / f"{preset}.yaml")
+    return _cfg.load(RenderConfig, path, base).validate()

@@ -1,0 +1,472 @@
+"""Pure scene descriptions for datagen: geometry from trimesh, materials as small specs, no bpy.
+
+Two kinds (issue "datagen"): ``primitive`` (cubes, spheres, cylinders, cones, tori on a ground plane) and
+``realistic`` (a street with sidewalks, buildings with window grids and roofs, poles, fences, parked cars,
+trees and bushes on uneven terrain). Every sampler takes an explicit ``numpy.random.Generator``.
+
+Geometry and materials are sampled separately, so a triplet's "same shading" image keeps the geometry,
+camera and light and draws new materials (:func:`resample_materials`).
+"""
+
+from __future__ import annotations
+
+import colorsys
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from estimator.geometry import camera_pose, rotation_z
+
+
+@dataclass(frozen=True)
+class Material:
+    """A diffuse material: a flat colour or a procedural texture mixing ``colors`` (linear RGB albedos).
+
+    ``kind`` is one of flat, noise, checker, voronoi, wave, brick, windows; ``scale`` is the pattern size in
+    metres; ``offset`` shifts the pattern so that two objects of one kind differ.
+    """
+
+    kind: str
+    colors: tuple[tuple[float, float, float], ...]
+    scale: float = 1.0
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def as_dict(self) -> dict:
+        return {"kind": self.kind, "colors": [list(map(float, c)) for c in self.colors], "scale": float(self.scale),
+                "offset": list(map(float, self.offset))}
+
+
+@dataclass
+class SceneObject:
+    """A mesh in its local frame, placed by ``location`` (m) and a rotation ``rot_z_deg`` about world +Z
+    (counter-clockwise seen from above, Blender's ``rotation_euler.z``)."""
+
+    name: str
+    role: str
+    vertices: np.ndarray
+    faces: np.ndarray
+    location: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rot_z_deg: float = 0.0
+    material: Material | None = None
+
+    def world_vertices(self) -> np.ndarray:
+        return self.vertices @ rotation_z(self.rot_z_deg).T + np.asarray(self.location)
+
+
+@dataclass
+class Scene:
+    kind: str
+    objects: list[SceneObject] = field(default_factory=list)
+    focus: tuple[float, float, float] = (0.0, 0.0, 1.0)  # what cameras look at
+    street_heading_deg: float | None = None  # realistic: heading of the street, clockwise from north
+    street_half_width: float = 0.0
+
+    def summary(self) -> dict:
+        roles: dict[str, int] = {}
+        for o in self.objects:
+            roles[o.role] = roles.get(o.role, 0) + 1
+        return {"kind": self.kind, "objects": len(self.objects), "roles": roles,
+                "triangles": int(sum(len(o.faces) for o in self.objects))}
+
+
+# ---------------------------------------------------------------------------------------------- materials
+
+# role -> (texture kinds it may take, hue range, saturation range, value range). Values are albedo brightness.
+_ROLE_STYLE = {
+    "ground": (("noise", "checker", "voronoi", "brick", "wave"), (0.0, 1.0), (0.0, 0.6), (0.1, 0.6)),
+    "primitive": (("noise", "checker", "voronoi", "wave", "brick"), (0.0, 1.0), (0.0, 0.9), None),
+    "terrain": (("noise", "voronoi"), (0.12, 0.3), (0.3, 0.7), (0.08, 0.35)),
+    "road": (("noise",), (0.0, 1.0), (0.0, 0.08), (0.05, 0.18)),
+    "sidewalk": (("noise", "brick", "checker"), (0.05, 0.15), (0.0, 0.2), (0.25, 0.6)),
+    "building": (("windows", "brick", "noise"), (0.0, 0.15), (0.05, 0.5), (0.2, 0.8)),
+    "roof": (("noise", "brick"), (0.0, 0.1), (0.0, 0.5), (0.08, 0.4)),
+    "car": ((), (0.0, 1.0), (0.0, 0.9), (0.05, 0.8)),
+    "glass": ((), (0.5, 0.65), (0.0, 0.3), (0.03, 0.1)),
+    "tyre": ((), (0.0, 1.0), (0.0, 0.05), (0.02, 0.05)),
+    "pole": ((), (0.0, 1.0), (0.0, 0.15), (0.1, 0.5)),
+    "fence": (("wave", "noise"), (0.05, 0.12), (0.2, 0.6), (0.15, 0.5)),
+    "trunk": (("wave", "noise"), (0.05, 0.1), (0.3, 0.6), (0.08, 0.25)),
+    "foliage": (("noise", "voronoi"), (0.18, 0.33), (0.4, 0.85), (0.06, 0.3)),
+    "user": (("noise", "checker", "voronoi"), (0.0, 1.0), (0.0, 0.8), None),
+}
+_ROLE_SCALE = {"building": (1.0, 1.6), "sidewalk": (0.3, 1.2), "road": (0.15, 0.4), "terrain": (0.3, 3.0),
+               "foliage": (0.1, 0.4), "trunk": (0.05, 0.2)}
+
+
+def _srgb_to_linear(c):
+    c = np.asarray(c, dtype=np.float64)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def _colour(rng, hue, sat, val) -> tuple[float, float, float]:
+    r, g, b = colorsys.hsv_to_rgb(rng.uniform(*hue) % 1.0, rng.uniform(*sat), rng.uniform(*val))
+    lin = _srgb_to_linear([r, g, b])
+    return tuple(float(x) for x in np.clip(lin, 0.005, 0.9))
+
+
+def sample_material(role: str, rng: np.random.Generator, texture_probability: float = 0.6,
+                    albedo_value=(0.05, 0.85)) -> Material:
+    kinds, hue, sat, val = _ROLE_STYLE.get(role, _ROLE_STYLE["primitive"])
+    val = val or albedo_value
+    textured = bool(kinds) and (role in ("building", "road", "terrain", "foliage") or rng.random() < texture_probability)
+    kind = str(rng.choice(kinds)) if textured else "flat"
+    n = 1 if kind == "flat" else 2
+    colors = [_colour(rng, hue, sat, val) for _ in range(n)]
+    if kind == "windows":  # facade wall + darker window glass
+        colors = [colors[0], _colour(rng, (0.5, 0.65), (0.05, 0.3), (0.03, 0.15))]
+    lo, hi = _ROLE_SCALE.get(role, (0.2, 1.5))
+    return Material(kind, tuple(colors), float(rng.uniform(lo, hi)), tuple(float(x) for x in rng.uniform(-50, 50, 3)))
+
+
+def resample_materials(scene: Scene, rng: np.random.Generator, texture_probability: float = 0.6,
+                       albedo_value=(0.05, 0.85)) -> Scene:
+    """Same geometry, new materials for every object (the triplet's "different albedo")."""
+    objs = [replace(o, material=sample_material(o.role, rng, texture_probability, albedo_value)) for o in scene.objects]
+    return replace(scene, objects=objs)
+
+
+def assign_materials(scene: Scene, rng, texture_probability=0.6, albedo_value=(0.05, 0.85)) -> Scene:
+    return resample_materials(scene, rng, texture_probability, albedo_value)
+
+
+# ---------------------------------------------------------------------------------------------- geometry
+
+
+def _mesh(m: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:
+    return np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64)
+
+
+def _box(sx, sy, sz, z0=0.0, cx=0.0, cy=0.0):
+    v, f = _mesh(trimesh.creation.box(extents=(sx, sy, sz)))
+    return v + np.array([cx, cy, z0 + sz / 2]), f
+
+
+def _random_rotation(rng) -> np.ndarray:
+    q = rng.normal(size=4)
+    q /= np.linalg.norm(q)
+    return trimesh.transformations.quaternion_matrix(q)[:3, :3]
+
+
+def _grid(size_x, size_y, nx, ny, height_fn=None):
+    xs = np.linspace(-size_x / 2, size_x / 2, nx + 1)
+    ys = np.linspace(-size_y / 2, size_y / 2, ny + 1)
+    X, Y = np.meshgrid(xs, ys)
+    Z = height_fn(X, Y) if height_fn else np.zeros_like(X)
+    v = np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=-1)
+    idx = np.arange((nx + 1) * (ny + 1)).reshape(ny + 1, nx + 1)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, 1:].ravel(), idx[1:, :-1].ravel()
+    f = np.concatenate([np.stack([a, b, c], -1), np.stack([a, c, d], -1)])
+    return v, f
+
+
+def _smooth_noise(rng, amplitude, wavelengths=(40.0, 17.0, 7.0)):
+    terms = [(rng.uniform(0, 2 * np.pi, 2), rng.uniform(0, 2 * np.pi), w, amplitude / (i + 1))
+             for i, w in enumerate(wavelengths)]
+
+    def fn(X, Y):
+        Z = np.zeros_like(X)
+        for (ax, ay), ph, w, a in terms:
+            k = 2 * np.pi / w
+            Z += a * np.sin(k * (np.cos(ax) * X + np.sin(ax) * Y) + ph) * np.cos(k * 0.7 * (np.sin(ay) * X - np.cos(ay) * Y))
+        return Z
+
+    return fn
+
+
+def primitive_scene(rng: np.random.Generator, n_objects=(4, 10), user_meshes: list[Path] = (), n_user=(0, 0)) -> Scene:
+    """Random cubes, spheres, cylinders, cones and tori resting on a ground plane around the origin."""
+    objs = []
+    v, f = _grid(80, 80, 1, 1)
+    objs.append(SceneObject("ground", "ground", v, f))
+    n = int(rng.integers(n_objects[0], n_objects[1] + 1))
+    placed: list[tuple[float, float, float]] = []
+    for i in range(n):
+        kind = str(rng.choice(["cube", "sphere", "cylinder", "cone", "torus"]))
+        s = float(rng.uniform(0.4, 2.2))
+        if kind == "cube":
+            m = trimesh.creation.box(extents=rng.uniform(0.5, 1.0, 3) * s)
+        elif kind == "sphere":
+            m = trimesh.creation.icosphere(subdivisions=3, radius=s / 2)
+        elif kind == "cylinder":
+            m = trimesh.creation.cylinder(radius=s * rng.uniform(0.2, 0.5), height=s * rng.uniform(0.6, 1.6), sections=32)
+        elif kind == "cone":
+            m = trimesh.creation.cone(radius=s * rng.uniform(0.3, 0.6), height=s * rng.uniform(0.8, 1.6), sections=32)
+        else:
+            m = trimesh.creation.torus(major_radius=s * 0.4, minor_radius=s * rng.uniform(0.08, 0.18),
+                                       major_sections=32, minor_sections=16)
+        verts, faces = _mesh(m)
+        if kind != "sphere":
+            verts = verts @ _random_rotation(rng).T
+        verts[:, 2] -= verts[:, 2].min() + rng.uniform(0, 0.15) * s  # rest on the ground, some sunk a little
+        radius = float(np.linalg.norm(verts[:, :2], axis=1).max())
+        for _ in range(30):
+            x, y = rng.uniform(-4.5, 4.5, 2)
+            if all(math.hypot(x - px, y - py) > radius + pr for px, py, pr in placed):
+                break
+        placed.append((x, y, radius))
+        objs.append(SceneObject(f"{kind}_{i}", "primitive", verts, faces, (float(x), float(y), 0.0),
+                                float(rng.uniform(0, 360))))
+    objs += _user_objects(rng, user_meshes, n_user, extent=4.5)
+    top = max(float(o.world_vertices()[:, 2].max()) for o in objs[1:]) if len(objs) > 1 else 1.0
+    return Scene("primitive", objs, focus=(0.0, 0.0, min(top / 2, 1.2)))
+
+
+def _user_objects(rng, paths, count, extent) -> list[SceneObject]:
+    paths = list(paths)
+    if not paths:
+        return []
+    out = []
+    for j in range(int(rng.integers(count[0], count[1] + 1))):
+        p = paths[int(rng.integers(len(paths)))]
+        m = trimesh.load(p, force="mesh")
+        verts, faces = _mesh(m)
+        verts = verts - verts.mean(axis=0)
+        verts *= rng.uniform(0.5, 3.0) / max(float(np.ptp(verts, axis=0).max()), 1e-6)
+        verts[:, 2] -= verts[:, 2].min()
+        x, y = rng.uniform(-extent, extent, 2)
+        out.append(SceneObject(f"user_{j}_{Path(p).stem}", "user", verts, faces, (float(x), float(y), 0.0),
+                               float(rng.uniform(0, 360))))
+    return out
+
+
+def _building(rng, name, cx, cy, width, depth, height, side) -> list[SceneObject]:
+    """A building whose street facade faces the street (side = -1 left of the street, +1 right)."""
+    parts = []
+    v, f = _box(width, depth, height)
+    parts.append((v, f, "building"))
+    if rng.random() < 0.3:  # L-shaped footprint
+        w2, d2 = width * rng.uniform(0.3, 0.6), depth * rng.uniform(0.4, 0.8)
+        v2, f2 = _box(w2, d2, height * rng.uniform(0.5, 1.0), cx=(width - w2) / 2 * rng.choice([-1, 1]),
+                      cy=(depth + d2) / 2 * 0.999)  # behind, away from the street
+        parts.append((v2, f2, "building"))
+    if height < 14 and rng.random() < 0.6:  # gable roof: triangular prism along the width
+        rh = rng.uniform(1.5, 4.0)
+        hx, hy = width / 2 + 0.3, depth / 2 + 0.3
+        verts = np.array([[-hx, -hy, height], [hx, -hy, height], [hx, hy, height], [-hx, hy, height],
+                          [-hx, 0, height + rh], [hx, 0, height + rh]])
+        faces = np.array([[0, 1, 5], [0, 5, 4], [2, 3, 4], [2, 4, 5], [0, 4, 3], [1, 2, 5], [0, 3, 2], [0, 2, 1]])
+        parts.append((verts, faces, "roof"))
+    else:  # flat roof with a parapet
+        v3, f3 = _box(width + 0.2, depth + 0.2, 0.4, z0=height)
+        parts.append((v3, f3, "roof"))
+    # local +Y of the building is away from the street; rotate so its front faces the street
+    rot = 90.0 if side < 0 else -90.0
+    return [SceneObject(f"{name}_{k}", role, v, f, (cx, cy, 0.0), rot) for k, (v, f, role) in enumerate(parts)]
+
+
+def _car(rng, name, x, y, heading_rot) -> list[SceneObject]:
+    L, W = rng.uniform(3.8, 4.8), rng.uniform(1.65, 1.9)
+    body_h = rng.uniform(0.55, 0.8)
+    lift = 0.3
+    parts = [(*_box(W, L, body_h, z0=lift), "car")]
+    cab_l = L * rng.uniform(0.45, 0.6)
+    parts.append((*_box(W * 0.92, cab_l, rng.uniform(0.45, 0.65), z0=lift + body_h, cy=-L * 0.05), "glass"))
+    r = 0.33
+    for sx in (-1, 1):
+        for sy in (-1, 1):
+            m = trimesh.creation.cylinder(radius=r, height=0.22, sections=16)
+            v, f = _mesh(m)
+            v = v @ trimesh.transformations.rotation_matrix(np.pi / 2, [0, 1, 0])[:3, :3].T
+            parts.append((v + np.array([sx * (W / 2 - 0.1), sy * L * 0.32, r]), f, "tyre"))
+    return [SceneObject(f"{name}_{k}", role, v, f, (x, y, 0.0), heading_rot) for k, (v, f, role) in enumerate(parts)]
+
+
+def _tree(rng, name, x, y) -> list[SceneObject]:
+    h = rng.uniform(2.0, 4.0)
+    tv, tf = _mesh(trimesh.creation.cylinder(radius=rng.uniform(0.12, 0.3), height=h, sections=12))
+    tv[:, 2] += h / 2
+    cr = rng.uniform(1.3, 3.2)
+    cv, cf = _mesh(trimesh.creation.icosphere(subdivisions=2, radius=cr))
+    cv *= (1 + 0.25 * rng.uniform(-1, 1, (len(cv), 1)))
+    cv[:, 2] *= rng.uniform(0.8, 1.4)
+    cv[:, 2] += h + cr * 0.6
+    return [SceneObject(f"{name}_trunk", "trunk", tv, tf, (x, y, 0.0)),
+            SceneObject(f"{name}_crown", "foliage", cv, cf, (x, y, 0.0), float(rng.uniform(0, 360)))]
+
+
+def _bush(rng, name, x, y) -> SceneObject:
+    r = rng.uniform(0.4, 1.1)
+    v, f = _mesh(trimesh.creation.icosphere(subdivisions=2, radius=r))
+    v *= (1 + 0.3 * rng.uniform(-1, 1, (len(v), 1)))
+    v[:, 2] = v[:, 2] * rng.uniform(0.6, 1.0) + r * 0.5
+    return SceneObject(name, "foliage", v, f, (x, y, 0.0))
+
+
+def _fence(rng, name, x, y0, y1) -> list[SceneObject]:
+    parts = []
+    h = rng.uniform(0.8, 1.8)
+    length = abs(y1 - y0)
+    for k, yy in enumerate(np.arange(min(y0, y1), max(y0, y1) + 1e-6, rng.uniform(1.5, 2.5))):
+        parts.append(SceneObject(f"{name}_post{k}", "fence", *_box(0.1, 0.1, h, cy=yy), (x, 0.0, 0.0)))
+    for k, z in enumerate((h * 0.35, h * 0.85)):
+        parts.append(SceneObject(f"{name}_rail{k}", "fence", *_box(0.05, length, 0.12, z0=z, cy=(y0 + y1) / 2), (x, 0.0, 0.0)))
+    return parts
+
+
+def realistic_scene(rng: np.random.Generator, user_meshes: list[Path] = (), n_user=(0, 3)) -> Scene:
+    """A street with sidewalks, buildings, poles, fences, parked cars, trees and bushes on uneven terrain.
+
+    Built in a street frame (street along +Y), then turned to a random heading.
+    """
+    half = float(rng.uniform(3.0, 6.0))  # half road width
+    walk = float(rng.uniform(1.5, 4.0))
+    length = 110.0
+    objs: list[SceneObject] = []
+    corridor = half + walk + 22.0
+    noise = _smooth_noise(rng, float(rng.uniform(0.0, 1.5)))
+
+    def terrain_h(X, Y):
+        flat = np.clip((np.abs(X) - corridor) / 15.0, 0, 1)
+        return noise(X, Y) * flat - 0.02
+
+    objs.append(SceneObject("terrain", "terrain", *_grid(240, 240, 60, 60, terrain_h)))
+    objs.append(SceneObject("road", "road", *_box(2 * half, length, 0.02, z0=-0.01)))
+    kerb = rng.uniform(0.1, 0.2)
+    for side in (-1, 1):
+        objs.append(SceneObject(f"sidewalk_{side}", "sidewalk",
+                                *_box(walk, length, kerb, cx=side * (half + walk / 2))))
+        # buildings along the street
+        y = -length / 2 + rng.uniform(0, 5)
+        b = 0
+        while y < length / 2 - 5:
+            width = float(rng.uniform(6, 20))
+            gap = float(rng.uniform(0, 5)) if rng.random() < 0.6 else 0.0
+            depth = float(rng.uniform(8, 15))
+            height = float(rng.choice([rng.uniform(3.5, 9), rng.uniform(9, 30)], p=[0.5, 0.5]))
+            setback = float(rng.uniform(0, 3))
+            cx = side * (half + walk + setback + depth / 2)
+            if rng.random() < 0.12:  # an empty lot with a fence and bushes
+                objs += _fence(rng, f"fence_{side}_{b}", side * (half + walk + 0.3), y, y + width)
+                for k in range(int(rng.integers(0, 4))):
+                    objs.append(_bush(rng, f"bush_{side}_{b}_{k}", cx + rng.uniform(-3, 3), y + rng.uniform(0, width)))
+            else:
+                objs += _building(rng, f"bldg_{side}_{b}", cx, y + width / 2, width, depth, height, side)
+            y += width + gap
+            b += 1
+        # poles, trees, cars along this side
+        for k, py in enumerate(np.arange(-length / 2 + rng.uniform(0, 15), length / 2, rng.uniform(12, 30))):
+            ph = rng.uniform(4, 8)
+            pv, pf = _mesh(trimesh.creation.cylinder(radius=rng.uniform(0.06, 0.14), height=ph, sections=12))
+            pv[:, 2] += ph / 2
+            objs.append(SceneObject(f"pole_{side}_{k}", "pole", pv, pf, (side * (half + 0.4), float(py), kerb)))
+        for k, ty in enumerate(np.arange(-length / 2 + rng.uniform(0, 10), length / 2, rng.uniform(8, 20))):
+            if rng.random() < 0.6:
+                objs += _tree(rng, f"tree_{side}_{k}", side * (half + walk * rng.uniform(0.4, 0.8)), float(ty))
+        for k, cy in enumerate(np.arange(-length / 2 + rng.uniform(0, 6), length / 2, rng.uniform(5.5, 12))):
+            if rng.random() < 0.55:
+                objs += _car(rng, f"car_{side}_{k}", side * (half - 1.2), float(cy), float(rng.choice([0, 180])))
+    objs += _user_objects(rng, user_meshes, n_user, extent=half)
+    heading = float(rng.uniform(0, 360))
+    # rotate the street frame so that the street's +Y points along `heading` (clockwise from north)
+    turn = -heading
+    Rz = rotation_z(turn)
+    for o in objs:
+        o.location = tuple(float(x) for x in Rz @ np.asarray(o.location))
+        o.rot_z_deg = o.rot_z_deg + turn
+    return Scene("realistic", objs, focus=(0.0, 0.0, 2.0), street_heading_deg=heading, street_half_width=half)
+
+
+def build_scene(kind: str, rng: np.random.Generator, n_objects=(4, 10), user_meshes=(), n_user=(0, 3)) -> Scene:
+    if kind == "mixed":
+        kind = "primitive" if rng.random() < 0.3 else "realistic"
+    if kind == "primitive":
+        return primitive_scene(rng, n_objects, user_meshes, n_user)
+    return realistic_scene(rng, user_meshes, n_user)
+
+
+def list_user_meshes(folder: str) -> list[Path]:
+    if not folder:
+        return []
+    p = Path(folder)
+    if not p.is_dir():
+        from estimator.errors import InputError
+
+        raise InputError(f"config key 'scene.user_meshes': {folder} is not a folder")
+    return sorted(x for x in p.iterdir() if x.suffix.lower() in (".obj", ".glb", ".ply"))
+
+
+# ---------------------------------------------------------------------------------------------- cameras
+
+
+@dataclass(frozen=True)
+class CameraSpec:
+    location: tuple[float, float, float]
+    yaw_deg: float  # heading, clockwise from north
+    pitch_deg: float
+    roll_deg: float
+    hfov_deg: float
+
+    @property
+    def R_world_from_camera(self) -> np.ndarray:
+        return camera_pose(self.yaw_deg, self.pitch_deg, self.roll_deg)
+
+    def as_dict(self) -> dict:
+        return {"location": list(map(float, self.location)), "yaw_deg": self.yaw_deg, "pitch_deg": self.pitch_deg,
+                "roll_deg": self.roll_deg, "hfov_deg": self.hfov_deg}
+
+
+def sample_camera(scene: Scene, rng: np.random.Generator, cam_cfg) -> CameraSpec:
+    """A camera at eye or car-roof height looking at the scene's content, pitch near the horizon."""
+    h = float(rng.uniform(*cam_cfg.height_m))
+    hfov = float(rng.uniform(*cam_cfg.hfov_deg))
+    roll = float(rng.uniform(*cam_cfg.roll_deg))
+    lo, hi = cam_cfg.pitch_deg
+    if scene.kind == "realistic" and scene.street_heading_deg is not None:
+        along = float(rng.uniform(-25, 25))
+        across = float(rng.uniform(-0.6, 0.6) * scene.street_half_width)
+        sh = math.radians(scene.street_heading_deg)
+        fwd = np.array([math.sin(sh), math.cos(sh)])
+        right = np.array([math.cos(sh), -math.sin(sh)])
+        xy = fwd * along + right * across
+        yaw = (scene.street_heading_deg + float(rng.choice([0.0, 180.0])) + float(rng.uniform(-40, 40))) % 360
+        pitch = float(rng.uniform(lo, hi))
+        return CameraSpec((float(xy[0]), float(xy[1]), h), yaw, pitch, roll, hfov)
+    fx, fy, fz = scene.focus
+    dist = float(rng.uniform(4.5, 10.0))
+    heading = float(rng.uniform(0, 360))  # camera looks along this heading towards the focus
+    x = fx - dist * math.sin(math.radians(heading))
+    y = fy - dist * math.cos(math.radians(heading))
+    look = math.degrees(math.atan2(fz - h, dist))
+    pitch = float(np.clip(look + rng.uniform(-3, 3), lo, hi))
+    yaw = (heading + float(rng.uniform(-8, 8))) % 360
+    return CameraSpec((x, y, h), yaw, pitch, roll, hfov)
+
+
+def camera_path(scene: Scene, rng: np.random.Generator, cam_cfg, frames: int, kind: str = "random") -> tuple[str, list[CameraSpec]]:
+    """A camera path of ``frames`` poses: driving (forward with gentle turns), pan, or orbit."""
+    if kind == "random":
+        kind = str(rng.choice(["driving", "pan", "orbit"], p=[0.45, 0.3, 0.25]))
+    start = sample_camera(scene, rng, cam_cfg)
+    cams = []
+    if kind == "driving":
+        step = float(rng.uniform(0.8, 2.5))
+        turn = float(rng.uniform(-4, 4))
+        x, y, z = start.location
+        yaw = start.yaw_deg
+        for _ in range(frames):
+            cams.append(CameraSpec((x, y, z), yaw % 360, start.pitch_deg + float(rng.uniform(-1, 1)), start.roll_deg, start.hfov_deg))
+            x += step * math.sin(math.radians(yaw))
+            y += step * math.cos(math.radians(yaw))
+            yaw += turn + float(rng.uniform(-1.5, 1.5))
+    elif kind == "pan":
+        sweep = float(rng.uniform(60, 300)) * float(rng.choice([-1, 1]))
+        for k in range(frames):
+            yaw = start.yaw_deg + sweep * k / max(frames - 1, 1)
+            cams.append(CameraSpec(start.location, yaw % 360, start.pitch_deg + float(rng.uniform(-2, 2)), start.roll_deg, start.hfov_deg))
+    else:  # orbit around the focus (or a point ahead on the street)
+        if scene.kind == "realistic":
+            fx, fy = start.location[0] + 8 * math.sin(math.radians(start.yaw_deg)), start.location[1] + 8 * math.cos(math.radians(start.yaw_deg))
+        else:
+            fx, fy = scene.focus[0], scene.focus[1]
+        r = math.hypot(start.location[0] - fx, start.location[1] - fy)
+        a0 = math.atan2(start.location[0] - fx, start.location[1] - fy)
+        arc = math.radians(float(rng.uniform(40, 180))) * float(rng.choice([-1, 1]))
+        for k in range(frames):
+            a = a0 + arc * k / max(frames - 1, 1)
+            x, y = fx + r * math.sin(a), fy + r * math.cos(a)
+            yaw = math.degrees(math.atan2(fx - x, fy - y)) % 360
+            cams.append(CameraSpec((x, y, start.location[2]), yaw, start.pitch_deg, start.roll_deg, start.hfov_deg))
+    return kind, cams

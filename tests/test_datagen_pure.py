@@ -1,0 +1,122 @@
+"""Pure parts of datagen: configuration, scene sampling, lighting, camera pipeline (no Blender)."""
+
+import numpy as np
+import pytest
+
+from datagen import camera_pipeline, scenes
+from datagen.config import RenderConfig, load_config, preset_names
+from datagen.lighting import sample_lighting
+from datagen.render import parse_shard, sample_rngs
+from estimator import config as cfgmod
+from estimator.errors import InputError
+from estimator.geometry import angular_error_deg, camera_yaw_deg, elevation_azimuth
+
+
+def test_presets_exist_and_resolve():
+    assert {"primitive", "realistic", "sequence", "panorama"} <= set(preset_names())
+    for name in preset_names():
+        cfg = load_config(preset=name)
+        assert isinstance(cfg, RenderConfig)
+    assert load_config(preset="sequence").output.kind == "sequence"
+
+
+def test_yaml_over_defaults_and_unknown_keys(tmp_path):
+    p = tmp_path / "c.yaml"
+    p.write_text("scene: {kind: realistic}\nimage: {width: 64}\n")
+    cfg = load_config(p)
+    assert cfg.scene.kind == "realistic" and cfg.image.width == 64 and cfg.image.height == 288
+    p.write_text("image: {widht: 64}\n")
+    with pytest.raises(InputError, match="image.widht"):
+        load_config(p)
+    p.write_text("sky: {model: nishita}\n")
+    with pytest.raises(InputError, match="sky.model"):
+        load_config(p)
+    p.write_text("sun: {elevation_deg: [50, 10]}\n")
+    with pytest.raises(InputError, match="sun.elevation_deg"):
+        load_config(p)
+    with pytest.raises(InputError, match="--preset"):
+        load_config(preset="nope")
+
+
+def test_resolved_config_roundtrips():
+    cfg = load_config(preset="realistic")
+    assert cfgmod.from_dict(RenderConfig, cfgmod.to_dict(cfg)) == cfg
+
+
+def test_scene_sampling_is_deterministic_and_materials_resample_separately():
+    a = scenes.realistic_scene(np.random.default_rng(5))
+    b = scenes.realistic_scene(np.random.default_rng(5))
+    assert a.summary() == b.summary()
+    assert all(np.array_equal(x.vertices, y.vertices) for x, y in zip(a.objects, b.objects))
+    roles = a.summary()["roles"]
+    for role in ("building", "roof", "car", "tyre", "pole", "foliage", "terrain", "road", "sidewalk"):
+        assert roles.get(role, 0) > 0, role
+    m1 = scenes.assign_materials(a, np.random.default_rng(1))
+    m3 = scenes.resample_materials(m1, np.random.default_rng(2))
+    assert all(np.array_equal(x.vertices, y.vertices) for x, y in zip(m1.objects, m3.objects))
+    assert sum(x.material != y.material for x, y in zip(m1.objects, m3.objects)) > len(m1.objects) * 0.9
+
+
+def test_primitive_scene_rests_on_ground():
+    s = scenes.primitive_scene(np.random.default_rng(3), (6, 6))
+    kinds = {o.name.split("_")[0] for o in s.objects[1:]}
+    assert len(s.objects) == 7 and kinds <= {"cube", "sphere", "cylinder", "cone", "torus"}
+    for o in s.objects[1:]:
+        z = o.world_vertices()[:, 2]
+        assert z.max() > 0 and z.min() <= 0 + 1e-9
+
+
+def test_cameras_respect_config():
+    cfg = load_config(preset="realistic")
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        s = scenes.build_scene("realistic" if seed % 2 else "primitive", rng)
+        cam = scenes.sample_camera(s, rng, cfg.camera)
+        R = cam.R_world_from_camera
+        fwd = -R[:, 2]
+        pitch = np.degrees(np.arcsin(fwd[2]))
+        assert -10.0 - 1e-9 <= pitch <= 10.0 + 1e-9
+        assert 50 <= cam.hfov_deg <= 80 and 1.4 <= cam.location[2] <= 2.2
+        assert abs((camera_yaw_deg(R) - cam.yaw_deg + 180) % 360 - 180) < 1e-6
+        kind, path = scenes.camera_path(s, rng, cfg.camera, 8)
+        assert len(path) == 8 and kind in ("driving", "pan", "orbit")
+
+
+def test_lighting_ties_sun_to_sky_and_records_lm():
+    cfg = load_config(preset="primitive")
+    l1 = sample_lighting(cfg, np.random.default_rng(0))
+    l2 = sample_lighting(cfg, np.random.default_rng(1), avoid_sun=l1.sun_world)
+    assert angular_error_deg(l1.sun_world, l2.sun_world) >= 25
+    el, az = elevation_azimuth(l1.sun_world)
+    assert 5 <= el <= 85 and l1.lm.vector().shape == (11,)
+    assert l1.lm.sun_elevation_deg == pytest.approx(el)
+    assert l1.sun_strength > 0 and l1.direct_to_diffuse >= 1.5
+
+
+def test_sample_rngs_depend_only_on_seed_and_index():
+    a = [g.random() for g in sample_rngs(7, 3)]
+    b = [g.random() for g in sample_rngs(7, 3)]
+    c = [g.random() for g in sample_rngs(7, 4)]
+    assert a == b and a != c and len(set(a)) == len(a)
+
+
+def test_parse_shard():
+    assert parse_shard("1/3") == (1, 3) and parse_shard(None) == (0, 1)
+    for bad in ("3/3", "a/b", "1"):
+        with pytest.raises(InputError, match="--shard"):
+            parse_shard(bad)
+
+
+def test_camera_pipeline_deterministic_and_clips():
+    cfg = load_config(preset="primitive").pipeline
+    rng = np.random.default_rng(0)
+    img = np.random.default_rng(1).uniform(0, 2, (32, 48, 3)).astype(np.float32)
+    img[:4, :4] = 1e4  # the sun
+    params = camera_pipeline.sample_params(cfg, rng)
+    a = camera_pipeline.apply(img, params)
+    b = camera_pipeline.apply(img, params)
+    assert a.dtype == np.uint8 and a.shape == (32, 48, 3)
+    assert np.array_equal(a, b)
+    assert a[:3, :3].min() >= 235  # highlights clip to white (up to JPEG ringing)
+    other = camera_pipeline.apply(img, {**params, "noise_seed": params["noise_seed"] + 1})
+    assert not np.array_equal(a, other)

@@ -1,0 +1,156 @@
+"""datagen through real Blender (pip bpy): tiny renders, 64x64 at 4 samples."""
+
+import json
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import yaml
+
+from datagen.check import check_dataset, geometry_mask
+from datagen.config import load_config
+from datagen.render import render_dataset
+from estimator.exr import read_exr
+from estimator.geometry import angular_error_deg
+
+TINY = "image: {width: 64, height: 64, samples: 4}\n"
+
+
+def _cfg(tmp_path, text):
+    p = tmp_path / "cfg.yaml"
+    p.write_text(text)
+    return load_config(p)
+
+
+def _files(root):
+    return sorted(p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file())
+
+
+@pytest.fixture(scope="module")
+def primitive_ds(tmp_path_factory):
+    root = tmp_path_factory.mktemp("prim")
+    cfg = _cfg(root, "scene: {kind: primitive, objects: [3, 5]}\n" + TINY)
+    rep = render_dataset(cfg, root / "ds", count=3, seed=11, progress=False)
+    assert not rep.failed and len(rep.rendered) == 3
+    return cfg, root / "ds"
+
+
+def test_triplet_layout_and_check(primitive_ds):
+    cfg, ds = primitive_ds
+    meta = yaml.safe_load((ds / "dataset.yaml").read_text())
+    assert meta["seed"] == 11 and meta["count"] == 3 and meta["config"]["scene"]["kind"] == "primitive"
+    assert "sunlit_version" in meta
+    for view in ("ref", "same_albedo", "same_shading"):
+        d = ds / "triplet_000000" / view
+        for f in ("image.exr", "albedo.exr", "shading.exr", "normal.exr", "depth.exr", "image.png", "meta.json"):
+            assert (d / f).is_file(), f
+    m = json.loads((ds / "triplet_000000/ref/meta.json").read_text())
+    for key in ("sun_world", "sun_camera", "R_world_from_camera", "hfov_deg", "sky", "seed"):
+        assert key in m
+    lm = m["sky"]["lalonde_matthews"]
+    assert sum(len(v) if isinstance(v, list) else 1 for v in lm.values()) == 11  # the 11 LM parameters
+    rep = check_dataset(ds)
+    assert rep.ok, rep.text()
+    assert max(rep.figures["image vs albedo*shading (relative)"]) < 1e-3
+    assert not (ds / ".tmp").exists()
+
+
+def test_triplet_sharing(primitive_ds):
+    _, ds = primitive_ds
+    t = ds / "triplet_000001"
+    a1, a2, a3 = (read_exr(t / v / "albedo.exr") for v in ("ref", "same_albedo", "same_shading"))
+    s1, s2, s3 = (read_exr(t / v / "shading.exr") for v in ("ref", "same_albedo", "same_shading"))
+    assert np.array_equal(a1, a2) and not np.allclose(a1, a3)
+    geo = geometry_mask(a1)
+    d13 = np.abs(s1 - s3)[geo].mean() / s1[geo].mean()
+    d12 = np.abs(s1 - s2)[geo].mean() / s1[geo].mean()
+    assert d13 < 0.1 < d12
+
+
+def test_check_finds_a_broken_sample(primitive_ds, tmp_path):
+    _, ds = primitive_ds
+    bad = tmp_path / "bad"
+    shutil.copytree(ds, bad)
+    (bad / "triplet_000002/same_albedo/albedo.exr").write_bytes(b"not an exr")
+    m = bad / "triplet_000000/ref/meta.json"
+    meta = json.loads(m.read_text())
+    meta["sun_camera"] = [1.0, 0.0, 0.0]
+    m.write_text(json.dumps(meta))
+    rep = check_dataset(bad)
+    assert not rep.ok
+    assert any("albedo.exr unreadable" in p for p in rep.problems["triplet_000002/same_albedo"])
+    assert any("sun_camera" in p for p in rep.problems["triplet_000000/ref"])
+    out = subprocess.run([sys.executable, "-m", "estimator.cli", "render", "--check", str(bad)], capture_output=True, text=True)
+    assert out.returncode == 1 and "triplet_000002/same_albedo" in out.stdout
+
+
+def test_shards_and_resume_reproduce_the_same_samples(primitive_ds, tmp_path):
+    cfg, ds = primitive_ds
+    other = tmp_path / "sharded"
+    render_dataset(cfg, other, count=3, seed=11, shard=(1, 2), progress=False)
+    assert sorted(p.name for p in other.glob("triplet_*")) == ["triplet_000001"]
+    render_dataset(cfg, other, count=3, seed=11, shard=(0, 2), progress=False, resume=True)
+    assert _files(other) == _files(ds)
+    for rel in _files(ds):
+        if rel.endswith("meta.json"):
+            a, b = json.loads((ds / rel).read_text()), json.loads((other / rel).read_text())
+            a.pop("render"), b.pop("render")
+            assert a == b, rel
+        elif rel.endswith(".exr") and "albedo" in rel:
+            assert np.array_equal(read_exr(ds / rel), read_exr(other / rel)), rel
+    # resume after a "kill": a missing sample and a half-written temp folder
+    shutil.rmtree(other / "triplet_000002")
+    (other / ".tmp" / "triplet_000002.dead").mkdir(parents=True)
+    rep = render_dataset(cfg, other, count=3, seed=11, resume=True, progress=False)
+    assert [r["index"] for r in rep.rendered] == [2] and rep.skipped == 2
+    assert _files(other) == _files(ds)
+    with pytest.raises(Exception, match="--resume"):
+        render_dataset(cfg, other, count=3, seed=11, progress=False)
+
+
+def test_label_check_direct_light_follows_n_dot_l(tmp_path):
+    """Recover the sun from normal and Diffuse Direct passes alone; it must match meta's sun_camera."""
+    cfg = _cfg(tmp_path, "scene: {kind: primitive, objects: [5, 7], texture_probability: 0.0}\n"
+                         "sky: {strength: 0.0, sun_visible: false}\nsun: {angle_deg: [0.1, 0.1], elevation_deg: [20, 60]}\n"
+                         "image: {width: 96, height: 96, samples: 8, light_bounces: 0}\n")
+    # with no bounces and no sky, shading = Diffuse Direct = sun irradiance * max(0, n . l) on lit pixels
+    render_dataset(cfg, tmp_path / "lbl", count=2, seed=3, progress=False)
+    for t in ("triplet_000000", "triplet_000001"):
+        d = tmp_path / "lbl" / t / "ref"
+        meta = json.loads((d / "meta.json").read_text())
+        n = read_exr(d / "normal.exr")[..., :3].reshape(-1, 3)
+        direct = read_exr(d / "shading.exr")[..., 1].ravel()  # no bounces: shading is Diffuse Direct
+        geo = geometry_mask(read_exr(d / "albedo.exr"), read_exr(d / "depth.exr")).ravel()
+        lit = geo & (direct > 0.05 * direct[geo].max())
+        sol, *_ = np.linalg.lstsq(n[lit], direct[lit], rcond=None)
+        for _ in range(2):  # drop penumbra pixels that do not fit, refit
+            keep = np.abs(n[lit] @ sol - direct[lit]) < 0.02 * direct[lit].max()
+            sol, *_ = np.linalg.lstsq(n[lit][keep], direct[lit][keep], rcond=None)
+        assert angular_error_deg(sol, meta["sun_camera"]) < 1.0, t
+
+
+def test_sequence_and_panorama(tmp_path):
+    seq = _cfg(tmp_path, "scene: {kind: realistic}\noutput: {kind: sequence, frames: 3, path: driving}\n"
+                         "image: {width: 48, height: 32, samples: 2, normal: false}\n")
+    render_dataset(seq, tmp_path / "seq", count=1, seed=0, progress=False)
+    poses = json.loads((tmp_path / "seq/seq_000000/poses.json").read_text())
+    assert len(poses["frames"]) == 3 and 50 <= poses["hfov_deg"] <= 80
+    assert all((tmp_path / "seq/seq_000000" / f["image"]).is_file() for f in poses["frames"])
+    rep = check_dataset(tmp_path / "seq")
+    assert rep.ok, rep.text()
+    pano = _cfg(tmp_path, "output: {kind: panorama, panorama_width: 64}\nimage: {samples: 2}\n")
+    render_dataset(pano, tmp_path / "pano", count=1, seed=0, progress=False)
+    img = read_exr(tmp_path / "pano/pano_000000/image.exr")
+    assert img.shape[:2] == (32, 64)
+    assert check_dataset(tmp_path / "pano").ok
+
+
+def test_render_cli_errors(tmp_path):
+    run = [sys.executable, "-m", "estimator.cli", "render"]
+    out = subprocess.run(run + ["--preset", "primitive"], capture_output=True, text=True)
+    assert out.returncode == 2 and "--out" in out.stderr
+    (tmp_path / "junk.txt").write_text("x")
+    out = subprocess.run(run + ["--preset", "primitive", "--out", str(tmp_path), "--count", "1"], capture_output=True, text=True)
+    assert out.returncode == 2 and "not empty" in out.stderr and "Traceback" not in out.stderr
