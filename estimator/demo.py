@@ -1,30 +1,104 @@
-"""``sunlit demo``: the main job on built-in defaults."""
+"""``sunlit demo``: the main job on built-in defaults.
+
+1. render a short synthetic sequence with a known sun (datagen, Blender);
+2. estimate the sun from its frames and poses with the shipped model (four-stage, ONNX Runtime);
+3. print the estimate, the truth and the error;
+4. write a picture of the per-frame estimates and the result on the sky dome, next to the frames.
+"""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
+
+DEMO_CONFIG = """\
+scene: {kind: realistic}
+output: {kind: sequence, frames: 8, path: pan}
+image: {width: 320, height: 240, samples: 16, denoise: true, normal: false, depth: false, filter_width_px: 1.5}
+"""
 
 
 def register(sub) -> None:
-    p = sub.add_parser("demo", help="run the built-in demo and say where its outputs went",
-                       description="Compute today's noon sun for a built-in place and render its sky.")
+    p = sub.add_parser("demo", help="render a synthetic sequence, estimate its sun, compare with the truth",
+                       description="Render an 8-frame synthetic street sequence with a known sun, estimate the "
+                                   "sun from it with the shipped model, print estimate, truth and error, and "
+                                   "write a picture of the estimates on the sky.")
     p.add_argument("--out", default="demo-output", help="output folder (default: demo-output)")
+    p.add_argument("--seed", type=int, default=7, help="scene seed (default 7)")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     import numpy as np
 
-    from .exr import write_exr
-    from .sky import LMParams, render_lm
-    from .solar import solar_position
+    from datagen.config import load_config
+    from datagen.render import render_dataset
+
+    from .footage import load_footage
+    from .four_stage import estimate_sequence
+    from .geometry import angular_error_deg, elevation_azimuth
+    from .inference import load_model
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    pos = solar_position(47.3769, 8.5417, "2026-06-21T13:30:00+02:00", 408)
-    print(f"sun over Zurich, 2026-06-21 13:30 CEST: elevation {pos.elevation_deg:.2f} deg, "
-          f"azimuth {pos.azimuth_deg:.2f} deg, sun_world {np.round(pos.sun_world, 4).tolist()}")
-    img = render_lm(1024, LMParams(pos.elevation_deg, pos.azimuth_deg, 3.0))
-    path = write_exr(out / "sky_lm.exr", img)
-    print(f"wrote the matching Lalonde-Matthews sky to {path}")
+    cfg_path = out / "demo-sequence.yaml"
+    cfg_path.write_text(DEMO_CONFIG)
+    data = out / "data"
+    print("1/3 rendering an 8-frame synthetic sequence with Blender (about a minute on 2 cores)...")
+    render_dataset(load_config(cfg_path), data, count=1, seed=args.seed, resume=True)
+    seq = data / "seq_000000"
+    poses = json.loads((seq / "poses.json").read_text())
+    truth = np.asarray(poses["sun_world"])
+    print("2/3 estimating the sun from the frames and camera poses (shipped model, ONNX Runtime)...")
+    model = load_model()
+    fo = load_footage(seq, seq / "poses.json", work_width=int(model.card.get("work_width", 160)), warn=lambda m: None)
+    res = estimate_sequence(fo, model, 32, seed=0)
+    el_t, az_t = elevation_azimuth(truth)
+    err = float(angular_error_deg(res.sun_world, truth))
+    print(f"3/3 result over {len(res.frames)} frames ({poses['path']} path):")
+    print(f"    estimate  elevation {res.elevation_deg:6.1f} deg  azimuth {res.azimuth_deg:6.1f} deg  "
+          f"(spread {res.spread_deg:.1f} deg)")
+    print(f"    truth     elevation {float(el_t):6.1f} deg  azimuth {float(az_t):6.1f} deg")
+    print(f"    error     {err:.1f} deg")
+    js = res.as_json()
+    js["truth_sun_world"] = truth.tolist()
+    js["error_deg"] = err
+    (out / "estimate.json").write_text(json.dumps(js, indent=2))
+    pic = demo_picture(res, truth, seq, poses, out / "estimate.png", err)
+    print(f"wrote {pic} (frames and the estimates on the sky dome) and {out / 'estimate.json'}")
     return 0
+
+
+def demo_picture(res, truth, seq: Path, poses: dict, path: Path, err: float) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    from PIL import Image
+
+    from .plots import _polar
+
+    fig = plt.figure(figsize=(12, 5.2), dpi=100)
+    frames = poses["frames"][:8]
+    for i, fr in enumerate(frames):
+        ax = fig.add_axes([0.01 + (i % 4) * 0.145, 0.52 - (i // 4) * 0.45, 0.14, 0.42])
+        ax.imshow(np.asarray(Image.open(seq / fr["image"])))
+        ax.set_axis_off()
+        ax.set_title(f"frame {i}", fontsize=8)
+    ax = fig.add_axes([0.62, 0.08, 0.34, 0.8], projection="polar")
+    ax.set_theta_zero_location("N")
+    ax.set_theta_direction(-1)
+    _polar(ax, np.concatenate([f.crops_world for f in res.frames]), s=5, c="0.6", alpha=0.5, label="crops")
+    _polar(ax, np.stack([f.sun_world for f in res.frames]), s=36, c="tab:blue", label="frames")
+    _polar(ax, res.sun_world, s=200, c="tab:orange", marker="*", edgecolors="k", label="estimate")
+    _polar(ax, truth, s=160, facecolors="none", edgecolors="tab:red", linewidths=2, label="truth")
+    ax.set_rlim(0, 100)
+    ax.set_rticks([0, 30, 60, 90])
+    ax.set_yticklabels(["90°", "60°", "30°", "0°"], fontsize=7)
+    ax.set_title(f"sun on the sky dome (N up, E right): error {err:.1f}°", fontsize=10)
+    ax.legend(loc="lower left", bbox_to_anchor=(-0.15, -0.12), fontsize=8, ncol=4)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path

@@ -1,0 +1,123 @@
+"""``sunlit estimate``, ``sunlit train single`` and ``sunlit eval estimator``."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+from .errors import InputError
+
+TRAIN_SUB = None  # other packages add `sunlit train <model>` subcommands here
+EVAL_SUB = None
+
+
+def register(sub) -> None:
+    global TRAIN_SUB, EVAL_SUB
+    e = sub.add_parser(
+        "estimate", help="estimate the sun direction from footage (folder of frames, image or video)",
+        description="Estimate one robust sun direction for a sequence: random crops of every frame, the "
+                    "single-image network, spatial aggregation per frame, calibration with the camera poses, "
+                    "temporal aggregation (four-stage method, Sec. 4.2.1). Without --poses the camera is taken "
+                    "as static and the world frame is the first frame's camera frame.")
+    e.add_argument("path", help="folder of frames, one image, or a video file")
+    e.add_argument("--poses", help="poses.json with R_world_from_camera per frame (see shared/contracts.md)")
+    e.add_argument("--hfov", type=float, help="horizontal field of view in degrees (overrides poses.json)")
+    e.add_argument("--method", choices=["four-stage", "e2e", "auto"], default="auto",
+                   help="estimator (default auto: the best shipped model, today four-stage)")
+    e.add_argument("--model", help="model file: .onnx (ONNX Runtime) or a training checkpoint .pt (torch); "
+                                   "default: the shipped model")
+    e.add_argument("--json", dest="json_out", help="write the result as JSON to this file")
+    e.add_argument("--seed", type=int, default=0, help="seed of the crop sampling (default 0)")
+    e.add_argument("--crops", type=int, default=32, help="crops per frame (default 32)")
+    e.add_argument("--max-frames", type=int, default=64, help="frames to sample at most (default 64)")
+    e.add_argument("--plot", help="write a PNG of the per-frame estimates and the result on the sky")
+    e.set_defaults(func=cmd_estimate)
+
+    t = sub.add_parser("train", help="train a model", description="Train one of the project's models.")
+    TRAIN_SUB = t.add_subparsers(dest="model_kind", metavar="MODEL", required=True)
+    ts = TRAIN_SUB.add_parser(
+        "single", help="the single-image sun network of the four-stage method",
+        description="Train the single-image network on crops cut from datagen panoramas and sequences. "
+                    "Writes config.yaml, log.csv, last.pt, best.pt, model.onnx and model.json into --out.")
+    ts.add_argument("config", nargs="?", help="YAML over the preset's values")
+    ts.add_argument("--preset", default=None, help="compact (default, CPU), paper (Sec. 4.3.1), tiny (tests)")
+    ts.add_argument("--data", nargs="+", required=True, help="datagen dataset folders")
+    ts.add_argument("--out", required=True, help="run folder")
+    ts.add_argument("--resume", action="store_true", help="continue the run in --out from last.pt")
+    ts.set_defaults(func=cmd_train_single)
+
+    v = sub.add_parser("eval", help="evaluate a model", description="Evaluate one of the project's models.")
+    EVAL_SUB = v.add_subparsers(dest="eval_kind", metavar="MODEL", required=True)
+    ve = EVAL_SUB.add_parser(
+        "estimator", help="sun estimation on datagen sequences (Table 4.3, Fig. 4.11 analogues)",
+        description="Run the estimator on datagen sequences and report single-image, spatial and "
+                    "spatio-temporal errors, the aggregation ablation, a naive baseline, and cumulative plots.")
+    ve.add_argument("--data", nargs="+", required=True, help="datagen dataset folders holding sequences")
+    ve.add_argument("--model", help="model file (default: the shipped model)")
+    ve.add_argument("--method", choices=["four-stage"], default="four-stage")
+    ve.add_argument("--out", default="eval-estimator", help="report folder (default eval-estimator)")
+    ve.add_argument("--crops", type=int, default=32, help="crops per frame (default 32)")
+    ve.add_argument("--seed", type=int, default=0)
+    ve.set_defaults(func=cmd_eval_estimator)
+
+
+def _atomic_json(path: str | Path, data: dict) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".json", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(data, f, indent=2)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def cmd_estimate(args) -> int:
+    from .footage import eprint, load_footage
+    from .four_stage import estimate_sequence
+    from .inference import load_model
+
+    if args.method == "e2e":
+        raise InputError("--method e2e: the end-to-end model is not shipped yet; use four-stage or auto")
+    model = load_model(args.model)
+    work_width = int(getattr(model, "card", {}).get("work_width", 160))
+    footage = load_footage(args.path, args.poses, args.hfov, work_width=work_width, max_frames=args.max_frames,
+                           warn=eprint)
+    res = estimate_sequence(footage, model, args.crops, args.seed)
+    res.model = str(args.model) if args.model else res.model
+    print(f"sun: elevation {res.elevation_deg:.1f} deg, azimuth {res.azimuth_deg:.1f} deg, spread "
+          f"{res.spread_deg:.1f} deg over {len(res.frames)} frames ({'static camera' if footage.static else 'posed'})")
+    print(f"sun_world: [{', '.join(f'{x:.4f}' for x in res.sun_world)}]")
+    out = res.as_json()
+    if footage.skipped:
+        out["skipped"] = [{"image": n, "reason": r} for n, r in footage.skipped]
+    if args.json_out:
+        _atomic_json(args.json_out, out)
+        print(f"wrote {args.json_out}")
+    if args.plot:
+        from .plots import plot_sequence_estimate
+
+        plot_sequence_estimate(res, args.plot)
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def cmd_train_single(args) -> int:
+    from .train_single import load_train_config, train
+
+    cfg = load_train_config(args.config, args.preset)
+    train(cfg, args.data, args.out, args.resume, log=lambda m: print(m, file=sys.stderr))
+    return 0
+
+
+def cmd_eval_estimator(args) -> int:
+    from .evaluate import evaluate_sequences
+
+    report = evaluate_sequences(args.data, args.model, args.out, args.crops, args.seed)
+    print(report["text"])
+    return 0

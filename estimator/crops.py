@@ -1,0 +1,101 @@
+"""Sub-images (Sec. 4.2.1): random crops of a frame with their angular position in the camera, and
+perspective views cut from equirectangular panoramas (the SUN360 protocol of Sec. 4.3).
+
+Each crop gets a *virtual camera*: the frame's camera turned so that it looks through the crop's centre,
+``R_camera_from_crop``. The network predicts the sun in that crop frame; ``R_camera_from_crop @ v`` takes the
+prediction back to the frame's camera (and ``R_world_from_camera @`` that to the world).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from PIL import Image
+
+from .errors import InputError
+from .geometry import camera_pose, rotation_x, rotation_y
+
+
+@dataclass(frozen=True)
+class Crop:
+    box: tuple[int, int, int, int]  # left, top, right, bottom in pixels of the (working) frame
+    h_angle_deg: float  # horizontal angle of the crop centre, + to the right of the optical axis
+    v_angle_deg: float  # vertical angle of the crop centre, + above the optical axis
+    hfov_deg: float  # horizontal field of view of the crop
+    R_camera_from_crop: np.ndarray
+
+
+def crop_rotation(h_angle_deg: float, v_angle_deg: float) -> np.ndarray:
+    """Rotation that turns the camera's -Z towards the direction ``h`` degrees right and ``v`` degrees up."""
+    return rotation_y(-h_angle_deg) @ rotation_x(v_angle_deg)
+
+
+def resize_to_width(frame: np.ndarray, width: int) -> np.ndarray:
+    """Downscale (never upscale) an (H, W, 3) uint8 frame to ``width`` pixels, area-averaged."""
+    h, w = frame.shape[:2]
+    if w <= width:
+        return frame
+    im = Image.fromarray(frame).resize((width, max(1, round(h * width / w))), Image.BILINEAR, reducing_gap=2.0)
+    return np.asarray(im)
+
+
+def sample_crops(frame_shape: tuple[int, int], hfov_deg: float, n: int, rng: np.random.Generator,
+                 size_frac=(0.35, 0.7), min_pixels: int = 16) -> list[Crop]:
+    """``n`` random square crops of varied position and size (a fraction of the frame's shorter side)."""
+    h, w = frame_shape
+    side_min = min(h, w)
+    if side_min * size_frac[0] < min_pixels:
+        raise InputError(f"frame of {w}x{h} pixels is smaller than a crop ({min_pixels} px at "
+                         f"{size_frac[0]:.0%} of the shorter side)")
+    f = 0.5 * w / np.tan(np.radians(hfov_deg) / 2)
+    crops = []
+    for _ in range(n):
+        s = int(round(rng.uniform(*size_frac) * side_min))
+        x0 = int(rng.integers(0, w - s + 1))
+        y0 = int(rng.integers(0, h - s + 1))
+        cx, cy = x0 + s / 2 - w / 2, y0 + s / 2 - h / 2
+        ha = float(np.degrees(np.arctan2(cx, f)))
+        va = float(np.degrees(np.arctan2(-cy, np.hypot(f, cx))))
+        crops.append(Crop((x0, y0, x0 + s, y0 + s), ha, va, float(np.degrees(2 * np.arctan(s / 2 / f))),
+                          crop_rotation(ha, va)))
+    return crops
+
+
+def cut_crops(frame: np.ndarray, crops: list[Crop], size: int) -> np.ndarray:
+    """Crops resized to ``size`` x ``size`` as float32 NCHW in [0, 1]."""
+    im = Image.fromarray(frame)
+    out = np.empty((len(crops), 3, size, size), dtype=np.float32)
+    for i, c in enumerate(crops):
+        out[i] = np.asarray(im.resize((size, size), Image.BILINEAR, box=c.box), dtype=np.float32).transpose(2, 0, 1) / 255.0
+    return out
+
+
+def perspective_from_equirect(pano: np.ndarray, R_world_from_camera: np.ndarray, hfov_deg: float, width: int,
+                              height: int) -> np.ndarray:
+    """Pinhole view (H, W, C) of an equirectangular image in the Environment Texture layout
+    (:mod:`estimator.sky`), bilinear, wrapping horizontally."""
+    from .geometry import pixel_direction_camera
+
+    H, W = pano.shape[:2]
+    u, v = np.meshgrid(np.arange(width) + 0.5, np.arange(height) + 0.5)
+    d = pixel_direction_camera(u, v, width, height, hfov_deg) @ np.asarray(R_world_from_camera).T
+    col = (0.5 - np.arctan2(d[..., 1], d[..., 0]) / (2 * np.pi)) * W - 0.5
+    row = (0.5 - np.arcsin(np.clip(d[..., 2], -1, 1)) / np.pi) * H - 0.5
+    c0 = np.floor(col).astype(np.int64)
+    r0 = np.clip(np.floor(row).astype(np.int64), 0, H - 1)
+    r1 = np.clip(r0 + 1, 0, H - 1)
+    fc = (col - c0)[..., None]
+    fr = np.clip(row - np.floor(row), 0, 1)[..., None]
+    c0w, c1w = c0 % W, (c0 + 1) % W
+    top = pano[r0, c0w] * (1 - fc) + pano[r0, c1w] * fc
+    bot = pano[r1, c0w] * (1 - fc) + pano[r1, c1w] * fc
+    return (top * (1 - fr) + bot * fr).astype(pano.dtype)
+
+
+def sample_view(rng: np.random.Generator, hfov_range=(50.0, 80.0), pitch_range=(-10.0, 10.0),
+                roll_range=(-2.0, 2.0)) -> tuple[np.ndarray, float]:
+    """A random camera for cutting a frame from a panorama: any yaw, pitch near the horizon (Sec. 4.3)."""
+    yaw = float(rng.uniform(0, 360))
+    pose = camera_pose(yaw, float(rng.uniform(*pitch_range)), float(rng.uniform(*roll_range)))
+    return pose, float(rng.uniform(*hfov_range))

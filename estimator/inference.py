@@ -1,0 +1,105 @@
+"""Running the single-image network: ONNX Runtime (the default, what ships) or torch (optional).
+
+The shipped default model lives in ``estimator/assets/`` with a JSON card beside it (input size, the recipe
+and the figures measured when it was trained).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ModelError
+
+ASSETS = Path(__file__).with_name("assets")
+DEFAULT_MODEL = ASSETS / "sunnet-compact.onnx"
+
+
+def model_card(path: Path) -> dict:
+    card = Path(path).with_suffix(".json")
+    if card.is_file():
+        try:
+            return json.loads(card.read_text())
+        except json.JSONDecodeError as exc:
+            raise ModelError(f"{card}: unreadable model card ({exc})") from exc
+    return {}
+
+
+class OnnxSunNet:
+    """ONNX Runtime session of an exported SunNet: ``predict((N, 3, S, S) float32) -> (N, 3)``."""
+
+    def __init__(self, path: str | Path | None = None, threads: int = 0):
+        import onnxruntime as ort
+
+        self.path = Path(path) if path else DEFAULT_MODEL
+        if not self.path.is_file():
+            raise ModelError(f"model file {self.path} does not exist")
+        opts = ort.SessionOptions()
+        if threads:
+            opts.intra_op_num_threads = int(threads)
+        opts.log_severity_level = 3
+        try:
+            self.session = ort.InferenceSession(str(self.path), opts, providers=["CPUExecutionProvider"])
+        except Exception as exc:  # onnxruntime raises its own exception types for corrupt files
+            raise ModelError(f"model file {self.path} is not a valid ONNX model ({exc})") from exc
+        inp = self.session.get_inputs()[0]
+        self.input_name = inp.name
+        shape = inp.shape
+        self.card = model_card(self.path)
+        self.input_size = int(self.card.get("input_size") or shape[-1])
+        self.name = self.card.get("name", self.path.stem)
+
+    def predict(self, batch: np.ndarray) -> np.ndarray:
+        out = []
+        for i in range(0, len(batch), 64):
+            out.append(self.session.run(None, {self.input_name: np.ascontiguousarray(batch[i:i + 64], np.float32)})[0])
+        return np.concatenate(out, axis=0).astype(np.float64)
+
+
+class TorchSunNet:
+    """A torch SunNet from a training checkpoint (``RUN_DIR/best.pt``)."""
+
+    def __init__(self, checkpoint: str | Path, threads: int = 0):
+        import torch
+
+        from .models import build_sunnet
+
+        self.path = Path(checkpoint)
+        try:
+            ck = torch.load(self.path, map_location="cpu", weights_only=False)
+        except Exception as exc:
+            raise ModelError(f"{self.path}: not a readable checkpoint ({exc})") from exc
+        self.model = build_sunnet(ck["model_config"])
+        self.model.load_state_dict(ck["model"])
+        self.model.eval()
+        self.input_size = self.model.cfg.input_size
+        self.name = f"{self.path.parent.name}/{self.path.name}"
+        self.card = {}
+        if threads:
+            torch.set_num_threads(int(threads))
+
+    def predict(self, batch: np.ndarray) -> np.ndarray:
+        import torch
+
+        with torch.no_grad():
+            return self.model(torch.from_numpy(np.ascontiguousarray(batch, np.float32))).double().numpy()
+
+
+def load_model(path: str | Path | None = None, threads: int = 0):
+    """ONNX for ``.onnx`` files (and the default), torch for ``.pt`` checkpoints."""
+    if path and str(path).endswith(".pt"):
+        return TorchSunNet(path, threads)
+    return OnnxSunNet(path, threads)
+
+
+def export_onnx(model, path: str | Path, input_size: int) -> Path:
+    import torch
+
+    model.eval()
+    path = Path(path)
+    dummy = torch.rand(2, 3, input_size, input_size)
+    torch.onnx.export(model, dummy, str(path), input_names=["crops"], output_names=["sun"],
+                      dynamic_axes={"crops": {0: "n"}, "sun": {0: "n"}}, opset_version=17, dynamo=False)
+    return path

@@ -1,0 +1,112 @@
+"""Four-stage estimator internals: crops, projection, aggregation, losses, models, export (no Blender)."""
+
+import numpy as np
+import pytest
+import torch
+
+from estimator.aggregate import aggregate
+from estimator.crops import perspective_from_equirect, sample_crops
+from estimator.errors import InputError
+from estimator.geometry import angular_error_deg, camera_pose, camera_to_world, pixel_direction_camera
+from estimator.losses import sun_losses
+from estimator.models import SUNNET_CONFIGS, build_sunnet
+from estimator.sky import equirect_directions
+
+
+def test_aggregation_rejects_outliers():
+    rng = np.random.default_rng(0)
+    truth = np.array([0.3, 0.2, 0.93])
+    truth /= np.linalg.norm(truth)
+    inl = truth + rng.normal(scale=0.05, size=(20, 3))
+    out = rng.normal(size=(12, 3))
+    v = np.concatenate([inl, out])
+    a = aggregate(v, seed=1)
+    assert angular_error_deg(a.direction, truth) < 3.0
+    assert angular_error_deg(a.mean_all, truth) > angular_error_deg(a.direction, truth)
+    assert a.inliers.sum() == 16 and a.inliers[:20].sum() >= 15  # contamination 0.5: half kept, nearly all true
+    assert np.isclose(np.linalg.norm(a.direction), 1.0)
+    b = aggregate(v, seed=1)
+    assert np.array_equal(a.direction, b.direction)
+    assert a.spread_deg == pytest.approx(np.mean(angular_error_deg(v / np.linalg.norm(v, axis=1)[:, None], a.direction)))
+    with pytest.raises(InputError):
+        aggregate(np.zeros((0, 3)))
+
+
+def test_crop_angles_and_rotation():
+    crops = sample_crops((240, 320), 60.0, 10, np.random.default_rng(0))
+    for c in crops:
+        x0, y0, x1, y1 = c.box
+        assert 0 <= x0 < x1 <= 320 and 0 <= y0 < y1 <= 240 and x1 - x0 == y1 - y0
+        centre = pixel_direction_camera((x0 + x1) / 2, (y0 + y1) / 2, 320, 240, 60.0)
+        assert angular_error_deg(c.R_camera_from_crop @ [0, 0, -1], centre) < 1e-6
+        assert np.sign(c.h_angle_deg) == np.sign(centre[0]) and np.sign(c.v_angle_deg) == np.sign(centre[1])
+    with pytest.raises(InputError, match="smaller than a crop"):
+        sample_crops((20, 30), 60.0, 2, np.random.default_rng(0))
+
+
+def test_perspective_from_equirect_matches_ray_directions():
+    pano = equirect_directions(1024).astype(np.float64)  # each pixel holds its own world direction
+    R = camera_pose(123.0, 7.0, 2.0)
+    view = perspective_from_equirect(pano, R, 60.0, 64, 48)
+    u, v = np.meshgrid(np.arange(64) + 0.5, np.arange(48) + 0.5)
+    rays = camera_to_world(pixel_direction_camera(u, v, 64, 48, 60.0), R)
+    assert np.percentile(angular_error_deg(view, rays), 99) < 0.3  # bilinear, 0.35 deg per pano pixel
+
+
+def test_losses():
+    t = torch.tensor([[0.0, 0.6, -0.8], [1.0, 0.0, 0.0]])
+    zero = sun_losses(t.clone(), t)
+    assert float(zero["total"]) == pytest.approx(0.0, abs=1e-7)
+    wrong = sun_losses(-t, t)
+    assert float(wrong["cosine"]) == pytest.approx(2.0)
+    assert float(wrong["hemi"]) > 0  # the first is below the horizon
+    longer = sun_losses(2 * t, t)
+    assert float(longer["norm"]) == pytest.approx(1.0) and float(longer["cosine"]) == pytest.approx(0.0, abs=1e-7)
+    up = torch.tensor([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0]])
+    assert float(sun_losses(t, t, up)["hemi"]) == pytest.approx(0.4)  # -z of the first, 0 for the second
+
+
+@pytest.mark.parametrize("name", list(SUNNET_CONFIGS))
+def test_registered_models_forward(name):
+    m = build_sunnet(name).eval()
+    s = m.cfg.input_size
+    with torch.no_grad():
+        y = m(torch.rand(2, 3, s, s))
+    assert y.shape == (2, 3) and torch.isfinite(y).all()
+    if name == "paper":
+        assert len(m.cfg.blocks) == 8 and s == 256
+
+
+def test_onnx_export_matches_torch(tmp_path):
+    from estimator.inference import OnnxSunNet, export_onnx
+
+    torch.manual_seed(0)
+    m = build_sunnet("compact").eval()
+    path = export_onnx(m, tmp_path / "m.onnx", 64)
+    x = np.random.default_rng(0).random((5, 3, 64, 64), dtype=np.float32)
+    with torch.no_grad():
+        ref = m(torch.from_numpy(x)).numpy()
+    got = OnnxSunNet(path).predict(x)
+    assert np.abs(got - ref).max() < 1e-4
+
+
+def test_corrupt_model_is_a_clear_error(tmp_path):
+    from estimator.errors import ModelError
+    from estimator.inference import load_model
+
+    bad = tmp_path / "bad.onnx"
+    bad.write_bytes(b"garbage")
+    with pytest.raises(ModelError, match="not a valid ONNX"):
+        load_model(bad)
+    with pytest.raises(ModelError, match="does not exist"):
+        load_model(tmp_path / "missing.onnx")
+
+
+def test_shipped_model_loads_and_predicts_unit_vectors():
+    from estimator.inference import DEFAULT_MODEL, load_model
+
+    assert DEFAULT_MODEL.is_file() and DEFAULT_MODEL.stat().st_size < 8e6
+    m = load_model()
+    y = m.predict(np.random.default_rng(0).random((4, 3, m.input_size, m.input_size), dtype=np.float32))
+    assert y.shape == (4, 3) and np.allclose(np.linalg.norm(y, axis=1), 1.0, atol=0.2)
+    assert m.card["work_width"] > 0 and "val_median_deg" in m.card

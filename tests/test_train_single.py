@@ -1,0 +1,77 @@
+"""``sunlit train single`` on panoramas of the project's own sky model (tiny preset)."""
+
+import csv
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+import yaml
+from synthetic import pano_dataset
+
+from estimator.train_single import load_train_config, train
+
+
+@pytest.fixture(scope="module")
+def panos(tmp_path_factory):
+    return pano_dataset(tmp_path_factory.mktemp("panos") / "ds", 12)
+
+
+def _weights(path):
+    return torch.load(path, map_location="cpu", weights_only=False)["model"]
+
+
+def test_train_reduces_loss_exports_and_resumes_exactly(panos, tmp_path):
+    cfg = load_train_config(preset="tiny")
+    from dataclasses import replace
+
+    cfg = replace(cfg, epochs=3, steps_per_epoch=6, lr=3e-3)
+    straight = tmp_path / "straight"
+    card = train(cfg, [panos], straight, progress=False, log=lambda m: None)
+    rows = list(csv.DictReader(open(straight / "log.csv")))
+    assert len(rows) == 3
+    assert float(rows[-1]["loss"]) < float(rows[0]["loss"])
+    for f in ("config.yaml", "last.pt", "best.pt", "model.onnx", "model.json"):
+        assert (straight / f).is_file()
+    assert yaml.safe_load((straight / "config.yaml").read_text())["train_single"]["epochs"] == 3
+    assert card["input_size"] == 32 and card["epochs"] == 3
+    # a run stopped by its time budget after one epoch, then resumed, ends with the same weights
+    killed = tmp_path / "killed"
+    train(replace(cfg, max_minutes=1e-9), [panos], killed, progress=False, log=lambda m: None)
+    assert len(list(csv.DictReader(open(killed / "log.csv")))) == 1
+    train(cfg, [panos], killed, resume=True, progress=False, log=lambda m: None)
+    a, b = _weights(straight / "last.pt"), _weights(killed / "last.pt")
+    assert all(torch.allclose(a[k].float(), b[k].float(), atol=1e-5) for k in a)
+
+
+def test_checkpoint_reloads_to_identical_outputs(panos, tmp_path):
+    from dataclasses import replace
+
+    from estimator.inference import TorchSunNet
+    from estimator.models import build_sunnet
+
+    cfg = replace(load_train_config(preset="tiny"), epochs=1, steps_per_epoch=2)
+    train(cfg, [panos], tmp_path / "r", progress=False, log=lambda m: None)
+    ck = torch.load(tmp_path / "r/best.pt", map_location="cpu", weights_only=False)
+    m = build_sunnet("tiny")
+    m.load_state_dict(ck["model"])
+    m.eval()
+    x = np.random.default_rng(0).random((3, 3, 32, 32), dtype=np.float32)
+    with torch.no_grad():
+        ref = m(torch.from_numpy(x)).numpy()
+    assert np.array_equal(TorchSunNet(tmp_path / "r/best.pt").predict(x), ref.astype(np.float64))
+
+
+def test_train_cli_refuses_existing_run_and_bad_data(panos, tmp_path):
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "x").write_text("")
+    base = [sys.executable, "-m", "estimator.cli", "train", "single", "--preset", "tiny"]
+    r = subprocess.run(base + ["--data", str(panos), "--out", str(tmp_path / "run")], capture_output=True, text=True)
+    assert r.returncode == 2 and "--resume" in r.stderr
+    r = subprocess.run(base + ["--data", str(tmp_path), "--out", str(tmp_path / "r2")], capture_output=True, text=True)
+    assert r.returncode == 2 and "dataset.yaml" in r.stderr
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("learning_rate: 0.1\n")
+    r = subprocess.run(base + [str(cfg), "--data", str(panos), "--out", str(tmp_path / "r3")], capture_output=True, text=True)
+    assert r.returncode == 2 and "learning_rate" in r.stderr
