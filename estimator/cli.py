@@ -6,12 +6,18 @@ work without torch or bpy being imported.
 
 from __future__ import annotations
 
-import argparse
-import json
-import sys
-from importlib.metadata import PackageNotFoundError, version
+import os
 
-from .errors import SunlitError
+# Numpy work here is many small matrix products (crop resampling); OpenBLAS threads spinning against torch's
+# and Cycles' threads made them up to 100x slower on 2 cores. Torch keeps its own thread pool.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+from importlib.metadata import PackageNotFoundError, version  # noqa: E402
+
+from .errors import SunlitError  # noqa: E402
 
 
 def _version() -> str:

@@ -11,7 +11,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from PIL import Image
 
 from .errors import InputError
 from .geometry import camera_pose, rotation_x, rotation_y
@@ -31,13 +30,43 @@ def crop_rotation(h_angle_deg: float, v_angle_deg: float) -> np.ndarray:
     return rotation_y(-h_angle_deg) @ rotation_x(v_angle_deg)
 
 
+def _resample_weights(n_in: int, n_out: int, start: float, stop: float) -> np.ndarray:
+    """(n_out, n_in) weights resampling the input interval [start, stop) (pixel edges at integers) to n_out
+    pixels with a triangle kernel widened by the scale when shrinking (antialiased, as PIL's BILINEAR)."""
+    scale = (stop - start) / n_out
+    support = max(scale, 1.0)
+    centres = start + (np.arange(n_out) + 0.5) * scale
+    x = np.arange(n_in) + 0.5
+    w = np.clip(1.0 - np.abs(x[None, :] - centres[:, None]) / support, 0.0, None)
+    s = w.sum(axis=1, keepdims=True)
+    empty = s[:, 0] <= 0
+    if empty.any():  # centre outside the image: nearest edge pixel
+        w[empty, np.clip(np.floor(centres[empty]).astype(int), 0, n_in - 1)] = 1.0
+        s = w.sum(axis=1, keepdims=True)
+    return w / s
+
+
+def resample(image: np.ndarray, out_w: int, out_h: int, box=None) -> np.ndarray:
+    """Resample ``box`` (left, top, right, bottom; default the whole image) of an (H, W, C) image to
+    (out_h, out_w, C) float32. Pure numpy, so the CLI, training and the Blender add-on cut identical crops."""
+    h, w = image.shape[:2]
+    x0, y0, x1, y1 = box if box is not None else (0, 0, w, h)
+    wy = _resample_weights(h, out_h, y0, y1).astype(np.float32)
+    wx = _resample_weights(w, out_w, x0, x1).astype(np.float32)
+    rows = np.nonzero(wy.any(axis=0))[0]
+    cols = np.nonzero(wx.any(axis=0))[0]
+    sub = image[rows[0]:rows[-1] + 1, cols[0]:cols[-1] + 1].astype(np.float32)
+    tmp = np.tensordot(wy[:, rows[0]:rows[-1] + 1], sub, axes=(1, 0))  # (out_h, w', C)
+    return np.tensordot(tmp, wx[:, cols[0]:cols[-1] + 1], axes=(1, 1)).transpose(0, 2, 1)
+
+
 def resize_to_width(frame: np.ndarray, width: int) -> np.ndarray:
-    """Downscale (never upscale) an (H, W, 3) uint8 frame to ``width`` pixels, area-averaged."""
+    """Downscale (never upscale) an (H, W, 3) uint8 frame to ``width`` pixels wide, antialiased."""
     h, w = frame.shape[:2]
     if w <= width:
         return frame
-    im = Image.fromarray(frame).resize((width, max(1, round(h * width / w))), Image.BILINEAR, reducing_gap=2.0)
-    return np.asarray(im)
+    out = resample(frame, width, max(1, round(h * width / w)))
+    return np.clip(np.round(out), 0, 255).astype(np.uint8)
 
 
 def sample_crops(frame_shape: tuple[int, int], hfov_deg: float, n: int, rng: np.random.Generator,
@@ -63,12 +92,11 @@ def sample_crops(frame_shape: tuple[int, int], hfov_deg: float, n: int, rng: np.
 
 
 def cut_crops(frame: np.ndarray, crops: list[Crop], size: int) -> np.ndarray:
-    """Crops resized to ``size`` x ``size`` as float32 NCHW in [0, 1]."""
-    im = Image.fromarray(frame)
+    """Crops of a uint8 frame resized to ``size`` x ``size`` as float32 NCHW in [0, 1]."""
     out = np.empty((len(crops), 3, size, size), dtype=np.float32)
     for i, c in enumerate(crops):
-        out[i] = np.asarray(im.resize((size, size), Image.BILINEAR, box=c.box), dtype=np.float32).transpose(2, 0, 1) / 255.0
-    return out
+        out[i] = resample(frame[..., :3], size, size, c.box).transpose(2, 0, 1) / 255.0
+    return np.clip(out, 0.0, 1.0)
 
 
 def perspective_from_equirect(pano: np.ndarray, R_world_from_camera: np.ndarray, hfov_deg: float, width: int,

@@ -6,7 +6,9 @@
 4. calibration: ``R_world_from_camera`` takes every frame's estimate to the world frame;
 5. temporal aggregation over the frames in the same way.
 
-Deterministic for a given seed.
+Deterministic for a given seed. Pure numpy plus the model's ``predict``: the Blender add-on runs this module
+too. ``footage`` is anything with ``frames`` (uint8 (H, W, 3)), ``names``, ``poses`` and ``hfovs`` lists, such as
+:class:`estimator.footage.Footage`.
 """
 
 from __future__ import annotations
@@ -19,7 +21,6 @@ import numpy as np
 from .aggregate import aggregate
 from .crops import cut_crops, sample_crops
 from .errors import InputError
-from .footage import Footage
 from .geometry import angular_error_deg, camera_to_world, elevation_azimuth
 
 DEFAULT_CROPS = 32
@@ -68,7 +69,7 @@ def predict_crops(model, frame: np.ndarray, hfov_deg: float, n: int, rng: np.ran
     return np.einsum("nij,nj->ni", np.stack([c.R_camera_from_crop for c in crops]), pred)
 
 
-def estimate_sequence(footage: Footage, model, crops_per_frame: int = DEFAULT_CROPS, seed: int = 0,
+def estimate_sequence(footage, model, crops_per_frame: int = DEFAULT_CROPS, seed: int = 0,
                       progress=None) -> SequenceResult:
     if crops_per_frame < 1:
         raise InputError("--crops: must be >= 1")

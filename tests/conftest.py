@@ -3,6 +3,7 @@
 import os
 import tempfile
 
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as the CLI does (estimator/cli.py)
 os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp(prefix="sunlit-test-blender-"))
 os.environ.setdefault("MPLBACKEND", "Agg")
 
