@@ -1,0 +1,100 @@
+"""Pack the Blender extension: add-on code, the pure estimator core, the shipped model, and wheels."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tempfile
+import zipfile
+from importlib.metadata import version
+from pathlib import Path
+
+from estimator.errors import SunlitError
+
+HERE = Path(__file__).parent
+ESTIMATOR = HERE.parent / "estimator"
+ADDON_ID = "sunlit"
+# The pure estimator modules the add-on runs (numpy + onnxruntime + scikit-learn, no torch, no PIL).
+CORE_MODULES = ("__init__", "errors", "geometry", "crops", "aggregate", "four_stage", "inference", "sky")
+WHEEL_PACKAGES = ("onnxruntime", "scikit-learn", "scipy", "joblib", "threadpoolctl")
+PLATFORM_TAGS = {
+    "linux-x64": ["manylinux_2_28_x86_64", "manylinux_2_27_x86_64", "manylinux_2_17_x86_64", "manylinux2014_x86_64"],
+    "windows-x64": ["win_amd64"],
+    "macos-arm64": ["macosx_14_0_arm64", "macosx_13_0_arm64", "macosx_12_0_arm64", "macosx_11_0_arm64"],
+    "macos-x64": ["macosx_13_0_x86_64", "macosx_12_0_x86_64", "macosx_10_15_x86_64", "macosx_10_9_x86_64"],
+}
+
+
+def _manifest(wheels: list[str], platforms: list[str]) -> str:
+    lines = [
+        'schema_version = "1.0.0"',
+        f'id = "{ADDON_ID}"',
+        f'version = "{version("sunlit").split("+")[0]}"',
+        'name = "Sunlit"',
+        'tagline = "Estimate the sun from footage and light the scene to match"',
+        'maintainer = "The sunlit developers"',
+        'type = "add-on"',
+        'tags = ["Lighting", "Tracking", "Camera"]',
+        'blender_version_min = "4.2.0"',
+        'license = ["SPDX:MIT"]',
+    ]
+    if wheels:
+        lines.append("platforms = [" + ", ".join(f'"{p}"' for p in platforms) + "]")
+        lines.append("wheels = [")
+        lines += [f'  "./wheels/{w}",' for w in wheels]
+        lines.append("]")
+    lines += ["", "[permissions]", 'files = "Read footage frames and write sky images"']
+    return "\n".join(lines) + "\n"
+
+
+def download_wheels(dest: Path, pythons, platforms) -> list[str]:
+    """Binary wheels of WHEEL_PACKAGES (the versions installed here) for each Python and platform."""
+    names: set[str] = set()
+    for py in pythons:
+        for plat in platforms:
+            tags = sum((["--platform", t] for t in PLATFORM_TAGS[plat]), [])
+            for pkg in WHEEL_PACKAGES:
+                spec = f"{pkg}=={version(pkg)}" if py == f"{sys.version_info.major}.{sys.version_info.minor}" else pkg
+                before = set(os.listdir(dest))
+                cmd = [sys.executable, "-m", "pip", "download", "--quiet", "--only-binary=:all:", "--no-deps",
+                       "--python-version", py, "--implementation", "cp", *tags, "-d", str(dest), spec]
+                r = subprocess.run(cmd, capture_output=True, text=True)
+                if r.returncode != 0:
+                    raise SunlitError(f"could not download a wheel of {spec} for Python {py} on {plat}: "
+                                      f"{r.stderr.strip().splitlines()[-1] if r.stderr.strip() else r.returncode}")
+                new = set(os.listdir(dest)) - before
+                names |= new or {n for n in os.listdir(dest) if n.lower().startswith(pkg.replace("-", "_"))}
+    return sorted(n for n in names if n.endswith(".whl"))
+
+
+def build_extension(out_dir, pythons=("3.11", "3.13"), platforms=("linux-x64",), wheels: bool = True) -> Path:
+    model = ESTIMATOR / "assets" / "sunnet-compact.onnx"
+    if not model.is_file():
+        raise SunlitError(f"the shipped model {model} is missing; train it first (see README)")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    target = out_dir / f"{ADDON_ID}-{version('sunlit').split('+')[0]}.zip"
+    with tempfile.TemporaryDirectory() as tmp:
+        wheel_dir = Path(tmp) / "wheels"
+        wheel_dir.mkdir()
+        wheel_names = download_wheels(wheel_dir, pythons, platforms) if wheels else []
+        fd, part = tempfile.mkstemp(prefix=".tmp-", suffix=".zip", dir=out_dir)
+        os.close(fd)
+        try:
+            with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
+                z.writestr("blender_manifest.toml", _manifest(wheel_names, list(platforms)))
+                for f in sorted((HERE / "extension").glob("*.py")):
+                    z.write(f, f.name)
+                for m in CORE_MODULES:
+                    z.write(ESTIMATOR / f"{m}.py", f"estimator/{m}.py")
+                for f in sorted((ESTIMATOR / "assets").iterdir()):
+                    z.write(f, f"estimator/assets/{f.name}")
+                for w in wheel_names:
+                    z.write(wheel_dir / w, f"wheels/{w}", compress_type=zipfile.ZIP_STORED)
+            os.chmod(part, 0o644)
+            os.replace(part, target)
+        finally:
+            if os.path.exists(part):
+                os.unlink(part)
+    return target

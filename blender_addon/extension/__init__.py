@@ -1,0 +1,21 @@
+"""Sunlit for Blender: "Estimate Sun from Footage" sets the scene's sun lamp (and optionally the sky and a
+shadow catcher) from a movie clip, with the project's four-stage estimator running on ONNX Runtime."""
+
+import bpy
+
+from . import operators, prefs, props, ui
+
+classes = (props.SunlitSceneProps, prefs.SunlitPreferences, operators.SUNLIT_OT_estimate_sun,
+           ui.SUNLIT_PT_clip, ui.SUNLIT_PT_view3d)
+_register, _unregister = bpy.utils.register_classes_factory(classes)
+
+
+def register():
+    _register()
+    bpy.types.Scene.sunlit = bpy.props.PointerProperty(type=props.SunlitSceneProps)
+
+
+def unregister():
+    operators.cancel_running()
+    del bpy.types.Scene.sunlit
+    _unregister()

@@ -1,0 +1,142 @@
+"""Frames, poses and field of view from a Blender movie clip (main thread only: this touches bpy data)."""
+
+import math
+import os
+import re
+
+import bpy
+import numpy as np
+
+from .estimator.crops import resize_to_width
+from .estimator.errors import InputError
+
+
+class ClipFootage:
+    """Duck-types :class:`estimator.footage.Footage` for :func:`estimator.four_stage.estimate_sequence`."""
+
+    def __init__(self, frames, names, poses, hfovs, static, frame_numbers):
+        self.frames, self.names, self.poses, self.hfovs = frames, names, poses, hfovs
+        self.static, self.frame_numbers = static, frame_numbers
+
+
+def resolve_clip(context, clip_name: str = ""):
+    if clip_name:
+        clip = bpy.data.movieclips.get(clip_name)
+        if clip is None:
+            raise InputError(f"no movie clip named '{clip_name}'")
+        return clip
+    clip = context.scene.active_clip
+    if clip is None:
+        raise InputError("no movie clip: set the scene's active clip or choose one in the Sunlit panel")
+    return clip
+
+
+def sample_frame_numbers(clip, count: int, start: int = 0, end: int = 0) -> list:
+    first = clip.frame_start
+    last = clip.frame_start + clip.frame_duration - 1
+    lo = start or first
+    hi = end or last
+    if lo < first or hi > last or lo > hi:
+        raise InputError(f"frame range {lo}-{hi} lies outside the clip's frames {first}-{last}")
+    n = hi - lo + 1
+    if n < count:
+        raise InputError(f"the clip has {n} frames in range {lo}-{hi}, fewer than the {count} asked for")
+    return sorted({int(round(x)) for x in np.linspace(lo, hi, count)})
+
+
+def _frame_path(clip, frame: int) -> str:
+    """Path of ``frame`` in an image-sequence clip: the number in the file name shifts with the frame."""
+    path = bpy.path.abspath(clip.filepath)
+    if clip.source != "SEQUENCE":
+        return path
+    d, name = os.path.split(path)
+    m = list(re.finditer(r"\d+", name))
+    if not m:
+        return path
+    m = m[-1]
+    number = int(m.group()) + (frame - clip.frame_start)
+    return os.path.join(d, name[:m.start()] + str(number).zfill(len(m.group())) + name[m.end():])
+
+
+def read_frame(clip, frame: int, work_width: int) -> np.ndarray:
+    """Frame ``frame`` of the clip as uint8 sRGB (H, W, 3), row 0 at the top, downscaled to ``work_width``."""
+    if clip.source == "MOVIE":
+        raise InputError(f"'{clip.name}' is a movie file: render it to an image sequence (File > Export or "
+                         "the Video Sequencer) and load that clip; movie decoding is not exposed to add-ons")
+    path = _frame_path(clip, frame)
+    if not os.path.isfile(path):
+        raise InputError(f"frame {frame} of '{clip.name}' is missing: {path}")
+    try:
+        img = bpy.data.images.load(path, check_existing=False)
+    except RuntimeError as exc:
+        raise InputError(f"frame {frame} of '{clip.name}' is unreadable: {path} ({exc})") from exc
+    try:
+        w, h = img.size
+        if w == 0 or h == 0:
+            raise InputError(f"frame {frame} of '{clip.name}' is unreadable: {path}")
+        px = np.empty(w * h * img.channels, dtype=np.float32)
+        img.pixels.foreach_get(px)
+        px = px.reshape(h, w, img.channels)[::-1, :, :3]
+        if img.is_float:  # linear scene-referred plate: encode as sRGB for the network
+            px = np.clip(px, 0, 1)
+            px = np.where(px <= 0.0031308, 12.92 * px, 1.055 * np.power(px, 1 / 2.4) - 0.055)
+        u8 = np.clip(np.round(px * 255.0), 0, 255).astype(np.uint8)
+    finally:
+        bpy.data.images.remove(img)
+    return resize_to_width(np.ascontiguousarray(u8), work_width)
+
+
+def clip_hfov_deg(clip, scene) -> float:
+    cam = clip.tracking.camera
+    if cam.focal_length > 0 and cam.sensor_width > 0:
+        return math.degrees(2 * math.atan(cam.sensor_width / (2 * cam.focal_length)))
+    if scene.camera is not None:
+        return math.degrees(scene.camera.data.angle_x)
+    raise InputError("no field of view: set the clip's camera focal length and sensor, or add a scene camera")
+
+
+def _rotation(m) -> np.ndarray:
+    R = np.array([[m[i][j] for j in range(3)] for i in range(3)], dtype=np.float64)
+    R /= np.linalg.norm(R, axis=0, keepdims=True)  # drop scale
+    return R
+
+
+def _camera_is_animated(cam) -> bool:
+    anim = cam.animation_data
+    return bool((anim and anim.action) or any(c.type == "CAMERA_SOLVER" for c in cam.constraints))
+
+
+def frame_poses(context, clip, frames: list):
+    """(poses, static, source). Priority: an animated or solver-constrained scene camera, then the clip's
+    solved reconstruction, then the static scene camera (or identity)."""
+    scene = context.scene
+    cam = scene.camera
+    if cam is not None and _camera_is_animated(cam):
+        current = scene.frame_current
+        poses = []
+        try:
+            for f in frames:
+                scene.frame_set(f)
+                poses.append(_rotation(cam.matrix_world))
+        finally:
+            scene.frame_set(current)
+        return poses, False, "scene camera animation"
+    rec = clip.tracking.reconstruction
+    if rec.is_valid and len(rec.cameras):
+        by_frame = {c.frame: c.matrix for c in rec.cameras}
+        missing = [f for f in frames if f not in by_frame]
+        if missing:
+            raise InputError(f"the camera solve lacks frames {missing[:5]}; pick a range inside the solve")
+        return [_rotation(by_frame[f]) for f in frames], False, "camera solve"
+    R = _rotation(cam.matrix_world) if cam is not None else np.eye(3)
+    return [R] * len(frames), True, "static camera"
+
+
+def gather(context, props, work_width: int) -> ClipFootage:
+    clip = resolve_clip(context, props.clip_name)
+    frames = sample_frame_numbers(clip, props.frame_count, props.frame_start, props.frame_end)
+    poses, static, _ = frame_poses(context, clip, frames)
+    hfov = clip_hfov_deg(clip, context.scene)
+    images = [read_frame(clip, f, work_width) for f in frames]
+    names = [os.path.basename(_frame_path(clip, f)) for f in frames]
+    return ClipFootage(images, names, poses, [hfov] * len(frames), static, frames)

@@ -1,0 +1,32 @@
+"""Scene settings and results of the add-on (``scene.sunlit``, see shared/contracts.md)."""
+
+import bpy
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, FloatVectorProperty, IntProperty, StringProperty
+
+
+class SunlitSceneProps(bpy.types.PropertyGroup):
+    # source and sampling
+    clip_name: StringProperty(name="Clip", description="Movie clip to estimate from (empty: the scene's active clip)")
+    frame_count: IntProperty(name="Frames", default=8, min=1, max=256, description="Frames to sample from the clip")
+    frame_start: IntProperty(name="Start", default=0, description="First frame to sample (0: the clip's first)")
+    frame_end: IntProperty(name="End", default=0, description="Last frame to sample (0: the clip's last)")
+    method: EnumProperty(name="Method", items=[("four-stage", "Four-stage", "Crops, single-image network, "
+                                                 "spatial and temporal aggregation (Sec. 4.2.1)")])
+    crops: IntProperty(name="Crops per frame", default=32, min=1, max=256)
+    seed: IntProperty(name="Seed", default=0, min=0)
+    # what to set
+    sun_object: StringProperty(name="Sun lamp", description="Sun lamp to point (empty: create or reuse 'Sun')")
+    set_world: BoolProperty(name="Set sky", default=False, description="Set the World to a matching sky texture")
+    turbidity: FloatProperty(name="Turbidity", default=3.0, min=1.7, max=10.0)
+    add_shadow_catcher: BoolProperty(name="Shadow catcher", default=False,
+                                     description="Add a shadow-catcher ground plane to judge the match")
+    # results
+    sun_world: FloatVectorProperty(name="Sun direction", size=3, default=(0.0, 0.0, 1.0), subtype="DIRECTION")
+    elevation_deg: FloatProperty(name="Elevation", default=0.0, precision=1)
+    azimuth_deg: FloatProperty(name="Azimuth", default=0.0, precision=1)
+    spread_deg: FloatProperty(name="Spread", default=0.0, precision=1,
+                              description="Mean angle of the per-crop estimates from the result: lower is surer")
+    has_result: BoolProperty(default=False)
+    static_camera: BoolProperty(name="Static camera", default=False)
+    frames_used: IntProperty(name="Frames used", default=0)
+    status: StringProperty(name="Status", default="")

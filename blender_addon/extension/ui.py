@@ -1,0 +1,58 @@
+"""The "Sunlit" N-panel in the Movie Clip Editor and the 3D Viewport."""
+
+import bpy
+
+
+def draw_panel(layout, context):
+    props = context.scene.sunlit
+    col = layout.column(align=True)
+    col.prop_search(props, "clip_name", bpy.data, "movieclips", text="Clip")
+    if not props.clip_name:
+        clip = context.scene.active_clip
+        col.label(text=f"Active clip: {clip.name if clip else 'none'}", icon="SEQUENCE")
+    row = col.row(align=True)
+    row.prop(props, "frame_count")
+    row = col.row(align=True)
+    row.prop(props, "frame_start")
+    row.prop(props, "frame_end")
+    col = layout.column(align=True)
+    col.prop(props, "method")
+    col.prop(props, "crops")
+    col = layout.column(align=True)
+    col.prop_search(props, "sun_object", bpy.data, "objects", text="Sun lamp")
+    col.prop(props, "set_world")
+    if props.set_world:
+        col.prop(props, "turbidity")
+    col.prop(props, "add_shadow_catcher")
+    layout.operator("sunlit.estimate_sun", icon="LIGHT_SUN")
+    if props.has_result:
+        box = layout.box()
+        box.label(text=f"Elevation {props.elevation_deg:.1f}°   Azimuth {props.azimuth_deg:.1f}°")
+        conf = "confident" if props.spread_deg < 20 else "uncertain" if props.spread_deg < 40 else "a guess"
+        box.label(text=f"Spread {props.spread_deg:.1f}° ({conf})")
+        if props.static_camera:
+            box.label(text="Static camera: world = scene camera orientation", icon="INFO")
+    if props.status:
+        layout.label(text=props.status)
+
+
+class SUNLIT_PT_clip(bpy.types.Panel):
+    bl_label = "Sunlit"
+    bl_idname = "SUNLIT_PT_clip"
+    bl_space_type = "CLIP_EDITOR"
+    bl_region_type = "UI"
+    bl_category = "Sunlit"
+
+    def draw(self, context):
+        draw_panel(self.layout, context)
+
+
+class SUNLIT_PT_view3d(bpy.types.Panel):
+    bl_label = "Sunlit"
+    bl_idname = "SUNLIT_PT_view3d"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "Sunlit"
+
+    def draw(self, context):
+        draw_panel(self.layout, context)

@@ -1,0 +1,106 @@
+"""Drives the installed Sunlit extension inside a fresh Blender (pip bpy) process; prints one JSON line.
+
+Usage: python addon_driver.py ZIP SEQ_DIR SCENARIO  (run by tests/test_addon.py)
+"""
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import bpy
+import numpy as np
+from mathutils import Matrix
+
+zip_path, seq_dir, scenario = sys.argv[1], Path(sys.argv[2]), sys.argv[3]
+out = {}
+bpy.ops.extensions.package_install_files(filepath=zip_path, repo="user_default", enable_on_install=True)
+out["installed"] = hasattr(bpy.types.Scene, "sunlit") and "SUNLIT_OT_estimate_sun" in dir(bpy.types)
+scene = bpy.context.scene
+for o in list(scene.objects):
+    bpy.data.objects.remove(o)
+poses = json.loads((seq_dir / "poses.json").read_text())
+clip = bpy.data.movieclips.load(str(seq_dir / poses["frames"][0]["image"]))
+clip.tracking.camera.sensor_width = 36.0
+clip.tracking.camera.focal_length = 18.0 / math.tan(math.radians(poses["hfov_deg"]) / 2)
+out["clip_frames"] = clip.frame_duration
+cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
+scene.collection.objects.link(cam)
+scene.camera = cam
+R0 = np.asarray(poses["frames"][0]["R_world_from_camera"])
+
+
+def matrix(R):
+    return Matrix([list(R[0]) + [0], list(R[1]) + [0], list(R[2]) + [0], [0, 0, 0, 1]])
+
+
+def lamp_dir(name="Sun"):
+    bpy.context.view_layer.update()
+    m = bpy.data.objects[name].matrix_world
+    return [m[0][2], m[1][2], m[2][2]]
+
+
+def run(**kw):
+    try:
+        r = bpy.ops.sunlit.estimate_sun(blocking=True, **kw)
+        return {"result": list(r)}
+    except RuntimeError as exc:
+        return {"error": str(exc)}
+
+
+if scenario == "static":
+    scene.active_clip = clip
+    cam.matrix_world = matrix(R0)
+    scene.sunlit.frame_count = clip.frame_duration
+    out["run"] = run()
+    out["lamp"] = lamp_dir()
+    out["props"] = {k: getattr(scene.sunlit, k) for k in ("elevation_deg", "azimuth_deg", "spread_deg", "static_camera")}
+    out["sun_world"] = list(scene.sunlit.sun_world)
+    out["R0"] = R0.tolist()
+elif scenario == "animated":
+    scene.active_clip = clip
+    for k, fr in enumerate(poses["frames"]):
+        cam.matrix_world = matrix(np.asarray(fr["R_world_from_camera"]))
+        cam.keyframe_insert("rotation_euler", frame=clip.frame_start + k)
+    scene.sunlit.frame_count = clip.frame_duration
+    scene.sunlit.set_world = True
+    scene.sunlit.add_shadow_catcher = True
+    out["run"] = run()
+    out["lamp"] = lamp_dir()
+    out["static"] = scene.sunlit.static_camera
+    sky = [n for n in scene.world.node_tree.nodes if n.bl_idname == "ShaderNodeTexSky"]
+    out["sky_dir"] = list(sky[0].sun_direction) if sky else None
+    out["catcher"] = bool(bpy.data.objects.get("Sunlit Shadow Catcher") and bpy.data.objects["Sunlit Shadow Catcher"].is_shadow_catcher)
+elif scenario == "errors":
+    before = sorted(o.name for o in scene.objects)
+    out["no_clip"] = run()
+    scene.active_clip = clip
+    scene.sunlit.frame_count = clip.frame_duration + 5
+    out["short"] = run()
+    scene.sunlit.frame_count = clip.frame_duration
+    scene.sunlit.clip_name = "nope"
+    out["bad_name"] = run()
+    scene.sunlit.clip_name = ""
+    addon = next(a for a in bpy.context.preferences.addons if a.module.endswith("sunlit"))
+    bad = seq_dir / "corrupt.onnx"
+    bad.write_bytes(b"not a model")
+    addon.preferences.model_path = str(bad)
+    out["bad_model"] = run()
+    addon.preferences.model_path = str(seq_dir / "missing.onnx")
+    out["missing_model"] = run()
+    addon.preferences.model_path = ""
+    last = seq_dir / poses["frames"][-1]["image"]
+    data = last.read_bytes()
+    last.unlink()
+    out["missing_frame"] = run()
+    last.write_bytes(data)
+    out["after"] = sorted(o.name for o in scene.objects)
+    out["before"] = before
+    out["has_result"] = scene.sunlit.has_result
+elif scenario == "unregister":
+    module = next(a.module for a in bpy.context.preferences.addons if a.module.endswith("sunlit"))
+    bpy.ops.preferences.addon_disable(module=module)
+    out["scene_prop"] = hasattr(bpy.types.Scene, "sunlit")
+    out["classes"] = [c for c in ("SUNLIT_OT_estimate_sun", "SUNLIT_PT_clip", "SUNLIT_PT_view3d") if hasattr(bpy.types, c)]
+    out["ops"] = "estimate_sun" in dir(bpy.ops.sunlit)
+print("RESULT " + json.dumps(out))

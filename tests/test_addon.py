@@ -1,0 +1,90 @@
+"""The Blender extension: build the zip, install it into a temporary user folder with the pip bpy module,
+run the operator on a clip made from a sequence, and compare with ``sunlit estimate`` (tier 2/3)."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from synthetic import sequence
+
+from estimator.geometry import angular_error_deg
+
+DRIVER = Path(__file__).with_name("addon_driver.py")
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    from blender_addon.build import build_extension
+
+    d = tmp_path_factory.mktemp("addon")
+    zip_path = build_extension(d, pythons=[f"{sys.version_info.major}.{sys.version_info.minor}"], wheels=True)
+    seq_dir, truth = sequence(d / "seq", frames=4, size=(160, 120))
+    return zip_path, seq_dir
+
+
+def drive(built, scenario, tmp_path):
+    zip_path, seq_dir = built
+    env = {**os.environ, "BLENDER_USER_RESOURCES": str(tmp_path / "blender-user")}
+    r = subprocess.run([sys.executable, str(DRIVER), str(zip_path), str(seq_dir), scenario], capture_output=True,
+                       text=True, env=env, timeout=600)
+    lines = [ln for ln in r.stdout.splitlines() if ln.startswith("RESULT ")]
+    assert r.returncode == 0 and lines, r.stdout[-2000:] + r.stderr[-3000:]
+    return json.loads(lines[-1][7:])
+
+
+def cli_estimate(seq_dir, tmp_path, *extra):
+    out = tmp_path / "cli.json"
+    subprocess.run([sys.executable, "-m", "estimator.cli", "estimate", str(seq_dir), "--json", str(out), *extra],
+                   check=True, capture_output=True)
+    return json.loads(out.read_text())
+
+
+def test_zip_layout(built):
+    import zipfile
+
+    zip_path, _ = built
+    names = zipfile.ZipFile(zip_path).namelist()
+    assert "blender_manifest.toml" in names and "__init__.py" in names and "estimator/assets/sunnet-compact.onnx" in names
+    manifest = zipfile.ZipFile(zip_path).read("blender_manifest.toml").decode()
+    assert 'id = "sunlit"' in manifest and "onnxruntime" in manifest and "scikit_learn" in manifest
+    assert all(n[len("wheels/"):] in manifest for n in names if n.startswith("wheels/"))
+
+
+def test_static_camera_matches_cli(built, tmp_path):
+    r = drive(built, "static", tmp_path)
+    assert r["installed"] and r["run"] == {"result": ["FINISHED"]}
+    assert r["props"]["static_camera"] is True
+    cli = cli_estimate(built[1], tmp_path, "--hfov", "60")  # static: world = first camera frame
+    expected = np.asarray(r["R0"]) @ np.asarray(cli["sun_world"])  # the add-on's world = scene camera orientation
+    assert angular_error_deg(r["lamp"], expected) < 0.5
+    assert angular_error_deg(r["sun_world"], r["lamp"]) < 1e-4
+
+
+def test_animated_camera_matches_cli_and_sets_sky(built, tmp_path):
+    r = drive(built, "animated", tmp_path)
+    assert r["run"] == {"result": ["FINISHED"]} and r["static"] is False
+    seq_dir = built[1]
+    cli = cli_estimate(seq_dir, tmp_path, "--poses", str(seq_dir / "poses.json"))
+    assert angular_error_deg(r["lamp"], cli["sun_world"]) < 0.5
+    assert angular_error_deg(r["sky_dir"], r["lamp"]) < 1e-4
+    assert r["catcher"]
+
+
+def test_error_paths_report_and_change_nothing(built, tmp_path):
+    r = drive(built, "errors", tmp_path)
+    assert "no movie clip" in r["no_clip"]["error"]
+    assert "fewer than" in r["short"]["error"]
+    assert "nope" in r["bad_name"]["error"]
+    assert "not a valid ONNX" in r["bad_model"]["error"]
+    assert "does not exist" in r["missing_model"]["error"]
+    assert "missing" in r["missing_frame"]["error"]
+    assert r["after"] == r["before"] and r["has_result"] is False
+
+
+def test_unregister_leaves_nothing(built, tmp_path):
+    r = drive(built, "unregister", tmp_path)
+    assert r["scene_prop"] is False and r["classes"] == [] and r["ops"] is False
