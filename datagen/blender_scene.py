@@ -338,7 +338,71 @@ def assign_materials(objs, desc) -> None:
         obj.data.materials.append(make_material(o.material, f"{o.name}_mat"))
 
 
-def add_camera_sun(world, sun_world, w_sun, beta: float, kappa: float) -> None:
+def _math(nt, op: str, *args):
+    """A Math node ``op`` with inputs from sockets or constants; returns its output socket."""
+    n = nt.nodes.new("ShaderNodeMath")
+    n.operation = op
+    for i, v in enumerate(args):
+        if isinstance(v, (int, float)):
+            n.inputs[i].default_value = float(v)
+        else:
+            nt.links.new(v, n.inputs[i])
+    return n.outputs[0]
+
+
+def add_clouds(world, coverage: float, scale: float, brightness: float, offset, softness: float = 0.08):
+    """A procedural cloud deck over the sky: noise on the plane z = 1 seen along each direction, thresholded
+    to ``coverage``, fading towards the horizon; clouds are grey-white of radiance ``brightness``. They light
+    the scene like the sky does. Returns the cloud mask socket (0 clear, 1 cloud)."""
+    nt = world.node_tree
+    out = next(n for n in nt.nodes if n.bl_idname == "ShaderNodeOutputWorld")
+    bg = out.inputs["Surface"].links[0].from_node
+    sky_socket = bg.inputs["Color"].links[0].from_socket
+    coord = nt.nodes.new("ShaderNodeTexCoord")
+    sep = nt.nodes.new("ShaderNodeSeparateXYZ")
+    nt.links.new(coord.outputs["Generated"], sep.inputs[0])
+
+    def math_node(op, *args):
+        return _math(nt, op, *args)
+
+    zc = math_node("MAXIMUM", sep.outputs["Z"], 0.03)
+    comb = nt.nodes.new("ShaderNodeCombineXYZ")
+    nt.links.new(math_node("DIVIDE", sep.outputs["X"], zc), comb.inputs["X"])
+    nt.links.new(math_node("DIVIDE", sep.outputs["Y"], zc), comb.inputs["Y"])
+    comb.inputs["Z"].default_value = float(offset[2])
+    mapping = nt.nodes.new("ShaderNodeMapping")
+    mapping.inputs["Location"].default_value = (float(offset[0]), float(offset[1]), 0.0)
+    nt.links.new(comb.outputs[0], mapping.inputs["Vector"])
+    noise = nt.nodes.new("ShaderNodeTexNoise")
+    noise.inputs["Scale"].default_value = float(scale)
+    noise.inputs["Detail"].default_value = 8.0
+    noise.inputs["Roughness"].default_value = 0.6
+    nt.links.new(mapping.outputs["Vector"], noise.inputs["Vector"])
+    ramp = nt.nodes.new("ShaderNodeMapRange")
+    thr = 0.5 + 0.18 * (0.5 - float(coverage)) / 0.5  # noise is ~N(0.5, 0.09): coverage -> threshold
+    ramp.inputs["From Min"].default_value = thr - softness
+    ramp.inputs["From Max"].default_value = thr + softness
+    nt.links.new(noise.outputs["Fac"], ramp.inputs["Value"])
+    horizon = nt.nodes.new("ShaderNodeMapRange")
+    horizon.inputs["From Min"].default_value = 0.0
+    horizon.inputs["From Max"].default_value = 0.25
+    nt.links.new(sep.outputs["Z"], horizon.inputs["Value"])
+    fac = math_node("MULTIPLY", ramp.outputs["Result"], horizon.outputs["Result"])
+    # cloud shading: brighter where the noise is thin (sun-lit edges), darker at dense cores
+    shade = math_node("MULTIPLY_ADD", noise.outputs["Fac"], -1.2, 1.5)
+    cloud_rgb = nt.nodes.new("ShaderNodeCombineColor")
+    for ch in ("Red", "Green", "Blue"):
+        nt.links.new(math_node("MULTIPLY", shade, float(brightness)), cloud_rgb.inputs[ch])
+    mix = nt.nodes.new("ShaderNodeMix")
+    mix.data_type = "RGBA"
+    nt.links.new(fac, _socket(mix.inputs, "Factor_Float"))
+    nt.links.new(sky_socket, _socket(mix.inputs, "A_Color"))
+    nt.links.new(cloud_rgb.outputs["Color"], _socket(mix.inputs, "B_Color"))
+    nt.links.new(_socket(mix.outputs, "Result_Color"), bg.inputs["Color"])
+    return fac
+
+
+def add_camera_sun(world, sun_world, w_sun, beta: float, kappa: float, occluder=None) -> None:
     """Let camera rays (only) see the sun as the Lalonde-Matthews lobe ``w_sun exp(-beta exp(-kappa/gamma))``.
 
     Lighting comes from the Sun lamp, so the lobe is hidden from every other ray and nothing is lit twice.
@@ -355,17 +419,8 @@ def add_camera_sun(world, sun_world, w_sun, beta: float, kappa: float) -> None:
     dot.inputs[1].default_value = tuple(float(x) for x in sun_world)
     nt.links.new(norm.outputs["Vector"], dot.inputs[0])
 
-    def math_node(op, a=None, b=None):
-        n = nt.nodes.new("ShaderNodeMath")
-        n.operation = op
-        for i, v in enumerate((a, b)):
-            if v is None:
-                continue
-            if isinstance(v, (int, float)):
-                n.inputs[i].default_value = float(v)
-            else:
-                nt.links.new(v, n.inputs[i])
-        return n.outputs[0]
+    def math_node(op, *args):
+        return _math(nt, op, *args)
 
     cosg = math_node("MINIMUM", dot.outputs["Value"], 1.0)
     gamma = math_node("MAXIMUM", math_node("ARCCOSINE", cosg), 1e-6)
@@ -373,6 +428,8 @@ def add_camera_sun(world, sun_world, w_sun, beta: float, kappa: float) -> None:
     lobe = math_node("EXPONENT", math_node("MULTIPLY", inner, -float(beta)))
     path = nt.nodes.new("ShaderNodeLightPath")
     vis = math_node("MULTIPLY", lobe, path.outputs["Is Camera Ray"])
+    if occluder is not None:  # clouds hide the disc
+        vis = math_node("MULTIPLY", vis, math_node("SUBTRACT", 1.0, occluder))
     bg = nt.nodes.new("ShaderNodeBackground")
     bg.inputs["Color"].default_value = tuple(float(x) for x in w_sun) + (1.0,)
     nt.links.new(vis, bg.inputs["Strength"])

@@ -41,6 +41,10 @@ class SkyConfig:
     kappa: Range = (0.01, 0.05)
     strength: float = 1.0  # multiplier on the sky; 0 gives sun-only lighting (label checks)
     sun_visible: bool = True  # the camera sees the sun as the LM lobe (lighting uses the lamp)
+    cloud_probability: float = 0.0  # chance of a procedural cloud deck
+    cloud_coverage: Range = (0.1, 0.6)
+    cloud_scale: Range = (0.3, 2.0)
+    cloud_brightness: Range = (0.7, 2.5)  # cloud radiance relative to the mean clear-sky radiance
 
 
 @dataclass(frozen=True)

@@ -32,6 +32,8 @@ class Lighting:
     direct_to_diffuse: float
     lm: LMParams
     sun_visible: bool = True
+    clouds: dict | None = None  # coverage, scale, brightness (Blender radiance), offset
+
 
     @property
     def sun_world(self) -> np.ndarray:
@@ -43,7 +45,7 @@ class Lighting:
             "sun_elevation_deg": self.elevation_deg, "sun_azimuth_deg": self.azimuth_deg,
             "sun_strength": self.sun_strength, "sun_color": list(self.sun_color), "sun_angle_deg": self.angle_deg,
             "direct_to_diffuse": self.direct_to_diffuse, "sun_visible_to_camera": self.sun_visible,
-            "lalonde_matthews": self.lm.as_dict(),
+            "lalonde_matthews": self.lm.as_dict(), "clouds": self.clouds,
         }
 
 
@@ -91,5 +93,10 @@ def sample_lighting(cfg, rng: np.random.Generator, avoid_sun=None) -> Lighting:
     k = cfg.sky.strength
     lm = LMParams(el, az, T, tuple(float(x) for x in w_sun), tuple(float(x) * k for x in w_sky), beta, kappa) if k > 0 \
         else LMParams(el, az, T, tuple(float(x) for x in w_sun), (0.0, 0.0, 0.0), beta, kappa)
+    clouds = None
+    if rng.random() < cfg.sky.cloud_probability:
+        clouds = {"coverage": float(rng.uniform(*cfg.sky.cloud_coverage)), "scale": float(rng.uniform(*cfg.sky.cloud_scale)),
+                  "brightness": float(rng.uniform(*cfg.sky.cloud_brightness) * e_sky / np.pi * k),
+                  "offset": [float(x) for x in rng.uniform(-100, 100, 3)]}
     return Lighting(el, az, float(rng.uniform(*cfg.sun.angle_deg)), float(strength), colour, model, T,
-                    float(k), ratio, lm, bool(cfg.sky.sun_visible))
+                    float(k), ratio, lm, bool(cfg.sky.sun_visible), clouds)

@@ -109,8 +109,12 @@ class Renderer:
         else:
             bs.set_sky_blender(scene, sun, light.turbidity, "PREETHAM" if light.sky_model == "preetham" else "HOSEK_WILKIE",
                                strength=light.sky_strength)
+        occluder = None
+        if light.clouds:
+            c = light.clouds
+            occluder = bs.add_clouds(scene.world, c["coverage"], c["scale"], c["brightness"], c["offset"])
         if light.sun_visible:
-            bs.add_camera_sun(scene.world, sun, light.lm.w_sun, light.lm.beta, light.lm.kappa)
+            bs.add_camera_sun(scene.world, sun, light.lm.w_sun, light.lm.beta, light.lm.kappa, occluder)
         lamp = scene.objects.get("Sun")
         if lamp is None:
             lamp = bs.add_sun_lamp(scene, sun, light.sun_strength, light.angle_deg, "Sun")

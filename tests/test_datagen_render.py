@@ -154,3 +154,17 @@ def test_render_cli_errors(tmp_path):
     (tmp_path / "junk.txt").write_text("x")
     out = subprocess.run(run + ["--preset", "primitive", "--out", str(tmp_path), "--count", "1"], capture_output=True, text=True)
     assert out.returncode == 2 and "not empty" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_clouds_render_and_are_recorded(tmp_path):
+    cfg = _cfg(tmp_path, "sky: {cloud_probability: 1.0, cloud_coverage: [0.5, 0.5]}\noutput: {kind: panorama, panorama_width: 64}\n"
+                         "image: {samples: 2}\n")
+    render_dataset(cfg, tmp_path / "c", count=1, seed=0, progress=False)
+    meta = json.loads((tmp_path / "c/pano_000000/meta.json").read_text())
+    assert meta["sky"]["clouds"]["coverage"] == 0.5 and meta["sky"]["clouds"]["brightness"] > 0
+    clear = _cfg(tmp_path, "output: {kind: panorama, panorama_width: 64}\nimage: {samples: 2}\n")
+    render_dataset(clear, tmp_path / "k", count=1, seed=0, progress=False)
+    a, b = read_exr(tmp_path / "c/pano_000000/image.exr"), read_exr(tmp_path / "k/pano_000000/image.exr")
+    sky = np.zeros(a.shape[:2], bool)
+    sky[:12] = True  # upper rows: sky
+    assert np.abs(a[sky] - b[sky]).mean() > 0.05 * b[sky].mean()  # the clouds changed the sky
