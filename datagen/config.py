@@ -114,6 +114,8 @@ class RenderConfig:
             raise InputError("config key 'output.frames': must be >= 1")
         if self.output.panorama_width % 2 or self.output.panorama_width < 16:
             raise InputError("config key 'output.panorama_width': must be even and >= 16")
+        if self.scene.user_meshes and not Path(self.scene.user_meshes).is_dir():
+            raise InputError(f"config key 'scene.user_meshes': {self.scene.user_meshes} is not a folder")
         bad = set(self.pipeline.tone) - {"srgb", "filmic", "reinhard"}
         if bad:
             raise InputError(f"config key 'pipeline.tone': unknown tone curve(s) {sorted(bad)}")

@@ -302,17 +302,29 @@ class Renderer:
 # ------------------------------------------------------------------------------------------ orchestration
 
 _WORKER: Renderer | None = None
+_WORKER_ERROR: str | None = None
 
 
 def _worker_init(cfg_dict: dict, threads: int) -> None:
-    global _WORKER
-    from .config import RenderConfig as _RC
+    """Start a worker's warm Blender. Never raises: a failing initializer makes multiprocessing respawn
+    workers forever, so the error is kept and reported per sample instead."""
+    global _WORKER, _WORKER_ERROR
+    # A spawned worker inherits the parent's sys.path, which holds Blender's own scripts/modules once bpy is
+    # imported there; its `bpy` package would shadow the pip module's, so drop those entries first.
+    if "bpy" not in sys.modules:
+        sys.path[:] = [p for p in sys.path if f"{os.sep}bpy{os.sep}" not in p]
+    try:
+        from .config import RenderConfig as _RC
 
-    _WORKER = Renderer(_cfg.from_dict(_RC, cfg_dict), threads)
+        _WORKER = Renderer(_cfg.from_dict(_RC, cfg_dict), threads)
+    except Exception as exc:
+        _WORKER_ERROR = f"worker could not start Blender: {type(exc).__name__}: {exc}"
 
 
 def _worker_render(job):
     out_dir, seed, index = job
+    if _WORKER is None:
+        return {"index": index, "error": _WORKER_ERROR or "worker not started"}
     try:
         return _WORKER.render_sample(Path(out_dir), seed, index)
     except Exception as exc:  # report, keep the pool alive

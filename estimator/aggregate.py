@@ -16,6 +16,9 @@ from .errors import InputError
 from .geometry import angular_error_deg, as_unit
 
 CONTAMINATION = 0.5
+# The reference does not give a forest size; 50 trees isolate the same points as sklearn's default 100 on our
+# crop sets (32 points in 3D) at half the cost (the fits dominate aggregation time).
+N_TREES = 50
 
 
 @dataclass(frozen=True)
@@ -42,7 +45,7 @@ def inlier_mask(v: np.ndarray, seed: int = 0, contamination: float = CONTAMINATI
 
     if len(v) < 4:
         return np.ones(len(v), dtype=bool)
-    forest = IsolationForest(contamination=contamination, random_state=seed, n_estimators=100)
+    forest = IsolationForest(contamination=contamination, random_state=seed, n_estimators=N_TREES)
     return forest.fit_predict(v) == 1
 
 

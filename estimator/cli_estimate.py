@@ -55,7 +55,11 @@ def register(sub) -> None:
         "estimator", help="sun estimation on datagen sequences (Table 4.3, Fig. 4.11 analogues)",
         description="Run the estimator on datagen sequences and report single-image, spatial and "
                     "spatio-temporal errors, the aggregation ablation, a naive baseline, and cumulative plots.")
-    ve.add_argument("--data", nargs="+", required=True, help="datagen dataset folders holding sequences")
+    ve.add_argument("--data", nargs="+", required=True,
+                    help="datagen dataset folders holding sequences, or panoramas (8-frame sequences are cut "
+                         "from each, Sec. 4.3.2)")
+    ve.add_argument("--panorama-every", type=int, default=1,
+                    help="use every N-th panorama by index (10 = the training run's validation split)")
     ve.add_argument("--model", help="model file (default: the shipped model)")
     ve.add_argument("--method", choices=["four-stage"], default="four-stage")
     ve.add_argument("--out", default="eval-estimator", help="report folder (default eval-estimator)")
@@ -118,6 +122,7 @@ def cmd_train_single(args) -> int:
 def cmd_eval_estimator(args) -> int:
     from .evaluate import evaluate_sequences
 
-    report = evaluate_sequences(args.data, args.model, args.out, args.crops, args.seed)
+    report = evaluate_sequences(args.data, args.model, args.out, args.crops, args.seed,
+                                panorama_every=args.panorama_every)
     print(report["text"])
     return 0

@@ -168,3 +168,28 @@ def test_clouds_render_and_are_recorded(tmp_path):
     sky = np.zeros(a.shape[:2], bool)
     sky[:12] = True  # upper rows: sky
     assert np.abs(a[sky] - b[sky]).mean() > 0.05 * b[sky].mean()  # the clouds changed the sky
+
+
+def test_two_workers_render_the_same_samples(primitive_ds, tmp_path):
+    cfg, ds = primitive_ds
+    rep = render_dataset(cfg, tmp_path / "w2", count=3, seed=11, workers=2, progress=False)
+    assert not rep.failed and len(rep.rendered) == 3
+    assert _files(tmp_path / "w2") == _files(ds)
+    for rel in _files(ds):
+        if rel.endswith("albedo.exr") or rel.endswith("normal.exr"):
+            assert np.array_equal(read_exr(ds / rel), read_exr(tmp_path / "w2" / rel)), rel
+
+
+def test_user_meshes_are_scattered_in(tmp_path):
+    import trimesh
+
+    meshes = tmp_path / "meshes"
+    meshes.mkdir()
+    trimesh.creation.annulus(r_min=0.3, r_max=0.6, height=0.4).export(meshes / "ring.obj")
+    trimesh.creation.capsule(height=1.0, radius=0.3).export(meshes / "pill.ply")
+    cfg = _cfg(tmp_path, f"scene: {{kind: primitive, user_meshes: '{meshes}', user_mesh_count: [2, 2]}}\n" + TINY)
+    render_dataset(cfg, tmp_path / "u", count=1, seed=0, progress=False)
+    meta = json.loads((tmp_path / "u/triplet_000000/ref/meta.json").read_text())
+    assert meta["scene"]["roles"]["user"] == 2
+    with pytest.raises(Exception, match="scene.user_meshes"):
+        _cfg(tmp_path, "scene: {user_meshes: /no/such/folder}\n" + TINY)
