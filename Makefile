@@ -29,7 +29,7 @@ DATA ?= data
 RUN ?= runs/sunnet-compact
 model: $(STAMP)
 	$(BIN)/sunlit render estimator/recipes/train-panoramas.yaml --out $(DATA)/train-pano --count 131 --seed 1000 --resume
-	$(BIN)/sunlit render estimator/recipes/train-panoramas-clouds.yaml --out $(DATA)/train-pano-clouds --count 150 --seed 2000 --resume
+	$(BIN)/sunlit render estimator/recipes/train-panoramas-clouds.yaml --out $(DATA)/train-pano-clouds --count 39 --seed 2000 --resume
 	$(BIN)/sunlit train single estimator/recipes/train-compact.yaml --data $(DATA)/train-pano $(DATA)/train-pano-clouds --out $(RUN)
 	cp $(RUN)/model.onnx estimator/assets/sunnet-compact.onnx
 	cp $(RUN)/model.json estimator/assets/sunnet-compact.json

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from estimator import config as _cfg
-from estimator.errors import InputError, SunlitError
+from estimator.errors import InputError
 
 from .config import RenderConfig
 

@@ -8,10 +8,7 @@ Batches depend only on (seed, epoch, step): a resumed run continues as if never 
 
 from __future__ import annotations
 
-import csv
 import json
-import math
-import os
 import queue
 import threading
 import time
@@ -25,6 +22,7 @@ from . import config as _cfg
 from .crops import cut_crops, perspective_from_equirect, sample_crops, sample_view
 from .errors import InputError
 from .exr import read_exr
+from .training import CsvLog, EarlyStopping, load_checkpoint, prepare_run_dir, save_checkpoint
 
 
 @dataclass(frozen=True)
@@ -184,13 +182,8 @@ def train(cfg: TrainSingleConfig, data_dirs, run_dir: str | Path, resume: bool =
     from .losses import angular_error_deg_t, sun_losses
     from .models import build_sunnet
 
-    run_dir = Path(run_dir)
+    run_dir = prepare_run_dir(run_dir, resume)
     last = run_dir / "last.pt"
-    if run_dir.exists() and any(run_dir.iterdir()) and not resume:
-        raise InputError(f"--out: {run_dir} already holds a run; pass --resume to continue it or pick a new folder")
-    if resume and not last.is_file():
-        raise InputError(f"--resume: {run_dir} holds no last.pt checkpoint")
-    run_dir.mkdir(parents=True, exist_ok=True)
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
@@ -209,22 +202,19 @@ def train(cfg: TrainSingleConfig, data_dirs, run_dir: str | Path, resume: bool =
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     total_steps = cfg.epochs * cfg.steps_per_epoch
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=total_steps, pct_start=0.1)
-    state = {"epoch": 0, "best": math.inf, "bad_epochs": 0, "train_seconds": 0.0, "crops_seen": 0}
+    state = {"epoch": 0, "train_seconds": 0.0, "crops_seen": 0}
+    stopper = EarlyStopping(cfg.patience)
     if resume:
-        ck = torch.load(last, map_location="cpu", weights_only=False)
+        ck = load_checkpoint(last)
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["optimizer"])
         sched.load_state_dict(ck["scheduler"])
         state = ck["state"]
+        stopper.load(ck["early_stopping"])
         log(f"resumed {run_dir} at epoch {state['epoch']}")
     xv, yv, fv = validation_set(val_src, cfg, size)
-    log_path = run_dir / "log.csv"
-    new_log = not log_path.exists()
-    logf = open(log_path, "a", newline="")
-    writer = csv.writer(logf)
-    if new_log:
-        writer.writerow(["epoch", "lr", "loss", "cosine", "norm", "hemi", "train_median_deg", "val_median_deg",
-                         "val_mean_deg", "crops_per_s", "train_seconds"])
+    logger = CsvLog(run_dir / "log.csv", ["epoch", "lr", "loss", "cosine", "norm", "hemi", "train_median_deg",
+                                          "val_median_deg", "val_mean_deg", "crops_per_s", "train_seconds"])
 
     def evaluate():
         model.eval()
@@ -236,11 +226,10 @@ def train(cfg: TrainSingleConfig, data_dirs, run_dir: str | Path, resume: bool =
         err = angular_error_deg_t(torch.cat(preds), torch.from_numpy(yv).float()).numpy()
         return float(np.median(err)), float(np.mean(err))
 
-    def save(path, extra=None):
-        tmp = path.with_suffix(".tmp")
-        torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
-                    "state": state, "model_config": cfg.model, "train_config": _cfg.to_dict(cfg), **(extra or {})}, tmp)
-        os.replace(tmp, path)
+    def save(path):
+        save_checkpoint(path, {"model": model.state_dict(), "optimizer": opt.state_dict(),
+                               "scheduler": sched.state_dict(), "state": state, "early_stopping": stopper.state(),
+                               "model_config": cfg.model, "train_config": _cfg.to_dict(cfg)})
 
     stop_reason = "epochs done"
     try:
@@ -281,38 +270,33 @@ def train(cfg: TrainSingleConfig, data_dirs, run_dir: str | Path, resume: bool =
             vmed, vmean = evaluate()
             state["epoch"] = epoch + 1
             n = cfg.steps_per_epoch
-            writer.writerow([epoch + 1, f"{sched.get_last_lr()[0]:.3g}", f"{sums['total'] / n:.4f}",
-                             f"{sums['cosine'] / n:.4f}", f"{sums['norm'] / n:.4f}", f"{sums['hemi'] / n:.4f}",
-                             f"{np.median(np.concatenate(errs)):.2f}", f"{vmed:.2f}", f"{vmean:.2f}",
-                             f"{n * cfg.batch_size / dt:.1f}", f"{state['train_seconds']:.0f}"])
-            logf.flush()
-            improved = vmed < state["best"]
-            if improved:
-                state["best"], state["bad_epochs"] = vmed, 0
-            else:
-                state["bad_epochs"] += 1
+            train_med = float(np.median(np.concatenate(errs)))
+            logger.row(epoch=epoch + 1, lr=float(sched.get_last_lr()[0]), loss=sums["total"] / n,
+                       cosine=sums["cosine"] / n, norm=sums["norm"] / n, hemi=sums["hemi"] / n,
+                       train_median_deg=train_med, val_median_deg=vmed, val_mean_deg=vmean,
+                       crops_per_s=n * cfg.batch_size / dt, train_seconds=state["train_seconds"])
+            improved = stopper.update(vmed)
             save(last)
             if improved:
                 save(run_dir / "best.pt")
-            log(f"epoch {epoch + 1}: loss {sums['total'] / n:.3f}, train median "
-                f"{np.median(np.concatenate(errs)):.1f} deg, val median {vmed:.1f} deg (best {state['best']:.1f}), "
-                f"{n * cfg.batch_size / dt:.0f} crops/s")
-            if state["bad_epochs"] >= cfg.patience:
+            log(f"epoch {epoch + 1}: loss {sums['total'] / n:.3f}, train median {train_med:.1f} deg, val median "
+                f"{vmed:.1f} deg (best {stopper.best:.1f}), {n * cfg.batch_size / dt:.0f} crops/s")
+            if stopper.should_stop:
                 stop_reason = f"early stop: no validation improvement in {cfg.patience} epochs"
                 break
             if cfg.max_minutes and state["train_seconds"] > cfg.max_minutes * 60:
                 stop_reason = f"time budget of {cfg.max_minutes} min reached"
                 break
     finally:
-        logf.close()
-    ck = torch.load(run_dir / "best.pt", map_location="cpu", weights_only=False)
+        logger.close()
+    ck = load_checkpoint(run_dir / "best.pt")
     model.load_state_dict(ck["model"])
     onnx_path = export_onnx(model, run_dir / "model.onnx", size)
     card = {"name": f"sunnet-{cfg.model}", "input_size": size, "work_width": cfg.work_width,
-            "crops_per_frame_default": 32, "val_median_deg": state["best"], "epochs": state["epoch"],
+            "crops_per_frame_default": 32, "val_median_deg": stopper.best, "epochs": state["epoch"],
             "train_seconds": state["train_seconds"], "crops_seen": state["crops_seen"],
             "train_sources": len(train_src), "val_sources": len(val_src), "stop": stop_reason,
             "data": [str(d) for d in data_dirs]}
     (run_dir / "model.json").write_text(json.dumps(card, indent=2))
-    log(f"{stop_reason}; best validation median {state['best']:.2f} deg; exported {onnx_path}")
+    log(f"{stop_reason}; best validation median {stopper.best:.2f} deg; exported {onnx_path}")
     return card

@@ -1,0 +1,88 @@
+"""Plumbing shared by the training commands: the run folder, atomic checkpoints, the CSV log, early stopping.
+
+A run folder holds ``config.yaml`` (the resolved configuration), ``log.csv`` (one row per epoch, every loss
+term), ``last.pt`` (to resume) and ``best.pt`` (best validation score).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .errors import InputError
+
+
+def prepare_run_dir(run_dir: str | Path, resume: bool) -> Path:
+    run_dir = Path(run_dir)
+    if resume:
+        if not (run_dir / "last.pt").is_file():
+            raise InputError(f"--resume: {run_dir} holds no last.pt checkpoint")
+    elif run_dir.exists() and any(run_dir.iterdir()):
+        raise InputError(f"--out: {run_dir} already holds a run; pass --resume to continue it or pick a new folder")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    return run_dir
+
+
+def save_checkpoint(path: Path, payload: dict) -> None:
+    import torch
+
+    tmp = path.with_suffix(".tmp")
+    torch.save(payload, tmp)
+    os.replace(tmp, path)
+
+
+def load_checkpoint(path: Path) -> dict:
+    import torch
+
+    return torch.load(path, map_location="cpu", weights_only=False)
+
+
+class CsvLog:
+    """Appends one row per epoch; the header is written once, so a resumed run continues the same file."""
+
+    def __init__(self, path: Path, columns: list[str]):
+        self.path = Path(path)
+        new = not self.path.exists()
+        self.f = open(self.path, "a", newline="")
+        self.w = csv.DictWriter(self.f, fieldnames=columns, extrasaction="ignore")
+        if new:
+            self.w.writeheader()
+
+    def row(self, **values) -> None:
+        self.w.writerow({k: (f"{v:.5g}" if isinstance(v, float) else v) for k, v in values.items()})
+        self.f.flush()
+
+    def close(self) -> None:
+        self.f.close()
+
+
+@dataclass
+class EarlyStopping:
+    """Tracks the best (lowest) validation score and the epochs since it improved."""
+
+    patience: int
+    best: float = math.inf
+    bad_epochs: int = 0
+    history: list = field(default_factory=list)
+
+    def update(self, score: float) -> bool:
+        """Record an epoch's score; returns True when it is the best so far."""
+        self.history.append(score)
+        if score < self.best:
+            self.best, self.bad_epochs = score, 0
+            return True
+        self.bad_epochs += 1
+        return False
+
+    @property
+    def should_stop(self) -> bool:
+        return self.bad_epochs >= self.patience
+
+    def state(self) -> dict:
+        return {"best": self.best, "bad_epochs": self.bad_epochs, "history": list(self.history)}
+
+    def load(self, state: dict) -> None:
+        self.best, self.bad_epochs, self.history = state["best"], state["bad_epochs"], list(state.get("history", []))

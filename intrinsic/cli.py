@@ -1,0 +1,55 @@
+"""``sunlit train intrinsic``, ``sunlit eval intrinsic`` and ``sunlit decompose``."""
+
+from __future__ import annotations
+
+import sys
+
+
+def register(sub) -> None:
+    from estimator import cli_estimate
+
+    t = cli_estimate.TRAIN_SUB.add_parser(
+        "intrinsic", help="the Chapter 3 U-Net Siamese intrinsic decomposition",
+        description="Siamese triplet training (Eq. 3.1 + Eq. 3.2) on datagen triplets. Writes config.yaml, "
+                    "log.csv (every loss term), last.pt, best.pt and summary.json into --out.")
+    t.add_argument("config", nargs="?", help="YAML over the preset's values")
+    t.add_argument("--preset", help="compact (default, CPU), paper (288x288 U-Net), tiny (tests)")
+    t.add_argument("--data", nargs="+", required=True, help="datagen triplet datasets")
+    t.add_argument("--out", required=True, help="run folder")
+    t.add_argument("--resume", action="store_true")
+    t.set_defaults(func=cmd_train)
+    e = cli_estimate.EVAL_SUB.add_parser("intrinsic", help="Table 3.1 statistics and decomposition errors",
+                                         description="Evaluate an intrinsic checkpoint per dataset and split.")
+    e.add_argument("--checkpoint", required=True)
+    e.add_argument("--data", nargs="+", required=True)
+    e.add_argument("--out", default="eval-intrinsic")
+    e.set_defaults(func=cmd_eval)
+    d = sub.add_parser("decompose", help="albedo, shading and sun estimate for images (Chapter 3 model)",
+                       description="Write <name>_albedo/_shading (.exr and .png) and decompose.json.")
+    d.add_argument("images", nargs="+")
+    d.add_argument("--checkpoint", required=True)
+    d.add_argument("--out", required=True)
+    d.set_defaults(func=cmd_decompose)
+
+
+def cmd_train(args) -> int:
+    from .train import load_config, train
+
+    train(load_config(args.config, args.preset), args.data, args.out, args.resume, log=lambda m: print(m, file=sys.stderr))
+    return 0
+
+
+def cmd_eval(args) -> int:
+    from .evaluate import evaluate
+
+    print(evaluate(args.checkpoint, args.data, args.out)["text"])
+    return 0
+
+
+def cmd_decompose(args) -> int:
+    from .evaluate import decompose
+
+    for r in decompose(args.images, args.checkpoint, args.out):
+        print(f"{r['image']}: sun_camera {[round(x, 4) for x in r['sun_camera']]}")
+    print(f"wrote {args.out}")
+    return 0

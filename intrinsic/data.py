@@ -1,0 +1,73 @@
+"""Triplets of datagen (``sunlit render --preset primitive|realistic``) as tensors for Chapter 3.
+
+Inputs are the linear EXR images, scaled per triplet by one factor (so that I = A * S still holds across the
+three views), or the camera-pipeline sRGB previews (``input: srgb``), since real footage arrives that way. The
+reconstruction target is always the scaled linear image: the decomposition is physical. Pixels that are not
+geometry (sky) are masked out of every image loss, since there I != A * S.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from estimator.crops import resample
+from estimator.errors import InputError
+from estimator.exr import read_exr
+
+VIEWS = ("ref", "same_albedo", "same_shading")
+
+
+def find_triplets(data_dirs) -> list[Path]:
+    out = []
+    for d in data_dirs:
+        d = Path(d)
+        if not (d / "dataset.yaml").is_file():
+            raise InputError(f"--data: {d} is not a sunlit dataset (no dataset.yaml)")
+        out += sorted(p for p in d.iterdir() if p.name.startswith("triplet_") and (p / "ref" / "meta.json").is_file())
+    if not out:
+        raise InputError(f"--data: no triplets in {', '.join(map(str, data_dirs))}")
+    return out
+
+
+def _chw(a: np.ndarray, size: int) -> np.ndarray:
+    h, w = a.shape[:2]
+    if (h, w) != (size, size):
+        a = resample(a, size, size)
+    return np.ascontiguousarray(a.transpose(2, 0, 1), dtype=np.float32)
+
+
+def load_triplet(folder: Path, size: int, input_kind: str = "linear") -> dict:
+    """Arrays (3 views each) of inputs x, targets I, ground-truth albedo A and shading S, the geometry mask,
+    and the sun in each view's camera frame."""
+    from PIL import Image
+
+    views = [folder / v for v in VIEWS]
+    imgs = [read_exr(v / "image.exr")[..., :3] for v in views]
+    albs = [read_exr(v / "albedo.exr")[..., :3] for v in views]
+    shs = [read_exr(v / "shading.exr")[..., :3] for v in views]
+    mask = (albs[0].max(axis=-1) > 1e-4)[..., None].astype(np.float32)
+    lum = imgs[0] @ np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)
+    k = 0.18 / max(float(lum[mask[..., 0] > 0].mean()) if mask.any() else float(lum.mean()), 1e-6)
+    out = {"I": [_chw(i * k, size) for i in imgs], "A": [_chw(a, size) for a in albs],
+           "S": [_chw(s * k, size) for s in shs], "mask": _chw(mask, size)[:1] > 0.5,
+           "sun": [np.asarray(json.loads((v / "meta.json").read_text())["sun_camera"], dtype=np.float32) for v in views]}
+    if input_kind == "srgb":
+        out["x"] = [_chw(np.asarray(Image.open(v / "image.png").convert("RGB"), dtype=np.float32) / 255.0, size)
+                    for v in views]
+    else:
+        out["x"] = [np.clip(i, 0, 4.0) for i in out["I"]]
+    return out
+
+
+def collate(items: list[dict]):
+    import torch
+
+    def stack(key, j):
+        return torch.from_numpy(np.stack([it[key][j] for it in items]))
+
+    batch = {key: [stack(key, j) for j in range(3)] for key in ("x", "I", "A", "S", "sun")}
+    batch["mask"] = torch.from_numpy(np.stack([it["mask"] for it in items])).float()
+    return batch

@@ -1,0 +1,121 @@
+"""``sunlit eval intrinsic`` and ``sunlit decompose``.
+
+Per dataset: the Table 3.1 statistics of the sun direction (median, mean, min, max angular error), the
+decomposition errors against the ground-truth passes (scale-invariant MSE and local MSE for albedo and
+shading, on geometry pixels), and a PNG grid of image / predicted albedo / predicted shading / ground truth.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from estimator.errors import InputError
+from estimator.stats import error_stats
+
+from .data import find_triplets, load_triplet
+
+
+def _to_u8(chw: np.ndarray, scale: float = 1.0) -> np.ndarray:
+    x = np.clip(np.transpose(chw, (1, 2, 0)) * scale, 0, 1)
+    return (np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055) * 255).astype(np.uint8)
+
+
+def evaluate(checkpoint, data_dirs, out_dir="eval-intrinsic", grid_samples: int = 4) -> dict:
+    import torch
+    from PIL import Image
+
+    from .losses import local_mse, si_mse
+    from .train import load_model
+
+    model, ck = load_model(checkpoint)
+    input_kind = ck["train_config"]["input"]
+    val_every = ck["train_config"]["val_every"]
+    size = model.cfg.input_size
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    report = {}
+    lines = [f"intrinsic model {ck['model_config']} ({checkpoint}), input {input_kind}"]
+    for d in data_dirs:
+        folders = find_triplets([d])
+        for split in ("held-back", "train"):
+            fs = [f for f in folders if (int(f.name.split("_")[1]) % val_every == 0) == (split == "held-back")]
+            if not fs:
+                continue
+            errs, m = [], {"albedo_si_mse": [], "shading_si_mse": [], "albedo_lmse": [], "shading_lmse": []}
+            grid = []
+            for f in fs:
+                t = load_triplet(f, size, input_kind)
+                with torch.no_grad():
+                    x = torch.from_numpy(t["x"][0])[None]
+                    A, S, v = model(x)
+                mask = torch.from_numpy(t["mask"])[None].float()
+                gA, gS = torch.from_numpy(t["A"][0])[None], torch.from_numpy(t["S"][0])[None]
+                m["albedo_si_mse"].append(float(si_mse(A, gA, mask)))
+                m["shading_si_mse"].append(float(si_mse(S, gS, mask)))
+                m["albedo_lmse"].append(float(local_mse(A, gA, max(size // 14, 4), mask)))
+                m["shading_lmse"].append(float(local_mse(S, gS, max(size // 14, 4), mask)))
+                p = v[0].numpy()
+                c = float(p @ t["sun"][0] / max(np.linalg.norm(p), 1e-9))
+                errs.append(float(np.degrees(np.arccos(np.clip(c, -1, 1)))))
+                if len(grid) < grid_samples:
+                    row = [_to_u8(t["I"][0]), _to_u8(A[0].numpy()), _to_u8(S[0].numpy(), 0.5), _to_u8(gA[0].numpy()),
+                           _to_u8(gS[0].numpy(), 0.5)]
+                    grid.append(np.concatenate(row, axis=1))
+            key = f"{Path(d).name}/{split}"
+            st = error_stats(errs)
+            report[key] = {"sun": st.as_dict(), **{k: float(np.mean(v)) for k, v in m.items()}, "triplets": len(fs)}
+            lines.append(st.row(key) + "   " + "  ".join(f"{k} {np.mean(v):.4f}" for k, v in m.items()))
+            if grid:
+                png = out / f"grid_{Path(d).name}_{split}.png"
+                Image.fromarray(np.concatenate(grid, axis=0)).save(png)
+                lines.append(f"  grid (image | albedo | shading | GT albedo | GT shading): {png}")
+    (out / "report.json").write_text(json.dumps(report, indent=2))
+    report["text"] = "\n".join(lines)
+    return report
+
+
+def decompose(images, checkpoint, out_dir) -> list[dict]:
+    """Albedo and shading images plus the sun estimate (camera frame) for any sRGB or EXR image."""
+    import torch
+    from PIL import Image
+
+    from estimator.crops import resample
+    from estimator.exr import read_exr, write_exr
+
+    from .train import load_model
+
+    model, ck = load_model(checkpoint)
+    size = model.cfg.input_size
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    results = []
+    for path in map(Path, images):
+        if not path.is_file():
+            raise InputError(f"{path}: no such image")
+        if path.suffix.lower() == ".exr":
+            lin = read_exr(path)[..., :3]
+            x = lin * (0.18 / max(float(lin.mean()), 1e-6))
+            if ck["train_config"]["input"] == "srgb":
+                x = np.clip(x, 0, 1) ** (1 / 2.2)
+        else:
+            try:
+                x = np.asarray(Image.open(path).convert("RGB"), dtype=np.float32) / 255.0
+            except OSError as exc:
+                raise InputError(f"{path}: unreadable image ({exc})") from exc
+            if ck["train_config"]["input"] == "linear":
+                x = np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4)
+        xt = torch.from_numpy(resample(x, size, size).transpose(2, 0, 1).copy())[None].float()
+        with torch.no_grad():
+            A, S, v = model(xt)
+        stem = out / path.stem
+        write_exr(f"{stem}_albedo.exr", A[0].numpy().transpose(1, 2, 0))
+        write_exr(f"{stem}_shading.exr", S[0].numpy().transpose(1, 2, 0))
+        Image.fromarray(_to_u8(A[0].numpy())).save(f"{stem}_albedo.png")
+        Image.fromarray(_to_u8(S[0].numpy(), 0.5)).save(f"{stem}_shading.png")
+        sun = v[0].numpy() / max(float(np.linalg.norm(v[0].numpy())), 1e-9)
+        results.append({"image": str(path), "sun_camera": [float(s) for s in sun]})
+    (out / "decompose.json").write_text(json.dumps(results, indent=2))
+    return results

@@ -1,0 +1,168 @@
+"""``sunlit train intrinsic``: Siamese triplet training of the Chapter 3 U-Net (Eq. 3.1 + Eq. 3.2)."""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from estimator import config as _cfg
+from estimator.errors import InputError
+from estimator.training import CsvLog, EarlyStopping, load_checkpoint, prepare_run_dir, save_checkpoint
+
+from .data import collate, find_triplets, load_triplet
+
+
+@dataclass(frozen=True)
+class TrainIntrinsicConfig:
+    model: str = "compact"  # paper (288, U-Net), paper-autoencoder (no skips, Sec. 3.5), compact, tiny
+    input: Literal["linear", "srgb"] = "linear"
+    batch_size: int = 4
+    lr: float = 1e-3
+    epochs: int = 30
+    patience: int = 5
+    max_minutes: float = 0.0
+    w_recon: float = 1.0
+    w_light: float = 1.0
+    w_supervised: float = 0.0  # > 0 adds MSE against the ground-truth albedo and shading passes
+    val_every: int = 10
+    seed: int = 0
+    threads: int = 0
+
+
+PRESETS = {
+    "compact": {},
+    "paper": {"model": "paper", "batch_size": 8, "lr": 1e-4, "epochs": 24},
+    "tiny": {"model": "tiny", "batch_size": 2, "epochs": 2},
+}
+
+
+def load_config(path=None, preset=None) -> TrainIntrinsicConfig:
+    if preset and preset not in PRESETS:
+        raise InputError(f"--preset: unknown preset {preset!r} (choose from {', '.join(PRESETS)})")
+    return _cfg.load(TrainIntrinsicConfig, path, PRESETS.get(preset or "compact", {}))
+
+
+def masked(t, mask):
+    return [x * mask for x in t]
+
+
+def step_losses(model, batch, cfg: TrainIntrinsicConfig):
+    from .losses import total_loss
+
+    outs = [model(x) for x in batch["x"]]  # shared weights: the Siamese branches are one network
+    m = batch["mask"]
+    A = masked([o[0] for o in outs], m)
+    S = masked([o[1] for o in outs], m)
+    return total_loss(A, S, masked(batch["I"], m), [o[2] for o in outs], batch["sun"], cfg.w_recon, cfg.w_light,
+                      masked(batch["A"], m), masked(batch["S"], m), cfg.w_supervised), outs
+
+
+def train(cfg: TrainIntrinsicConfig, data_dirs, run_dir, resume=False, progress=True, log=print) -> dict:
+    import torch
+    from tqdm import tqdm
+
+    from .models import build
+
+    run_dir = prepare_run_dir(run_dir, resume)
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
+    torch.manual_seed(cfg.seed)
+    (run_dir / "config.yaml").write_text(_cfg.dump_yaml({"train_intrinsic": _cfg.to_dict(cfg),
+                                                         "data": [str(d) for d in data_dirs]}))
+    folders = find_triplets(data_dirs)
+    train_f = [f for f in folders if int(f.name.split("_")[1]) % cfg.val_every != 0]
+    val_f = [f for f in folders if int(f.name.split("_")[1]) % cfg.val_every == 0]
+    if not train_f or not val_f:
+        raise InputError(f"--data: need at least {cfg.val_every + 1} triplets for train and validation splits")
+    model = build(cfg.model)
+    size = model.cfg.input_size
+    data = {f: load_triplet(f, size, cfg.input) for f in tqdm(folders, desc="load triplets", disable=not progress, leave=False)}
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr)
+    state = {"epoch": 0, "train_seconds": 0.0}
+    stopper = EarlyStopping(cfg.patience)
+    if resume:
+        ck = load_checkpoint(run_dir / "last.pt")
+        model.load_state_dict(ck["model"])
+        opt.load_state_dict(ck["optimizer"])
+        state = ck["state"]
+        stopper.load(ck["early_stopping"])
+    cols = ["epoch", "loss", "recon", "L1", "L2", "L3", "L4", "lighting", "supervised", "val_loss", "val_median_deg",
+            "triplets_per_s", "train_seconds"]
+    logger = CsvLog(run_dir / "log.csv", cols)
+
+    def validate():
+        model.eval()
+        tot, errs = [], []
+        with torch.no_grad():
+            for i in range(0, len(val_f), cfg.batch_size):
+                b = collate([data[f] for f in val_f[i:i + cfg.batch_size]])
+                terms, outs = step_losses(model, b, cfg)
+                tot.append(float(terms["total"]))
+                for o, t in zip(outs, b["sun"]):
+                    c = (o[2] * t).sum(1) / o[2].norm(dim=1).clamp_min(1e-8)
+                    errs += list(torch.rad2deg(torch.arccos(c.clamp(-1, 1))).numpy())
+        model.train()
+        return float(np.mean(tot)), float(np.median(errs))
+
+    def save(path):
+        save_checkpoint(path, {"model": model.state_dict(), "optimizer": opt.state_dict(), "state": state,
+                               "early_stopping": stopper.state(), "model_config": cfg.model,
+                               "train_config": _cfg.to_dict(cfg)})
+
+    stop = "epochs done"
+    try:
+        while state["epoch"] < cfg.epochs:
+            rng = np.random.default_rng([cfg.seed, state["epoch"]])
+            order = [train_f[i] for i in rng.permutation(len(train_f))]
+            sums: dict[str, float] = {}
+            t0 = time.perf_counter()
+            steps = range(0, len(order), cfg.batch_size)
+            for i in tqdm(steps, desc=f"epoch {state['epoch'] + 1}/{cfg.epochs}", disable=not progress, leave=False):
+                terms, _ = step_losses(model, collate([data[f] for f in order[i:i + cfg.batch_size]]), cfg)
+                opt.zero_grad(set_to_none=True)
+                terms["total"].backward()
+                opt.step()
+                for k, v in terms.items():
+                    sums[k] = sums.get(k, 0.0) + v.item()
+            dt = time.perf_counter() - t0
+            state["train_seconds"] += dt
+            state["epoch"] += 1
+            vloss, vmed = validate()
+            n = len(steps)
+            logger.row(epoch=state["epoch"], loss=sums["total"] / n, recon=sums["recon"] / n,
+                       **{k: sums[k] / n for k in ("L1", "L2", "L3", "L4", "lighting")},
+                       supervised=sums.get("supervised", 0.0) / n, val_loss=vloss, val_median_deg=vmed,
+                       triplets_per_s=len(order) / dt, train_seconds=state["train_seconds"])
+            improved = stopper.update(vloss)
+            save(run_dir / "last.pt")
+            if improved:
+                save(run_dir / "best.pt")
+            log(f"epoch {state['epoch']}: loss {sums['total'] / n:.4f}, val loss {vloss:.4f}, val sun median {vmed:.1f} deg")
+            if stopper.should_stop:
+                stop = f"early stop after {cfg.patience} epochs without improvement"
+                break
+            if cfg.max_minutes and state["train_seconds"] > cfg.max_minutes * 60:
+                stop = f"time budget of {cfg.max_minutes} min reached"
+                break
+    finally:
+        logger.close()
+    summary = {"stop": stop, "best_val_loss": stopper.best, "epochs": state["epoch"], "train_triplets": len(train_f),
+               "val_triplets": len(val_f), "train_seconds": state["train_seconds"]}
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    log(f"{stop}; best validation loss {stopper.best:.4f}")
+    return summary
+
+
+def load_model(checkpoint: str | Path):
+    from .models import build
+
+    ck = load_checkpoint(Path(checkpoint))
+    model = build(ck["model_config"])
+    model.load_state_dict(ck["model"])
+    model.eval()
+    return model, ck

@@ -1,0 +1,111 @@
+"""Chapter 3: losses, a few training steps, checkpoint reload, ONNX export, eval and decompose."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from intrinsic.losses import lighting_loss, recon_terms, si_mse
+from intrinsic.models import CONFIGS, build
+
+
+def _triplet(seed=0, n=2, s=16):
+    g = torch.Generator().manual_seed(seed)
+    A1, A3 = torch.rand(n, 3, s, s, generator=g), torch.rand(n, 3, s, s, generator=g)
+    S1, S2 = torch.rand(n, 3, s, s, generator=g) * 2, torch.rand(n, 3, s, s, generator=g) * 2
+    return (A1, A1.clone(), A3), (S1, S2, S1.clone()), (A1 * S1, A1 * S2, A3 * S1)
+
+
+def test_losses_zero_for_perfect_and_grow_for_wrong():
+    A, S, I = _triplet()
+    assert all(float(v) < 1e-12 for v in recon_terms(A, S, I).values())
+    wrong = recon_terms((A[2], A[1], A[0]), S, I)  # swapped albedos
+    assert float(wrong["L1"]) > 0.01 and float(wrong["L4"]) > 0.01
+    v = torch.tensor([[0.0, 0.6, -0.8]])
+    assert float(lighting_loss(v * 3, v)) == pytest.approx(0.0, abs=1e-7)
+    assert float(lighting_loss(-v, v)) == pytest.approx(2.0)
+    assert float(si_mse(A[0] * 4, A[0]).max()) < 1e-10  # scale-invariant
+
+
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_models_forward(name):
+    m = build(name).eval()
+    s = m.cfg.input_size if name in ("tiny", "compact", "compact-autoencoder") else 64
+    with torch.no_grad():
+        a, sh, v = m(torch.rand(1, 3, s, s))
+    assert a.shape == sh.shape == (1, 3, s, s) and v.shape == (1, 3)
+    assert float(a.min()) >= 0 and float(a.max()) <= 1 and float(sh.min()) >= 0
+
+
+def test_few_steps_reduce_the_loss():
+    from intrinsic.losses import total_loss
+
+    torch.manual_seed(0)
+    m = build("tiny")
+    opt = torch.optim.Adam(m.parameters(), 3e-3)
+    A, S, I = _triplet(1, 2, 32)
+    sun = [torch.nn.functional.normalize(torch.tensor([[0.3, 0.5, -0.8]] * 2), dim=1)] * 3
+    losses = []
+    for _ in range(30):
+        outs = [m(x) for x in I]
+        t = total_loss([o[0] for o in outs], [o[1] for o in outs], list(I), [o[2] for o in outs], sun)
+        opt.zero_grad()
+        t["total"].backward()
+        opt.step()
+        losses.append(float(t["total"]))
+    assert losses[-1] < 0.7 * losses[0]
+
+
+def test_onnx_export_matches_torch(tmp_path):
+    import onnxruntime as ort
+
+    m = build("tiny").eval()
+    x = torch.rand(1, 3, 32, 32)
+    torch.onnx.export(m, x, tmp_path / "u.onnx", input_names=["image"], output_names=["albedo", "shading", "sun"],
+                      opset_version=17, dynamo=False)
+    with torch.no_grad():
+        ref = [t.numpy() for t in m(x)]
+    got = ort.InferenceSession(str(tmp_path / "u.onnx"), providers=["CPUExecutionProvider"]).run(None, {"image": x.numpy()})
+    assert all(np.abs(a - b).max() < 1e-4 for a, b in zip(ref, got))
+
+
+@pytest.fixture(scope="module")
+def triplets(tmp_path_factory):
+    from datagen.config import load_config
+    from datagen.render import render_dataset
+
+    root = tmp_path_factory.mktemp("trip")
+    p = root / "c.yaml"
+    p.write_text("scene: {kind: primitive, objects: [3, 4]}\nimage: {width: 32, height: 32, samples: 2}\n")
+    render_dataset(load_config(p), root / "ds", count=11, seed=5, progress=False)
+    return root / "ds"
+
+
+def test_train_resume_eval_decompose(triplets, tmp_path):
+    base = [sys.executable, "-m", "estimator.cli"]
+    run = tmp_path / "run"
+    r = subprocess.run(base + ["train", "intrinsic", "--preset", "tiny", "--data", str(triplets), "--out", str(run)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert len((run / "log.csv").read_text().splitlines()) == 3  # header + 2 epochs
+    from intrinsic.train import load_model
+
+    m1, _ = load_model(run / "best.pt")
+    m2, _ = load_model(run / "best.pt")
+    x = torch.rand(1, 3, 32, 32)
+    with torch.no_grad():
+        assert all(torch.equal(a, b) for a, b in zip(m1(x), m2(x)))  # reloads to identical outputs
+    r = subprocess.run(base + ["eval", "intrinsic", "--checkpoint", str(run / "best.pt"), "--data", str(triplets),
+                               "--out", str(tmp_path / "ev")], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    rep = json.loads((tmp_path / "ev/report.json").read_text())
+    assert rep["ds/held-back"]["triplets"] == 2 and "albedo_si_mse" in rep["ds/train"]
+    assert (tmp_path / "ev/grid_ds_held-back.png").is_file()
+    img = next(triplets.glob("triplet_*/ref/image.png"))
+    r = subprocess.run(base + ["decompose", str(img), "--checkpoint", str(run / "best.pt"), "--out", str(tmp_path / "d")],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "d/image_albedo.exr").is_file() and (tmp_path / "d/image_shading.png").is_file()
