@@ -22,7 +22,7 @@ def _triplet(seed=0, n=2, s=16):
 def test_losses_zero_for_perfect_and_grow_for_wrong():
     A, S, I = _triplet()
     assert all(float(v) < 1e-12 for v in recon_terms(A, S, I).values())
-    wrong = recon_terms((A[2], A[1], A[0]), S, I)  # swapped albedos
+    wrong = recon_terms((A[2], A[2], A[0]), S, I)  # predicted A3 for the ref pair and A1 for the third
     assert float(wrong["L1"]) > 0.01 and float(wrong["L4"]) > 0.01
     v = torch.tensor([[0.0, 0.6, -0.8]])
     assert float(lighting_loss(v * 3, v)) == pytest.approx(0.0, abs=1e-7)
