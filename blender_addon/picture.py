@@ -56,8 +56,8 @@ def main(argv=None) -> int:
             bs.setup_render(scene, w, h, a.samples, passes=False, denoise=True, filter_width_px=1.5)
             scene.render.film_transparent = True
             bs.add_camera(scene, R, loc, cam["hfov_deg"])
-            bs.set_sky_blender(scene, sun, 3.0, "PREETHAM", strength=1.0)
-            bs.add_sun_lamp(scene, sun, strength=4.0, angle_deg=1.0)
+            bs.set_sky_blender(scene, sun, 3.0, "PREETHAM", strength=0.5)
+            bs.add_sun_lamp(scene, sun, strength=1.6, angle_deg=1.0)
             import bpy
 
             bpy.ops.mesh.primitive_monkey_add(size=1.4, location=(ahead[0], ahead[1], 0.75))
