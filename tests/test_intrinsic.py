@@ -55,7 +55,7 @@ def test_few_steps_reduce_the_loss():
         opt.zero_grad()
         t["total"].backward()
         opt.step()
-        losses.append(float(t["total"]))
+        losses.append(t["total"].item())
     assert losses[-1] < 0.7 * losses[0]
 
 
