@@ -77,7 +77,7 @@ def demo_picture(res, truth, seq: Path, poses: dict, path: Path, err: float) -> 
     import numpy as np
     from PIL import Image
 
-    from .plots import _polar
+    from .plots import draw_sky_dome, save_figure
 
     fig = plt.figure(figsize=(12, 5.2), dpi=100)
     frames = poses["frames"][:8]
@@ -87,18 +87,6 @@ def demo_picture(res, truth, seq: Path, poses: dict, path: Path, err: float) -> 
         ax.set_axis_off()
         ax.set_title(f"frame {i}", fontsize=8)
     ax = fig.add_axes([0.62, 0.08, 0.34, 0.8], projection="polar")
-    ax.set_theta_zero_location("N")
-    ax.set_theta_direction(-1)
-    _polar(ax, np.concatenate([f.crops_world for f in res.frames]), s=5, c="0.6", alpha=0.5, label="crops")
-    _polar(ax, np.stack([f.sun_world for f in res.frames]), s=36, c="tab:blue", label="frames")
-    _polar(ax, res.sun_world, s=200, c="tab:orange", marker="*", edgecolors="k", label="estimate")
-    _polar(ax, truth, s=160, facecolors="none", edgecolors="tab:red", linewidths=2, label="truth")
-    ax.set_rlim(0, 100)
-    ax.set_rticks([0, 30, 60, 90])
-    ax.set_yticklabels(["90°", "60°", "30°", "0°"], fontsize=7)
+    draw_sky_dome(ax, res, truth, legend_cols=4)
     ax.set_title(f"sun on the sky dome (N up, E right): error {err:.1f}°", fontsize=10)
-    ax.legend(loc="lower left", bbox_to_anchor=(-0.15, -0.12), fontsize=8, ncol=4)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)

@@ -9,14 +9,39 @@ import numpy as np
 from .geometry import elevation_azimuth
 
 
+def save_figure(fig, out: str | Path) -> Path:
+    """Lay out, write (creating the folder) and close a matplotlib figure."""
+    import matplotlib.pyplot as plt
+
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out)
+    plt.close(fig)
+    return out
+
+
 def _polar(ax, v, **kw):
     el, az = elevation_azimuth(np.atleast_2d(v))
     ax.scatter(np.radians(az), 90 - el, **kw)
 
 
+def draw_sky_dome(ax, result, truth=None, legend_cols: int = 2) -> None:
+    """On a polar axis (zenith at the centre, north up, east right): every crop, every frame's spatial
+    estimate, the sequence result, and the truth when known."""
+    ax.set_theta_zero_location("N")
+    ax.set_theta_direction(-1)
+    _polar(ax, np.concatenate([f.crops_world for f in result.frames]), s=5, c="0.6", alpha=0.5, label="crops")
+    _polar(ax, np.stack([f.sun_world for f in result.frames]), s=36, c="tab:blue", label="frames (spatial)")
+    _polar(ax, result.sun_world, s=180, c="tab:orange", marker="*", edgecolors="k", label="result")
+    if truth is not None:
+        _polar(ax, truth, s=150, facecolors="none", edgecolors="tab:red", linewidths=2, label="truth")
+    ax.set_rlim(0, 100)
+    ax.set_rticks([0, 30, 60, 90])
+    ax.set_yticklabels(["90°", "60°", "30°", "0°"], fontsize=7)
+    ax.legend(loc="lower left", bbox_to_anchor=(-0.12, -0.14), fontsize=8, ncol=legend_cols)
+
+
 def plot_sequence_estimate(result, out: str | Path, truth=None, title: str | None = None) -> Path:
-    """Sky-dome plot (zenith at the centre, north up, east right): every crop, every frame's spatial estimate,
-    the sequence result, and the truth when known."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -24,24 +49,8 @@ def plot_sequence_estimate(result, out: str | Path, truth=None, title: str | Non
 
     fig = plt.figure(figsize=(6, 6), dpi=110)
     ax = fig.add_subplot(projection="polar")
-    ax.set_theta_zero_location("N")
-    ax.set_theta_direction(-1)
-    crops = np.concatenate([f.crops_world for f in result.frames])
-    _polar(ax, crops, s=6, c="0.6", alpha=0.5, label="crops")
-    _polar(ax, np.stack([f.sun_world for f in result.frames]), s=40, c="tab:blue", label="frames (spatial)")
-    _polar(ax, result.sun_world, s=160, c="tab:orange", marker="*", edgecolors="k", label="result")
-    if truth is not None:
-        _polar(ax, truth, s=140, facecolors="none", edgecolors="tab:red", linewidths=2, label="truth")
-    ax.set_rlim(0, 110)
-    ax.set_rticks([0, 30, 60, 90])
-    ax.set_yticklabels(["90°", "60°", "30°", "0°"])
-    ax.axhline(0)
+    draw_sky_dome(ax, result, truth)
     ax.set_title(title or f"sun: elevation {result.elevation_deg:.1f}°, azimuth {result.azimuth_deg:.1f}°, "
                           f"spread {result.spread_deg:.1f}°", fontsize=10)
-    ax.legend(loc="lower left", bbox_to_anchor=(-0.1, -0.12), fontsize=8, ncol=2)
     fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out)

@@ -67,8 +67,6 @@ def plot_cumulative(curves: dict[str, np.ndarray], out: str | Path, title: str =
     ax.legend(loc="lower right")
     ax.set_title(title)
     fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
-    plt.close(fig)
-    return out
+    from .plots import save_figure
+
+    return save_figure(fig, out)

@@ -72,12 +72,25 @@ def test_static_camera_single_image_and_video(seq, tiny_model, tmp_path):
     assert len(json.loads((tmp_path / "v.json").read_text())["frames"]) == 5
 
 
-def test_shipped_model_is_the_default(seq, tmp_path):
+def test_shipped_model_is_the_default_and_plots(seq, tmp_path):
     folder, truth = seq
-    r = run([folder, "--poses", folder / "poses.json", "--json", tmp_path / "d.json"])
+    r = run([folder, "--poses", folder / "poses.json", "--json", tmp_path / "d.json", "--plot", tmp_path / "d.png"])
     assert r.returncode == 0, r.stderr
     js = json.loads((tmp_path / "d.json").read_text())
     assert js["model"].startswith("sunnet")
+    assert (tmp_path / "d.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_demo_runs_on_defaults(tmp_path):
+    """The README's main job: render a sequence, estimate, print estimate/truth/error, write the picture."""
+    r = subprocess.run([sys.executable, "-m", "estimator.cli", "demo", "--out", str(tmp_path / "demo")],
+                       capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-2000:]
+    for word in ("estimate", "truth", "error", "estimate.png"):
+        assert word in r.stdout
+    js = json.loads((tmp_path / "demo/estimate.json").read_text())
+    assert 0 <= js["error_deg"] <= 180 and len(js["frames"]) == 8
+    assert (tmp_path / "demo/estimate.png").stat().st_size > 10_000
 
 
 def _bad(args, match, tmp_path):

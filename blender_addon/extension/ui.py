@@ -36,23 +36,20 @@ def draw_panel(layout, context):
         layout.label(text=props.status)
 
 
-class SUNLIT_PT_clip(bpy.types.Panel):
+class _SunlitPanel:
     bl_label = "Sunlit"
+    bl_region_type = "UI"
+    bl_category = "Sunlit"
+
+    def draw(self, context):
+        draw_panel(self.layout, context)
+
+
+class SUNLIT_PT_clip(_SunlitPanel, bpy.types.Panel):
     bl_idname = "SUNLIT_PT_clip"
     bl_space_type = "CLIP_EDITOR"
-    bl_region_type = "UI"
-    bl_category = "Sunlit"
-
-    def draw(self, context):
-        draw_panel(self.layout, context)
 
 
-class SUNLIT_PT_view3d(bpy.types.Panel):
-    bl_label = "Sunlit"
+class SUNLIT_PT_view3d(_SunlitPanel, bpy.types.Panel):
     bl_idname = "SUNLIT_PT_view3d"
     bl_space_type = "VIEW_3D"
-    bl_region_type = "UI"
-    bl_category = "Sunlit"
-
-    def draw(self, context):
-        draw_panel(self.layout, context)
