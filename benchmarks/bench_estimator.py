@@ -2,12 +2,9 @@
 ONNX Runtime; aggregation time per sequence; training throughput in crops per second."""
 
 import os
-import sys
 import tempfile
-import time
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+from common import timeit  # also puts the repository on sys.path and sets OPENBLAS_NUM_THREADS
 
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
@@ -16,14 +13,6 @@ from estimator.aggregate import aggregate  # noqa: E402
 from estimator.inference import DEFAULT_MODEL, OnnxSunNet, export_onnx  # noqa: E402
 from estimator.losses import sun_losses  # noqa: E402
 from estimator.models import build_sunnet  # noqa: E402
-
-
-def timeit(fn, reps):
-    fn()
-    t = time.perf_counter()
-    for _ in range(reps):
-        fn()
-    return (time.perf_counter() - t) / reps
 
 
 def main():

@@ -2,26 +2,14 @@
 backward + AdamW) and milliseconds per image in inference, torch against ONNX Runtime."""
 
 import os
-import sys
 import tempfile
-import time
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+from common import timeit  # also puts the repository on sys.path and sets OPENBLAS_NUM_THREADS
 
-import numpy  # noqa: E402,F401  (loaded after OPENBLAS_NUM_THREADS is set)
 import torch  # noqa: E402
 
 from intrinsic.losses import total_loss  # noqa: E402
 from intrinsic.models import build  # noqa: E402
-
-
-def timeit(fn, reps):
-    fn()
-    t = time.perf_counter()
-    for _ in range(reps):
-        fn()
-    return (time.perf_counter() - t) / reps
 
 
 def main():
