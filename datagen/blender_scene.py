@@ -23,8 +23,7 @@ from ._bpy import import_bpy
 bpy = import_bpy()
 from mathutils import Matrix, Vector  # noqa: E402  (mathutils ships with bpy)
 
-# Blender's PREETHAM radiance / estimator.sky.preetham_radiance (kcd/m^2); measured: 0.0600 +- 0.0001.
-BLENDER_PREETHAM_SCALE = 0.06
+from .lighting import BLENDER_PREETHAM_SCALE  # noqa: E402,F401  (re-exported for Blender-side callers)
 
 PASSES = ("Combined", "DiffCol", "DiffDir", "DiffInd", "Normal", "Depth")
 

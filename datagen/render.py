@@ -213,11 +213,11 @@ class Renderer:
                 "cycles_total_s": sum(t["cycles_total_s"] for t in timings), "renders": len(timings)}
 
     def _scene_desc(self, rng_geo, rng_mat):
-        from .scenes import assign_materials, build_scene
+        from .scenes import build_scene, resample_materials
 
         c = self.cfg.scene
         desc = build_scene(c.kind, rng_geo, c.objects, self.user_meshes, c.user_mesh_count)
-        return assign_materials(desc, rng_mat, c.texture_probability, c.albedo_value)
+        return resample_materials(desc, rng_mat, c.texture_probability, c.albedo_value)
 
     def _base_meta(self, seed, index, desc):
         return {"seed": int(seed), "index": int(index), "scene": desc.summary(), "config_kind": self.cfg.output.kind}

@@ -123,13 +123,10 @@ def sample_material(role: str, rng: np.random.Generator, texture_probability: fl
 
 def resample_materials(scene: Scene, rng: np.random.Generator, texture_probability: float = 0.6,
                        albedo_value=(0.05, 0.85)) -> Scene:
-    """Same geometry, new materials for every object (the triplet's "different albedo")."""
+    """Same geometry, new materials for every object: the first draw of a scene's materials, and the
+    triplet's "different albedo"."""
     objs = [replace(o, material=sample_material(o.role, rng, texture_probability, albedo_value)) for o in scene.objects]
     return replace(scene, objects=objs)
-
-
-def assign_materials(scene: Scene, rng, texture_probability=0.6, albedo_value=(0.05, 0.85)) -> Scene:
-    return resample_materials(scene, rng, texture_probability, albedo_value)
 
 
 # ---------------------------------------------------------------------------------------------- geometry

@@ -22,7 +22,7 @@ from . import config as _cfg
 from .crops import cut_crops, perspective_from_equirect, sample_crops, sample_view
 from .errors import InputError
 from .exr import read_exr
-from .training import CsvLog, EarlyStopping, load_checkpoint, prepare_run_dir, save_checkpoint
+from .training import CsvLog, EarlyStopping, close_epoch, load_checkpoint, prepare_run_dir, save_checkpoint
 
 
 @dataclass(frozen=True)
@@ -158,16 +158,13 @@ def make_batch(train: list[Source], cfg: TrainSingleConfig, seed_seq, size: int)
 
 def validation_set(val: list[Source], cfg: TrainSingleConfig, size: int):
     rng = np.random.default_rng([cfg.seed, 999])
-    xs, ys, frame_ids = [], [], []
-    fid = 0
+    xs, ys = [], []
     for src in val:
         for _ in range(cfg.val_frames if src.kind == "panorama" else 1):
             x, y, _ = crops_with_labels(src, replace(cfg, flip=False), rng, cfg.crops_per_frame, size)
             xs.append(x)
             ys.append(y)
-            frame_ids += [fid] * len(x)
-            fid += 1
-    return np.concatenate(xs), np.concatenate(ys), np.asarray(frame_ids)
+    return np.concatenate(xs), np.concatenate(ys)
 
 
 # ------------------------------------------------------------------------------------------ training
@@ -183,7 +180,6 @@ def train(cfg: TrainSingleConfig, data_dirs, run_dir: str | Path, resume: bool =
     from .models import build_sunnet
 
     run_dir = prepare_run_dir(run_dir, resume)
-    last = run_dir / "last.pt"
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
@@ -205,14 +201,14 @@ def train(cfg: TrainSingleConfig, data_dirs, run_dir: str | Path, resume: bool =
     state = {"epoch": 0, "train_seconds": 0.0, "crops_seen": 0}
     stopper = EarlyStopping(cfg.patience)
     if resume:
-        ck = load_checkpoint(last)
+        ck = load_checkpoint(run_dir / "last.pt")
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["optimizer"])
         sched.load_state_dict(ck["scheduler"])
         state = ck["state"]
         stopper.load(ck["early_stopping"])
         log(f"resumed {run_dir} at epoch {state['epoch']}")
-    xv, yv, fv = validation_set(val_src, cfg, size)
+    xv, yv = validation_set(val_src, cfg, size)
     logger = CsvLog(run_dir / "log.csv", ["epoch", "lr", "loss", "cosine", "norm", "hemi", "train_median_deg",
                                           "val_median_deg", "val_mean_deg", "crops_per_s", "train_seconds"])
 
@@ -275,17 +271,11 @@ def train(cfg: TrainSingleConfig, data_dirs, run_dir: str | Path, resume: bool =
                        cosine=sums["cosine"] / n, norm=sums["norm"] / n, hemi=sums["hemi"] / n,
                        train_median_deg=train_med, val_median_deg=vmed, val_mean_deg=vmean,
                        crops_per_s=n * cfg.batch_size / dt, train_seconds=state["train_seconds"])
-            improved = stopper.update(vmed)
-            save(last)
-            if improved:
-                save(run_dir / "best.pt")
+            reason = close_epoch(stopper, vmed, save, run_dir, state["train_seconds"], cfg.max_minutes)
             log(f"epoch {epoch + 1}: loss {sums['total'] / n:.3f}, train median {train_med:.1f} deg, val median "
                 f"{vmed:.1f} deg (best {stopper.best:.1f}), {n * cfg.batch_size / dt:.0f} crops/s")
-            if stopper.should_stop:
-                stop_reason = f"early stop: no validation improvement in {cfg.patience} epochs"
-                break
-            if cfg.max_minutes and state["train_seconds"] > cfg.max_minutes * 60:
-                stop_reason = f"time budget of {cfg.max_minutes} min reached"
+            if reason:
+                stop_reason = reason
                 break
     finally:
         logger.close()

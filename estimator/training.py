@@ -86,3 +86,18 @@ class EarlyStopping:
 
     def load(self, state: dict) -> None:
         self.best, self.bad_epochs, self.history = state["best"], state["bad_epochs"], list(state.get("history", []))
+
+
+def close_epoch(stopper: EarlyStopping, score: float, save, run_dir: Path, train_seconds: float,
+                max_minutes: float) -> str | None:
+    """Record the epoch's validation score, write last.pt (and best.pt when it improved) with ``save(path)``,
+    and return why training should stop now, or None."""
+    improved = stopper.update(score)
+    save(Path(run_dir) / "last.pt")
+    if improved:
+        save(Path(run_dir) / "best.pt")
+    if stopper.should_stop:
+        return f"early stop: no validation improvement in {stopper.patience} epochs"
+    if max_minutes and train_seconds > max_minutes * 60:
+        return f"time budget of {max_minutes} min reached"
+    return None

@@ -12,7 +12,7 @@ import numpy as np
 
 from estimator import config as _cfg
 from estimator.errors import InputError
-from estimator.training import CsvLog, EarlyStopping, load_checkpoint, prepare_run_dir, save_checkpoint
+from estimator.training import CsvLog, EarlyStopping, close_epoch, load_checkpoint, prepare_run_dir, save_checkpoint
 
 from .data import collate, find_triplets, load_triplet
 
@@ -138,16 +138,10 @@ def train(cfg: TrainIntrinsicConfig, data_dirs, run_dir, resume=False, progress=
                        **{k: sums[k] / n for k in ("L1", "L2", "L3", "L4", "lighting")},
                        supervised=sums.get("supervised", 0.0) / n, val_loss=vloss, val_median_deg=vmed,
                        triplets_per_s=len(order) / dt, train_seconds=state["train_seconds"])
-            improved = stopper.update(vloss)
-            save(run_dir / "last.pt")
-            if improved:
-                save(run_dir / "best.pt")
+            reason = close_epoch(stopper, vloss, save, run_dir, state["train_seconds"], cfg.max_minutes)
             log(f"epoch {state['epoch']}: loss {sums['total'] / n:.4f}, val loss {vloss:.4f}, val sun median {vmed:.1f} deg")
-            if stopper.should_stop:
-                stop = f"early stop after {cfg.patience} epochs without improvement"
-                break
-            if cfg.max_minutes and state["train_seconds"] > cfg.max_minutes * 60:
-                stop = f"time budget of {cfg.max_minutes} min reached"
+            if reason:
+                stop = reason
                 break
     finally:
         logger.close()

@@ -51,7 +51,7 @@ def test_scene_sampling_is_deterministic_and_materials_resample_separately():
     roles = a.summary()["roles"]
     for role in ("building", "roof", "car", "tyre", "pole", "foliage", "terrain", "road", "sidewalk"):
         assert roles.get(role, 0) > 0, role
-    m1 = scenes.assign_materials(a, np.random.default_rng(1))
+    m1 = scenes.resample_materials(a, np.random.default_rng(1))
     m3 = scenes.resample_materials(m1, np.random.default_rng(2))
     assert all(np.array_equal(x.vertices, y.vertices) for x, y in zip(m1.objects, m3.objects))
     assert sum(x.material != y.material for x, y in zip(m1.objects, m3.objects)) > len(m1.objects) * 0.9
