@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
 import tempfile
 
 from estimator.errors import SunlitError
@@ -12,7 +14,8 @@ def import_bpy():
     """Import and return ``bpy``. Points Blender's user folders at a temporary directory unless the caller
     already set ``BLENDER_USER_RESOURCES`` (bpy would otherwise write under ~/.config/blender)."""
     if "BLENDER_USER_RESOURCES" not in os.environ:
-        os.environ["BLENDER_USER_RESOURCES"] = tempfile.mkdtemp(prefix="sunlit-blender-")
+        os.environ["BLENDER_USER_RESOURCES"] = tmp = tempfile.mkdtemp(prefix="sunlit-blender-")
+        atexit.register(shutil.rmtree, tmp, True)
     try:
         import bpy  # noqa: PLC0415
     except ImportError as exc:

@@ -26,6 +26,18 @@ def register(sub) -> None:
     p.add_argument("--resume", action="store_true", help="continue a killed run; completed samples are kept")
     p.add_argument("--workers", type=int, default=1, help="Blender processes in parallel (default 1)")
     p.add_argument("--check", metavar="DIR", help="verify an existing dataset instead of rendering")
+    r = p.add_argument_group("Ray (the sunlit[ray] extra): render across a cluster")
+    r.add_argument("--ray", nargs="?", const="local", metavar="ADDRESS",
+                   help="render as Ray tasks, one warm Blender per shard; without ADDRESS a local Ray instance "
+                        "is started, with one (e.g. HEAD:6379 or auto) the cluster is joined")
+    r.add_argument("--ray-shards", type=int, metavar="N", help="shards of samples (default: 2 per cluster CPU)")
+    r.add_argument("--ray-storage", choices=["shared", "local"], default="shared",
+                   help="shared: nodes write into --out on a shared file system (default); local: nodes render "
+                        "into --ray-local-dir and each sample is gathered into --out on this machine")
+    r.add_argument("--ray-local-dir", metavar="DIR", help="node-local folder for --ray-storage local "
+                                                            "(default: the system temp folder)")
+    r.add_argument("--ray-cpus-per-task", type=int, default=1, metavar="N",
+                   help="CPUs (and Cycles threads) per shard task (default 1)")
     p.set_defaults(func=run)
 
 
@@ -44,8 +56,16 @@ def run(args) -> int:
     from .render import parse_shard, render_dataset
 
     cfg = load_config(args.config, args.preset)
-    rep = render_dataset(cfg, args.out, args.count, args.seed, parse_shard(args.shard), args.resume, args.workers,
-                         preset=args.preset)
+    if args.ray:
+        if args.shard or args.workers != 1:
+            raise InputError("--ray: shards and workers come from the Ray cluster; drop --shard and --workers")
+        from .ray_render import render_dataset_ray
+
+        rep = render_dataset_ray(cfg, args.out, args.count, args.seed, args.resume, args.preset, args.ray,
+                                 args.ray_shards, args.ray_storage, args.ray_local_dir, args.ray_cpus_per_task)
+    else:
+        rep = render_dataset(cfg, args.out, args.count, args.seed, parse_shard(args.shard), args.resume,
+                             args.workers, preset=args.preset)
     n = len(rep.rendered)
     if n:
         cyc = sum(r["cycles_total_s"] for r in rep.rendered)
@@ -54,6 +74,13 @@ def run(args) -> int:
               f"overhead ratio wall/Cycles {wall / max(cyc, 1e-9):.2f}); skipped {rep.skipped} already done")
     else:
         print(f"nothing to render; {rep.skipped} samples already done")
+    if rep.ray:
+        sh = rep.ray["shards"]
+        again = sum(v - 1 for v in rep.ray["deliveries"].values() if v > 1)
+        print(f"Ray: {rep.ray['n_shards']} shards, {len(rep.ray['task_starts'])} task starts "
+              f"({len(rep.ray['task_starts']) - rep.ray['n_shards']} retried), {again} duplicate deliveries dropped, "
+              f"Blender start-up {sum(s['startup_s'] for s in sh) / max(len(sh), 1):.2f} s per shard, "
+              f"storage {rep.ray['storage']}")
     if rep.failed:
         print(f"{len(rep.failed)} samples failed", file=sys.stderr)
         return 1

@@ -305,14 +305,18 @@ _WORKER: Renderer | None = None
 _WORKER_ERROR: str | None = None
 
 
+def _clean_sys_path() -> None:
+    """A spawned worker inherits the parent's sys.path, which holds Blender's own scripts/modules once bpy is
+    imported there; its `bpy` package would shadow the pip module's, so drop those entries first."""
+    if "bpy" not in sys.modules:
+        sys.path[:] = [p for p in sys.path if f"{os.sep}bpy{os.sep}" not in p]
+
+
 def _worker_init(cfg_dict: dict, threads: int) -> None:
     """Start a worker's warm Blender. Never raises: a failing initializer makes multiprocessing respawn
     workers forever, so the error is kept and reported per sample instead."""
     global _WORKER, _WORKER_ERROR
-    # A spawned worker inherits the parent's sys.path, which holds Blender's own scripts/modules once bpy is
-    # imported there; its `bpy` package would shadow the pip module's, so drop those entries first.
-    if "bpy" not in sys.modules:
-        sys.path[:] = [p for p in sys.path if f"{os.sep}bpy{os.sep}" not in p]
+    _clean_sys_path()
     try:
         from .config import RenderConfig as _RC
 
@@ -337,6 +341,7 @@ class RenderReport:
     skipped: int
     failed: list
     wall_s: float
+    ray: dict | None = None  # --ray: per-shard reports, deliveries per sample, task starts
 
 
 def prepare_dataset(cfg: RenderConfig, out_dir: Path, count: int, seed: int, resume: bool, preset: str | None) -> None:

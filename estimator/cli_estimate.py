@@ -8,8 +8,6 @@ import sys
 import tempfile
 from pathlib import Path
 
-from .errors import InputError
-
 TRAIN_SUB = None  # other packages add `sunlit train <model>` subcommands here
 EVAL_SUB = None
 
@@ -26,13 +24,18 @@ def register(sub) -> None:
     e.add_argument("--poses", help="poses.json with R_world_from_camera per frame (see shared/contracts.md)")
     e.add_argument("--hfov", type=float, help="horizontal field of view in degrees (overrides poses.json)")
     e.add_argument("--method", choices=["four-stage", "e2e", "auto"], default="auto",
-                   help="estimator (default auto: the best shipped model, today four-stage)")
+                   help="four-stage (Sec. 4.2.1), e2e (the Transformer of Sec. 4.2.2, which also estimates the "
+                        "Lalonde-Matthews sky) or auto (default: the shipped model with the lower error on the "
+                        "project's held-back sequences)")
     e.add_argument("--model", help="model file: .onnx (ONNX Runtime) or a training checkpoint .pt (torch); "
                                    "default: the shipped model")
     e.add_argument("--json", dest="json_out", help="write the result as JSON to this file")
     e.add_argument("--seed", type=int, default=0, help="seed of the crop sampling (default 0)")
-    e.add_argument("--crops", type=int, default=32, help="crops per frame (default 32)")
-    e.add_argument("--max-frames", type=int, default=64, help="frames to sample at most (default 64)")
+    e.add_argument("--crops", type=int, default=32, help="four-stage: crops per frame (default 32); e2e uses the "
+                                                          "model's own count")
+    e.add_argument("--max-frames", type=int, default=64,
+                   help="frames to sample at most (default 64; e2e uses the model's frame count, at most 16, "
+                        "spread over these)")
     e.add_argument("--plot", help="write a PNG of the per-frame estimates and the result on the sky")
     e.set_defaults(func=cmd_estimate)
 
@@ -48,6 +51,18 @@ def register(sub) -> None:
     ts.add_argument("--out", required=True, help="run folder")
     ts.add_argument("--resume", action="store_true", help="continue the run in --out from last.pt")
     ts.set_defaults(func=cmd_train_single)
+    te = TRAIN_SUB.add_parser(
+        "e2e", help="the end-to-end spatio-temporal Transformer (Sec. 4.2.2)",
+        description="Train the end-to-end model on sequences cut from datagen panoramas and on datagen sequences: "
+                    "k frames x n crops as tokens, cyclic positional encoding, Transformer, Lalonde-Matthews "
+                    "parameters, L_light = L_sun + L_param. Writes config.yaml, log.csv, last.pt, best.pt, "
+                    "model.onnx and model.json into --out. Ablations: loss, posenc, frames, crops_per_frame.")
+    te.add_argument("config", nargs="?", help="YAML over the preset's values")
+    te.add_argument("--preset", default=None, help="compact (default, CPU), paper (Sec. 4.2.2), tiny (tests)")
+    te.add_argument("--data", nargs="+", required=True, help="datagen dataset folders")
+    te.add_argument("--out", required=True, help="run folder")
+    te.add_argument("--resume", action="store_true", help="continue the run in --out from last.pt")
+    te.set_defaults(func=cmd_train_e2e)
 
     v = sub.add_parser("eval", help="evaluate a model", description="Evaluate one of the project's models.")
     EVAL_SUB = v.add_subparsers(dest="eval_kind", metavar="MODEL", required=True)
@@ -61,10 +76,15 @@ def register(sub) -> None:
     ve.add_argument("--panorama-every", type=int, default=1,
                     help="use every N-th panorama by index (10 = the training run's validation split)")
     ve.add_argument("--model", help="model file (default: the shipped model)")
-    ve.add_argument("--method", choices=["four-stage"], default="four-stage")
+    ve.add_argument("--method", choices=["four-stage", "e2e"], default="four-stage",
+                    help="four-stage (default) or e2e (adds per-token spread, sky-parameter RMSE and sky "
+                         "hemisphere pictures)")
     ve.add_argument("--out", default="eval-estimator", help="report folder (default eval-estimator)")
     ve.add_argument("--crops", type=int, default=32, help="crops per frame (default 32)")
     ve.add_argument("--seed", type=int, default=0)
+    ve.add_argument("--ray", nargs="?", const="local", metavar="ADDRESS",
+                    help="run the sequences as Ray tasks (the sunlit[ray] extra); without ADDRESS a local Ray "
+                         "instance is started, with one the cluster is joined (same figures either way)")
     ve.set_defaults(func=cmd_eval_estimator)
 
 
@@ -84,19 +104,32 @@ def _atomic_json(path: str | Path, data: dict) -> None:
 def cmd_estimate(args) -> int:
     from .footage import eprint, load_footage
     from .four_stage import estimate_sequence
-    from .inference import load_model
+    from .inference import auto_method, load_model, model_method
 
-    if args.method == "e2e":
-        raise InputError("--method e2e: the end-to-end model is not shipped yet; use four-stage or auto")
-    model = load_model(args.model)
+    method = args.method
+    if method == "auto":
+        method = model_method(args.model) if args.model else auto_method()
+    if method == "e2e":
+        from .e2e import estimate_sequence_e2e, load_e2e_model
+
+        model = load_e2e_model(args.model)
+    else:
+        model = load_model(args.model)
     work_width = int(getattr(model, "card", {}).get("work_width", 160))
     footage = load_footage(args.path, args.poses, args.hfov, work_width=work_width, max_frames=args.max_frames,
                            warn=eprint)
-    res = estimate_sequence(footage, model, args.crops, args.seed)
+    if method == "e2e":
+        res = estimate_sequence_e2e(footage, model, args.seed)
+    else:
+        res = estimate_sequence(footage, model, args.crops, args.seed)
     res.model = str(args.model) if args.model else res.model
     print(f"sun: elevation {res.elevation_deg:.1f} deg, azimuth {res.azimuth_deg:.1f} deg, spread "
           f"{res.spread_deg:.1f} deg over {len(res.frames)} frames ({'static camera' if footage.static else 'posed'})")
-    print(f"sun_world: [{', '.join(f'{x:.4f}' for x in res.sun_world)}]")
+    print(f"sun_world: [{', '.join(f'{x:.4f}' for x in res.sun_world)}] ({res.method}, {res.model})")
+    if res.sky:
+        k = res.sky
+        print(f"sky: turbidity {k['turbidity']:.2f}, beta {k['beta']:.1f}, kappa {k['kappa']:.4f}, w_sun "
+              f"[{', '.join(f'{x:.4g}' for x in k['w_sun'])}], w_sky [{', '.join(f'{x:.3g}' for x in k['w_sky'])}]")
     out = res.as_json()
     if footage.skipped:
         out["skipped"] = [{"image": n, "reason": r} for n, r in footage.skipped]
@@ -119,10 +152,19 @@ def cmd_train_single(args) -> int:
     return 0
 
 
+def cmd_train_e2e(args) -> int:
+    from .train_e2e import load_train_config, train
+
+    cfg = load_train_config(args.config, args.preset)
+    train(cfg, args.data, args.out, args.resume, log=lambda m: print(m, file=sys.stderr))
+    return 0
+
+
 def cmd_eval_estimator(args) -> int:
     from .evaluate import evaluate_sequences
 
     report = evaluate_sequences(args.data, args.model, args.out, args.crops, args.seed,
-                                panorama_every=args.panorama_every)
+                                panorama_every=args.panorama_every, method=args.method,
+                                ray_address=args.ray)
     print(report["text"])
     return 0

@@ -49,72 +49,128 @@ def find_sequences(data_dirs, panorama_every: int = 1) -> list[Path]:
 
 
 def panorama_sequence(pano_dir: Path, seed: int, frames: int = 8, size=(320, 240)):
-    """A footage-like sequence cut from a panorama (Sec. 4.3.2): one FOV, random yaws, pitch within +-10 deg,
-    each frame through the camera pipeline. Returns (Footage, truth sun_world)."""
-    from datagen.camera_pipeline import apply, sample_params
-    from datagen.config import PipelineConfig
-
-    from .crops import perspective_from_equirect
+    """A footage-like sequence cut from a held-back panorama (:func:`estimator.panoseq.cut_sequence`).
+    Returns (Footage, truth sun_world, meta)."""
     from .exr import read_exr
     from .footage import Footage
-    from .geometry import camera_pose
+    from .panoseq import cut_sequence
 
     meta = json.loads((pano_dir / "meta.json").read_text())
     pano = read_exr(pano_dir / "image.exr")[..., :3]
     rng = np.random.default_rng([seed, int(meta.get("index", 0))])
-    hfov = float(rng.uniform(50, 80))
-    imgs, poses = [], []
-    params = sample_params(PipelineConfig(), rng)  # one camera for the whole sequence
-    for _ in range(frames):
-        R = camera_pose(float(rng.uniform(0, 360)), float(rng.uniform(-10, 10)), float(rng.uniform(-2, 2)))
-        imgs.append(apply(perspective_from_equirect(pano, R, hfov, *size), {**params, "noise_seed": int(rng.integers(2**31))}))
-        poses.append(R)
+    imgs, poses, hfov = cut_sequence(pano, rng, frames, size)
     names = [f"{pano_dir.name}#{k}" for k in range(frames)]
-    return Footage(imgs, names, poses, [hfov] * frames, False), np.asarray(meta["sun_world"])
+    return Footage(imgs, names, poses, [hfov] * frames, False), np.asarray(meta["sun_world"]), meta
+
+
+def load_eval_sequence(s: Path, seed: int, work_width: int):
+    """(footage, truth sun_world, truth sky 9-vector or None, path kind) of a sequence folder or panorama."""
+    from .e2e import lm_vector
+
+    if s.name.startswith("pano_"):
+        fo, truth, meta = panorama_sequence(s, seed)
+        fo.frames = [resize_to_width(f, work_width) for f in fo.frames]
+        kind = "panorama"
+    else:
+        poses = json.loads((s / "poses.json").read_text())
+        truth = np.asarray(poses["sun_world"])
+        fo = load_footage(s, s / "poses.json", work_width=work_width, warn=lambda m: None)
+        meta = json.loads((s / Path(poses["frames"][0]["image"]).parent / "meta.json").read_text())
+        kind = poses.get("path")
+    lm = (meta.get("sky") or {}).get("lalonde_matthews")
+    return fo, truth, (lm_vector(lm) if lm else None), kind
+
+
+_MODELS: dict = {}  # loaded models per (method, path), reused by the tasks a Ray worker process runs
+
+
+def _models(method: str, model_path):
+    key = (method, str(model_path))
+    if key not in _MODELS:
+        if method == "e2e":
+            from .e2e import load_e2e_model
+
+            _MODELS[key] = (load_e2e_model(model_path), load_model(None))
+        else:
+            _MODELS[key] = (load_model(model_path),)
+    return _MODELS[key]
+
+
+def _four_stage_one(s: Path, model, crops: int, seed: int) -> dict:
+    """Everything the four-stage report needs from one sequence."""
+    work_width = int(getattr(model, "card", {}).get("work_width", 160))
+    fo, truth, _, path_kind = load_eval_sequence(s, seed, work_width)
+    res = estimate_sequence(fo, model, crops, seed)
+    err = {k: [] for k in FOUR_STAGE_KEYS}
+    naive = []
+    for f, fr, R, hf in zip(res.frames, fo.frames, fo.poses, fo.hfovs):
+        err["single"] += list(angular_error_deg(f.crops_world, truth[None]))
+        err["spatial"].append(float(angular_error_deg(f.sun_world, truth)))
+        a = aggregate(f.crops_world, seed=seed)
+        err["mean all"].append(float(angular_error_deg(a.mean_all, truth)))
+        err["mean inliers"].append(float(angular_error_deg(a.mean_inliers, truth)))
+        err["mean shift"].append(float(angular_error_deg(a.direction, truth)))
+        nv = camera_to_world(naive_sun(fr, hf), R)
+        naive.append(nv)
+        err["naive (frame)"].append(float(angular_error_deg(nv, truth)))
+    err["naive (sequence)"].append(float(angular_error_deg(np.mean(naive, axis=0), truth)))
+    e = float(angular_error_deg(res.sun_world, truth))
+    err["spatio-temporal"].append(e)
+    crop_rms = float(np.sqrt(np.mean(angular_error_deg(np.concatenate([f.crops_world for f in res.frames]),
+                                                      res.sun_world[None]) ** 2)))
+    row = {"sequence": s.name, "error_deg": e, "spread_deg": res.spread_deg, "crop_std_deg": crop_rms,
+           "path": path_kind, "frames": len(res.frames)}
+    return {"err": err, "row": row, "network_s": res.timings["network_s"],
+            "aggregation_s": res.timings["aggregation_s"]}
+
+
+def _eval_task(method: str, seq: str, model_path, crops: int, seed: int) -> dict:
+    """One sequence, in this process or as a Ray task."""
+    models = _models(method, model_path)
+    if method == "e2e":
+        return _e2e_one(Path(seq), *models, seed)
+    return _four_stage_one(Path(seq), models[0], crops, seed)
+
+
+def run_sequences(method: str, seqs: list[Path], model_path, crops: int, seed: int, progress: bool,
+                  ray_address: str | None = None) -> list[dict]:
+    """Per-sequence results in the order of ``seqs``: here, or one Ray task per sequence with ``ray_address``."""
+    from tqdm import tqdm
+
+    desc = f"eval sequences ({method})"
+    if ray_address is None:
+        return [_eval_task(method, str(s), model_path, crops, seed)
+                for s in tqdm(seqs, desc=desc, unit="seq", disable=not progress)]
+    from .raytools import init_ray, wait_all
+
+    ray = init_ray(ray_address)
+    task = ray.remote(_eval_task).options(num_cpus=1, max_retries=3)
+    mp = str(Path(model_path).resolve()) if model_path else None
+    refs = [task.remote(method, str(Path(s).resolve()), mp, crops, seed) for s in seqs]
+    with tqdm(total=len(seqs), desc=desc + " on Ray", unit="seq", disable=not progress) as bar:
+        return wait_all(ray, refs, bar)
+
+
+FOUR_STAGE_KEYS = ("single", "spatial", "spatio-temporal", "mean all", "mean inliers", "mean shift",
+                   "naive (frame)", "naive (sequence)")
 
 
 def evaluate_sequences(data_dirs, model_path=None, out_dir="eval-estimator", crops: int = 32, seed: int = 0,
-                       progress: bool = True, panorama_every: int = 1) -> dict:
-    from tqdm import tqdm
-
-    model = load_model(model_path)
-    work_width = int(getattr(model, "card", {}).get("work_width", 160))
+                       progress: bool = True, panorama_every: int = 1, method: str = "four-stage",
+                       ray_address: str | None = None) -> dict:
+    """The report of ``sunlit eval estimator``; with ``ray_address`` the sequences run as Ray tasks (the
+    figures are the same: every sequence is evaluated from its own seed)."""
+    if method == "e2e":
+        return evaluate_sequences_e2e(data_dirs, model_path, out_dir, seed, progress, panorama_every, ray_address)
+    model = _models("four-stage", model_path)[0]
     seqs = find_sequences(data_dirs, panorama_every)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    err = {k: [] for k in ("single", "spatial", "spatio-temporal", "mean all", "mean inliers", "mean shift",
-                           "naive (frame)", "naive (sequence)")}
-    per_seq = []
-    t_net = t_agg = 0.0
-    for s in tqdm(seqs, desc="eval sequences", unit="seq", disable=not progress):
-        if s.name.startswith("pano_"):
-            fo, truth = panorama_sequence(s, seed)
-            fo.frames = [resize_to_width(f, work_width) for f in fo.frames]
-            poses = {"path": "panorama"}
-        else:
-            poses = json.loads((s / "poses.json").read_text())
-            truth = np.asarray(poses["sun_world"])
-            fo = load_footage(s, s / "poses.json", work_width=work_width, warn=lambda m: None)
-        res = estimate_sequence(fo, model, crops, seed)
-        t_net += res.timings["network_s"]
-        t_agg += res.timings["aggregation_s"]
-        naive = []
-        for f, fr, R, hf in zip(res.frames, fo.frames, fo.poses, fo.hfovs):
-            err["single"] += list(angular_error_deg(f.crops_world, truth[None]))
-            err["spatial"].append(float(angular_error_deg(f.sun_world, truth)))
-            a = aggregate(f.crops_world, seed=seed)
-            err["mean all"].append(float(angular_error_deg(a.mean_all, truth)))
-            err["mean inliers"].append(float(angular_error_deg(a.mean_inliers, truth)))
-            err["mean shift"].append(float(angular_error_deg(a.direction, truth)))
-            nv = camera_to_world(naive_sun(fr, hf), R)
-            naive.append(nv)
-            err["naive (frame)"].append(float(angular_error_deg(nv, truth)))
-        nseq = np.mean(naive, axis=0)
-        err["naive (sequence)"].append(float(angular_error_deg(nseq, truth)))
-        e = float(angular_error_deg(res.sun_world, truth))
-        err["spatio-temporal"].append(e)
-        per_seq.append({"sequence": s.name, "error_deg": e, "spread_deg": res.spread_deg,
-                        "path": poses.get("path"), "frames": len(res.frames)})
+    results = run_sequences("four-stage", seqs, model_path, crops, seed, progress, ray_address)
+    err = {k: [x for r in results for x in r["err"][k]] for k in FOUR_STAGE_KEYS}
+    per_seq = [r["row"] for r in results]
+    t_net = sum(r["network_s"] for r in results)
+    t_agg = sum(r["aggregation_s"] for r in results)
     stats = {k: error_stats(v).as_dict() for k, v in err.items()}
     single, spatial, st = (stats[k]["median"] for k in ("single", "spatial", "spatio-temporal"))
     kinds = sorted({p["path"] for p in per_seq})
@@ -139,6 +195,130 @@ def evaluate_sequences(data_dirs, model_path=None, out_dir="eval-estimator", cro
               "timing": {"network_ms_per_sequence": 1000 * t_net / len(seqs),
                          "aggregation_ms_per_sequence": 1000 * t_agg / len(seqs)},
               "model": str(model_path or getattr(model, "path", "")), "evaluated": time.strftime("%Y-%m-%d %H:%M")}
+    (out / "report.json").write_text(json.dumps(report, indent=2))
+    report["text"] = "\n".join(lines)
+    (out / "report.txt").write_text(report["text"] + "\n")
+    return report
+
+
+def plot_sky_pairs(pairs, out: Path, size: int = 96) -> Path:
+    """Fig. 4.16 analogue: predicted and true Lalonde-Matthews hemispheres side by side, one row per sequence,
+    each pair tone-mapped with the same exposure (the true sky's 95th percentile)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .plots import save_figure
+    from .sky import render_lm_hemisphere
+
+    fig, axes = plt.subplots(len(pairs), 2, figsize=(4.2, 2.1 * len(pairs)), squeeze=False)
+    for row, (name, pred, true) in enumerate(pairs):
+        imgs = [render_lm_hemisphere(size, p) for p in (pred, true)]
+        scale = max(float(np.percentile(imgs[1], 95)), 1e-9)
+        for col, (img, label) in enumerate(zip(imgs, ("estimated", "true"))):
+            ax = axes[row, col]
+            ax.imshow(np.clip(img / scale, 0, 1) ** (1 / 2.2))
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if row == 0:
+                ax.set_title(label, fontsize=9)
+        axes[row, 0].set_ylabel(name, fontsize=7)
+    fig.suptitle("Lalonde-Matthews sky, zenith at the centre, north up", fontsize=8)
+    return save_figure(fig, out)
+
+
+E2E_KEYS = ("e2e token", "e2e sequence", "four-stage crop", "four-stage sequence")
+
+
+def _e2e_one(s: Path, model, baseline, seed: int) -> dict:
+    """Everything the e2e report needs from one sequence, with the four-stage baseline on the same footage."""
+    from .e2e import estimate_sequence_e2e, sky_block
+    from .four_stage import estimate_sequence as estimate_four_stage
+
+    ang = angular_error_deg
+    fo, truth, lm_true, path_kind = load_eval_sequence(s, seed, model.work_width)
+    res = estimate_sequence_e2e(fo, model, seed)
+    tok = np.concatenate([f.crops_world for f in res.frames])
+    e = float(ang(res.sun_world, truth))
+    base_width = int(baseline.card.get("work_width", 160))
+    fo_b = fo if base_width == model.work_width else load_eval_sequence(s, seed, base_width)[0]
+    rb = estimate_four_stage(fo_b, baseline, 32, seed)
+    crops_b = np.concatenate([f.crops_world for f in rb.frames])
+    eb = float(ang(rb.sun_world, truth))
+    std_fs = float(np.sqrt(np.mean(ang(crops_b, rb.sun_world[None]) ** 2)))
+    err = {"e2e token": list(ang(tok, truth[None])), "e2e sequence": [e],
+           "four-stage crop": list(ang(crops_b, truth[None])), "four-stage sequence": [eb]}
+    row = {"sequence": s.name, "path": path_kind, "error_deg": e, "token_std_deg": res.token_std_deg,
+           "four_stage_error_deg": eb, "four_stage_crop_std_deg": std_fs, "sky": res.sky}
+    out = {"err": err, "row": row, "std_e2e": res.token_std_deg, "std_fs": std_fs,
+           "network_s": res.timings["network_s"], "sun_world": res.sun_world, "truth": truth}
+    if lm_true is not None:
+        row["sky_true"] = sky_block(lm_true)
+        out["z_err"] = res.params_normalised - model.codec.encode(lm_true)
+        out["raw"] = (np.asarray([*res.sky["w_sun"], *res.sky["w_sky"], res.sky["beta"], res.sky["kappa"],
+                                  res.sky["turbidity"]]), lm_true)
+    return out
+
+
+def evaluate_sequences_e2e(data_dirs, model_path=None, out_dir="eval-estimator", seed: int = 0,
+                           progress: bool = True, panorama_every: int = 1, ray_address: str | None = None,
+                           sky_pictures: int = 6) -> dict:
+    """The end-to-end model on datagen sequences, next to the shipped four-stage estimator on the same footage:
+    sun-direction statistics, the per-token spread (Fig. 4.13), the sky-parameter RMSE (Table 4.4) and
+    predicted against true sky hemispheres (Fig. 4.16)."""
+    from .e2e import PARAM_GROUPS, lm_params, sky_block
+
+    model, baseline = _models("e2e", model_path)
+    seqs = find_sequences(data_dirs, panorama_every)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    results = run_sequences("e2e", seqs, model_path, 32, seed, progress, ray_address)
+    err = {k: [x for r in results for x in r["err"][k]] for k in E2E_KEYS}
+    std_e2e, std_fs = [r["std_e2e"] for r in results], [r["std_fs"] for r in results]
+    per_seq = [r["row"] for r in results]
+    z_err = [r["z_err"] for r in results if "z_err" in r]
+    raw = [r["raw"] for r in results if "raw" in r]
+    pairs = [(r["row"]["sequence"], lm_params(r["row"]["sky"], r["sun_world"]),
+              lm_params(sky_block(r["raw"][1]), r["truth"])) for r in results if "raw" in r][:sky_pictures]
+    t_net = sum(r["network_s"] for r in results)
+    stats = {k: error_stats(v).as_dict() for k, v in err.items()}
+    lines = [f"end-to-end model {model.name} on {len(seqs)} sequences ({model.frames} frames x "
+             f"{model.crops_per_frame} crops, {model.posenc} encoding); four-stage baseline {baseline.name} "
+             f"(32 crops per frame, all frames)", "", "sun direction (degrees):"]
+    for k in err:
+        lines.append("  " + error_stats(err[k]).row(k))
+    m_e2e, m_fs = float(np.mean(std_e2e)), float(np.mean(std_fs))
+    lines += ["", f"mean per-sequence standard deviation of the estimates (Fig. 4.13): e2e tokens {m_e2e:.2f} deg, "
+                  f"four-stage crops {m_fs:.2f} deg; ratio {m_fs / max(m_e2e, 1e-9):.2f}x"]
+    rmse = {}
+    if z_err:
+        z = np.stack(z_err)
+        rmse["normalised"] = {g: float(np.sqrt(np.mean(z[:, sl] ** 2))) for g, sl in PARAM_GROUPS.items()}
+        pr, tr = np.stack([r[0] for r in raw]), np.stack([r[1] for r in raw])
+        rmse["natural"] = {"w_sun_log": float(np.sqrt(np.mean(np.log(pr[:, 0:3] / tr[:, 0:3]) ** 2))),
+                           "w_sky_log": float(np.sqrt(np.mean(np.log(pr[:, 3:6] / tr[:, 3:6]) ** 2))),
+                           "beta": float(np.sqrt(np.mean((pr[:, 6] - tr[:, 6]) ** 2))),
+                           "kappa": float(np.sqrt(np.mean((pr[:, 7] - tr[:, 7]) ** 2))),
+                           "turbidity": float(np.sqrt(np.mean((pr[:, 8] - tr[:, 8]) ** 2)))}
+        # what predicting the training mean would score, for scale
+        rmse["normalised_mean_predictor"] = {g: float(np.sqrt(np.mean(np.stack(
+            [model.codec.encode(t) for t in tr])[:, sl] ** 2))) for g, sl in PARAM_GROUPS.items()}
+        lines += ["", f"sky parameters on {len(z)} sequences with Lalonde-Matthews truth (Table 4.4 analogue):",
+                  "  RMSE, normalised units:   " + "  ".join(f"{g} {v:.3f}" for g, v in rmse["normalised"].items()),
+                  "  (training-mean guess):    " + "  ".join(f"{g} {v:.3f}" for g, v in
+                                                            rmse["normalised_mean_predictor"].items()),
+                  "  RMSE, natural units:      " + "  ".join(f"{g} {v:.4g}" for g, v in rmse["natural"].items())]
+        plot_sky_pairs(pairs, out / "sky_hemispheres.png")
+    plot_cumulative({k: np.asarray(v) for k, v in err.items()}, out / "cumulative_error.png",
+                    "End-to-end against four-stage: cumulative angular error")
+    lines.append(f"time: network {1000 * t_net / len(seqs):.0f} ms per sequence")
+    lines.append(f"plots: {out / 'cumulative_error.png'}" + (f", {out / 'sky_hemispheres.png'}" if z_err else "")
+                 + f"; report: {out / 'report.json'}")
+    report = {"method": "e2e", "stats": stats, "token_std_deg": m_e2e, "four_stage_crop_std_deg": m_fs,
+              "sky_rmse": rmse, "sequences": per_seq, "seed": seed, "model": str(model_path or model.path),
+              "timing": {"network_ms_per_sequence": 1000 * t_net / len(seqs)},
+              "evaluated": time.strftime("%Y-%m-%d %H:%M")}
     (out / "report.json").write_text(json.dumps(report, indent=2))
     report["text"] = "\n".join(lines)
     (out / "report.txt").write_text(report["text"] + "\n")

@@ -47,9 +47,12 @@ class SequenceResult:
     method: str = "four-stage"
     model: str = ""
     timings: dict = field(default_factory=dict)
+    sky: dict | None = None  # the Lalonde-Matthews sky block, for methods that estimate it (e2e)
+    params_normalised: np.ndarray | None = None
+    token_std_deg: float | None = None  # e2e: RMS angular distance of the per-token estimates from the result
 
     def as_json(self) -> dict:
-        return {
+        out = {
             "sun_world": [float(x) for x in self.sun_world],
             "elevation_deg": float(self.elevation_deg),
             "azimuth_deg": float(self.azimuth_deg),
@@ -59,6 +62,9 @@ class SequenceResult:
             "frames": [{"image": f.name, "sun_camera": [float(x) for x in f.sun_camera],
                         "sun_world": [float(x) for x in f.sun_world]} for f in self.frames],
         }
+        if self.sky is not None:
+            out["sky"] = self.sky
+        return out
 
 
 def predict_crops(model, frame: np.ndarray, hfov_deg: float, n: int, rng: np.random.Generator) -> np.ndarray:

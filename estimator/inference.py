@@ -15,6 +15,38 @@ from .errors import ModelError
 
 ASSETS = Path(__file__).with_name("assets")
 DEFAULT_MODEL = ASSETS / "sunnet-compact.onnx"
+SHIPPED = {"four-stage": DEFAULT_MODEL, "e2e": ASSETS / "e2e-compact.onnx"}
+
+
+def shipped_model(method: str) -> Path | None:
+    """The shipped model file of a method, or None when this version ships none."""
+    p = SHIPPED.get(method)
+    return p if p is not None and p.is_file() else None
+
+
+def auto_method() -> str:
+    """``--method auto``: the shipped method with the lower median error on the project's held-back
+    sequences, as recorded in the model cards (``heldout_median_deg``); four-stage when only it ships."""
+    scores = {}
+    for method in SHIPPED:
+        p = shipped_model(method)
+        if p is not None:
+            scores[method] = float(model_card(p).get("heldout_median_deg", float("inf")))
+    return min(scores, key=lambda m: (scores[m], m != "four-stage")) if scores else "four-stage"
+
+
+def model_method(path: str | Path) -> str:
+    """``e2e`` or ``four-stage``: which estimator a model file (.onnx with its card, or a .pt checkpoint) is for."""
+    path = Path(path)
+    if path.suffix == ".pt":
+        import torch
+
+        try:
+            ck = torch.load(path, map_location="cpu", weights_only=False)
+        except Exception as exc:
+            raise ModelError(f"{path}: not a readable checkpoint ({exc})") from exc
+        return "e2e" if (ck.get("card") or {}).get("kind") == "e2e" else "four-stage"
+    return "e2e" if model_card(path).get("kind") == "e2e" else "four-stage"
 
 
 def model_card(path: Path) -> dict:

@@ -229,6 +229,25 @@ def render_lm(width: int, params: LMParams) -> np.ndarray:
     return lm_radiance(equirect_directions(width), params).astype(np.float32)
 
 
+def hemisphere_directions(size: int) -> tuple[np.ndarray, np.ndarray]:
+    """Directions of a ``size`` x ``size`` view of the upper hemisphere seen from below, as Fig. 4.3: the
+    zenith at the centre, the horizon on the circle (zenith angle linear in radius), north up and east to the
+    right. Returns (directions (S, S, 3), inside-circle mask (S, S))."""
+    c = (np.arange(size) + 0.5) / size * 2 - 1
+    x, y = np.meshgrid(c, -c)
+    r = np.hypot(x, y)
+    theta = np.minimum(r, 1.0) * np.pi / 2
+    phi = np.arctan2(y, x)
+    d = np.stack([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)], axis=-1)
+    return d, r <= 1.0
+
+
+def render_lm_hemisphere(size: int, params: LMParams) -> np.ndarray:
+    """The Lalonde-Matthews sky on :func:`hemisphere_directions`, float32 (S, S, 3), zero outside the circle."""
+    d, inside = hemisphere_directions(size)
+    return (lm_radiance(d, params) * inside[..., None]).astype(np.float32)
+
+
 def luminance(rgb) -> np.ndarray:
     """Rec. 709 relative luminance of linear RGB (..., 3)."""
     return np.asarray(rgb) @ np.array([0.2126, 0.7152, 0.0722])

@@ -17,9 +17,9 @@ from estimator.geometry import camera_pose, sun_vector
 from estimator.sky import LMParams, equirect_directions, render_lm
 
 
-def panorama(width: int, el: float, az: float, seed: int = 0) -> np.ndarray:
+def panorama(width: int, el: float, az: float, seed: int = 0, params: LMParams | None = None) -> np.ndarray:
     rng = np.random.default_rng(seed)
-    img = render_lm(width, LMParams(el, az, 3.0, w_sun=(3e4, 3e4, 2.8e4)))
+    img = render_lm(width, params or LMParams(el, az, 3.0, w_sun=(3e4, 3e4, 2.8e4)))
     d = equirect_directions(width)
     below = d[..., 2] < 0
     s = sun_vector(el, az)
@@ -34,10 +34,14 @@ def pano_dataset(root: Path, n: int, width: int = 128) -> Path:
     rng = np.random.default_rng(1)
     for i in range(n):
         el, az = float(rng.uniform(10, 70)), float(rng.uniform(0, 360))
+        p = LMParams(el, az, float(rng.uniform(2, 6)), tuple(rng.uniform(2e4, 4e4) * np.array([1, 0.97, 0.93])),
+                     tuple(rng.uniform(0.3, 0.6) * np.array([0.55, 0.7, 1.0])), float(rng.uniform(60, 200)),
+                     float(rng.uniform(0.015, 0.04)))
         d = root / f"pano_{i:06d}"
         d.mkdir()
-        write_exr(d / "image.exr", panorama(width, el, az, i))
-        (d / "meta.json").write_text(json.dumps({"sun_world": sun_vector(el, az).tolist(), "index": i}))
+        write_exr(d / "image.exr", panorama(width, el, az, i, p))
+        (d / "meta.json").write_text(json.dumps({"sun_world": sun_vector(el, az).tolist(), "index": i,
+                                                 "sky": {"model": "lm", "lalonde_matthews": p.as_dict()}}))
     return root
 
 

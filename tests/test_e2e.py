@@ -1,0 +1,233 @@
+"""The end-to-end Transformer (Sec. 4.2.2): network, encodings, parameter codec, alignment, losses, training,
+ONNX export, ``sunlit estimate --method e2e`` and ``sunlit eval estimator --method e2e``."""
+
+import csv
+import json
+import subprocess
+import sys
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+from synthetic import pano_dataset, sequence
+
+from estimator.e2e import (PARAM_NAMES, ParamCodec, aggregate_tokens, frame_indices, lm_vector, sky_block,
+                           tokens_for_frames)
+from estimator.errors import InputError
+from estimator.geometry import angular_error_deg, camera_pose, sun_vector, world_to_camera
+from estimator.models import build_e2e
+from estimator.models.e2e import align_mean
+from estimator.posenc import stacked_encoding
+from estimator.train_e2e import light_losses, load_train_config, train
+
+
+@pytest.fixture(scope="module")
+def panos(tmp_path_factory):
+    return pano_dataset(tmp_path_factory.mktemp("e2e-panos") / "ds", 12)
+
+
+@pytest.fixture(scope="module")
+def run(panos, tmp_path_factory):
+    out = tmp_path_factory.mktemp("e2e-run") / "run"
+    cfg = replace(load_train_config(preset="tiny"), epochs=2, steps_per_epoch=3)
+    card = train(cfg, [panos], out, progress=False, log=lambda m: None)
+    return out, card
+
+
+def test_network_takes_any_number_of_tokens_and_is_permutation_equivariant():
+    torch.manual_seed(0)
+    m = build_e2e("tiny").eval()
+    s, w = m.cfg.input_size, m.cfg.width
+    for t in (1, 4, 37):
+        assert m(torch.rand(2, t, 3, s, s), torch.rand(2, t, w)).shape == (2, t, 12)
+    x, pe = torch.rand(1, 6, 3, s, s), torch.rand(1, 6, w)
+    perm = torch.tensor([3, 1, 5, 0, 2, 4])
+    with torch.no_grad():
+        a, b = m(x, pe), m(x[:, perm], pe[:, perm])
+    assert torch.allclose(a[:, perm], b, atol=1e-5)  # attention sees a set; order only through the encoding
+    with torch.no_grad():
+        c = m(x, pe + 0.5)
+    assert not torch.allclose(a, c, atol=1e-3)  # the positional encoding reaches the output
+
+
+def test_paper_config_is_the_thesis_transformer():
+    from estimator.models import E2E_CONFIGS
+
+    p = E2E_CONFIGS["paper"]
+    assert (p.backbone, p.width, p.layers, p.heads, p.mlp, p.dropout) == ("resnet18", 512, 4, 4, 1024, 0.2)
+
+
+def test_positional_encoding_kinds():
+    yaw = np.radians([0.0, 359.9, 180.0])
+    cyc = stacked_encoding(yaw, np.zeros(3), np.zeros(3), 48, kind="cyclic")
+    sin = stacked_encoding(yaw, np.zeros(3), np.zeros(3), 48, kind="sinusoidal")
+    assert np.abs(cyc[0] - cyc[1]).max() < 1e-2  # 0 and 359.9 deg: nearly the same code
+    assert np.abs(sin[0] - sin[1]).max() > 0.5  # the standard encoding is not periodic
+    assert not np.any(stacked_encoding(yaw, yaw, yaw, 48, kind="none"))
+    with pytest.raises(InputError, match="unknown kind"):
+        stacked_encoding(yaw, yaw, yaw, 48, kind="learned")
+
+
+def test_param_codec_round_trip_and_normalisation():
+    rng = np.random.default_rng(0)
+    p = np.column_stack([rng.uniform(1e4, 2e5, (50, 3)), rng.uniform(0.3, 4, (50, 3)), rng.uniform(50, 300, 50),
+                         rng.uniform(0.01, 0.05, 50), rng.uniform(2, 8, 50)])
+    codec = ParamCodec.fit(p)
+    z = codec.encode(p)
+    assert np.allclose(z.mean(axis=0), 0, atol=1e-9) and np.allclose(z.std(axis=0), 1, atol=1e-6)
+    assert np.allclose(codec.decode(z), p, rtol=1e-9)
+    again = ParamCodec.from_dict(json.loads(json.dumps(codec.as_dict())))
+    assert np.allclose(again.decode(z), p)
+    with pytest.raises(InputError, match="positive"):
+        codec.encode(np.r_[p[0, :6], -1.0, p[0, 7:]])
+    lm = {"w_sun": [1, 2, 3], "w_sky": [4, 5, 6], "beta": 7, "kappa": 8, "turbidity": 9}
+    assert lm_vector(lm).tolist() == list(range(1, 10)) and len(PARAM_NAMES) == 9
+    assert sky_block(lm_vector(lm))["turbidity"] == 9 and sky_block(np.r_[np.ones(8), 40.0])["turbidity"] == 10.0
+
+
+def test_alignment_brings_camera_estimates_to_the_world_frame():
+    sun = sun_vector(30, 250)
+    poses = [camera_pose(yaw, pitch) for yaw, pitch in ((10, 0), (100, 5), (230, -8), (300, 3))]
+    R = np.stack([p for p in poses for _ in range(3)])
+    out = np.zeros((12, 12))
+    out[:, :3] = [world_to_camera(sun, r) for r in R]
+    out[:, 3:] = np.arange(12)[:, None]
+    d, params, tok = aggregate_tokens(out, R)
+    assert angular_error_deg(d, sun) < 1e-9 and np.allclose(tok, sun)
+    assert np.allclose(params, 5.5)
+    s, p = align_mean(torch.from_numpy(out[None]), torch.from_numpy(R[None]))  # training's copy agrees
+    assert np.allclose(s.numpy()[0], sun) and np.allclose(p.numpy(), 5.5)
+
+
+def test_tokens_carry_pose_and_crop_angles():
+    frames = [np.full((60, 80, 3), 128, np.uint8)] * 3
+    poses = [camera_pose(y) for y in (0, 90, 180)]
+    tok = tokens_for_frames(frames, poses, [60.0] * 3, 4, 16, 48, np.random.default_rng(0))
+    assert tok.crops.shape == (12, 3, 16, 16) and tok.posenc.shape == (12, 48)
+    assert tok.frame.tolist() == [0] * 4 + [1] * 4 + [2] * 4
+    assert np.allclose(tok.R_world_from_camera[5], poses[1])
+    assert not np.allclose(tok.posenc[0, :16], tok.posenc[4, :16])  # yaw part differs between frames
+    assert np.allclose(tok.posenc[0, :16], tok.posenc[1, :16])  # and is shared within a frame
+    assert frame_indices(40, 8) == [0, 6, 11, 17, 22, 28, 33, 39] and frame_indices(3, 8) == [0, 1, 2]
+
+
+def test_light_loss_terms():
+    sun = torch.tensor([[0.0, 0.6, 0.8]])
+    p = torch.zeros(1, 9)
+    t = light_losses(sun, p, sun, p, torch.tensor([True]), True)
+    assert float(t["total"]) < 1e-6
+    t = light_losses(sun, p + 1.0, sun, p, torch.tensor([True]), True)
+    assert abs(float(t["param"]) - 1.0) < 1e-6 and abs(float(t["total"]) - 1.0) < 1e-6
+    assert float(light_losses(sun, p + 1.0, sun, p, torch.tensor([False]), True)["total"]) < 1e-6  # no truth
+    assert float(light_losses(sun, p + 1.0, sun, p, torch.tensor([True]), False)["total"]) < 1e-6  # loss: sun
+    below = torch.tensor([[0.0, 0.6, -0.8]])
+    assert float(light_losses(below, p, sun, p, torch.tensor([True]), True)["hemi"]) > 0.7
+
+
+def test_training_overfits_one_batch():
+    """The network, the alignment and L_light together can learn: loss on one fixed batch falls a lot."""
+    torch.manual_seed(0)
+    m = build_e2e("tiny")
+    rng = np.random.default_rng(0)
+    b, t = 4, 6
+    x = torch.rand(b, t, 3, 32, 32)
+    pe = torch.rand(b, t, 48)
+    R = torch.from_numpy(np.stack([[camera_pose(rng.uniform(0, 360)) for _ in range(t)] for _ in range(b)])).float()
+    sun = torch.from_numpy(np.stack([sun_vector(rng.uniform(10, 80), rng.uniform(0, 360)) for _ in range(b)])).float()
+    par = torch.randn(b, 9)
+    has = torch.ones(b, dtype=torch.bool)
+    opt = torch.optim.Adam(m.parameters(), 3e-3)
+    losses = []
+    for _ in range(150):
+        s, p = align_mean(m(x, pe), R)
+        loss = light_losses(s, p, sun, par, has, True)["total"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    assert losses[-1] < 0.2 * losses[0]
+
+
+def test_train_writes_the_run_and_an_onnx_that_matches_torch(run):
+    out, card = run
+    for f in ("config.yaml", "log.csv", "last.pt", "best.pt", "model.onnx", "model.json"):
+        assert (out / f).is_file(), f
+    rows = list(csv.DictReader(open(out / "log.csv")))
+    assert len(rows) == 2 and all(np.isfinite(float(r["val_median_deg"])) for r in rows)
+    assert card["kind"] == "e2e" and card["onnx_max_abs_diff"] < 1e-4
+    assert card["param_stats"]["names"] == list(PARAM_NAMES)
+    # torch checkpoint and ONNX give the same estimate for 1 and 16 frames
+    from estimator.e2e import OnnxE2ENet, TorchE2ENet
+
+    onnx, pt = OnnxE2ENet(out / "model.onnx"), TorchE2ENet(out / "best.pt")
+    rng = np.random.default_rng(1)
+    for k in (1, 16):
+        x = rng.random((k * card["crops_per_frame"], 3, 32, 32), dtype=np.float32)
+        pe = rng.random((len(x), card["width"]), dtype=np.float32)
+        assert np.abs(onnx.predict(x, pe) - pt.predict(x, pe)).max() < 1e-4
+
+
+def test_resume_continues_and_bad_config_is_refused(panos, tmp_path):
+    cfg = replace(load_train_config(preset="tiny"), epochs=2, steps_per_epoch=2)
+    train(replace(cfg, max_minutes=1e-9), [panos], tmp_path / "r", progress=False, log=lambda m: None)
+    assert len(list(csv.DictReader(open(tmp_path / "r/log.csv")))) == 1
+    train(cfg, [panos], tmp_path / "r", resume=True, progress=False, log=lambda m: None)
+    assert len(list(csv.DictReader(open(tmp_path / "r/log.csv")))) == 2
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("posenc: learned\n")
+    with pytest.raises(InputError, match="posenc"):
+        load_train_config(bad)
+    bad.write_text("frames: 40\n")
+    with pytest.raises(InputError, match="frames"):
+        load_train_config(bad)
+
+
+def test_estimate_e2e_fills_the_sky_block(run, tmp_path):
+    out, card = run
+    folder, sun = sequence(tmp_path / "seq", frames=4)
+    res_path = tmp_path / "r.json"
+    p = subprocess.run([sys.executable, "-m", "estimator.cli", "estimate", str(folder), "--poses",
+                        str(folder / "poses.json"), "--method", "e2e", "--model", str(out / "model.onnx"), "--json",
+                        str(res_path)], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    r = json.loads(res_path.read_text())
+    assert r["method"] == "e2e" and len(r["frames"]) == card["frames"] == 2  # the trained count, spread out
+    assert [f["image"] for f in r["frames"]] == ["frame_00.png", "frame_03.png"]
+    assert set(r["sky"]) == {"turbidity", "w_sun", "w_sky", "beta", "kappa"} and len(r["sky"]["w_sun"]) == 3
+    assert abs(np.linalg.norm(r["sun_world"]) - 1) < 1e-6
+    # auto picks the method from the model's card
+    p = subprocess.run([sys.executable, "-m", "estimator.cli", "estimate", str(folder), "--poses",
+                        str(folder / "poses.json"), "--model", str(out / "best.pt")], capture_output=True, text=True)
+    assert p.returncode == 0 and "(e2e," in p.stdout, p.stderr
+    # a four-stage model is refused by --method e2e
+    p = subprocess.run([sys.executable, "-m", "estimator.cli", "estimate", str(folder), "--method", "e2e", "--model",
+                        "estimator/assets/sunnet-compact.onnx"], capture_output=True, text=True)
+    assert p.returncode != 0 and "end-to-end" in p.stderr
+
+
+def test_eval_e2e_reports_spread_rmse_and_sky_pictures(run, panos, tmp_path):
+    from estimator.evaluate import evaluate_sequences
+
+    out, _ = run
+    rep = evaluate_sequences([panos], out / "model.onnx", tmp_path / "ev", seed=0, progress=False,
+                             panorama_every=4, method="e2e")
+    assert len(rep["sequences"]) == 3
+    assert set(rep["sky_rmse"]["normalised"]) == {"w_sun", "w_sky", "beta", "kappa", "turbidity"}
+    assert rep["token_std_deg"] >= 0 and rep["four_stage_crop_std_deg"] > 0
+    assert "e2e sequence" in rep["stats"] and "four-stage sequence" in rep["stats"]
+    for f in ("report.json", "report.txt", "cumulative_error.png", "sky_hemispheres.png"):
+        assert (tmp_path / "ev" / f).is_file(), f
+
+
+def test_hemisphere_render_puts_the_sun_where_it_is():
+    from estimator.sky import LMParams, hemisphere_directions, render_lm_hemisphere
+
+    d, inside = hemisphere_directions(65)
+    assert np.allclose(d[32, 32], [0, 0, 1], atol=0.05)  # zenith at the centre
+    assert d[32, 64][0] > 0.99  # east on the right
+    assert d[0, 32][1] > 0.99  # north up
+    img = render_lm_hemisphere(129, LMParams(40.0, 90.0, 3.0))
+    y, x = np.unravel_index(np.argmax(img.sum(-1)), img.shape[:2])
+    assert angular_error_deg(hemisphere_directions(129)[0][y, x], sun_vector(40, 90)) < 2.0
+    assert not img[~hemisphere_directions(129)[1]].any()
