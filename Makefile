@@ -5,12 +5,12 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test install model clean
+.PHONY: demo test install model model-e2e clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip setuptools wheel
-	$(BIN)/pip install --quiet -e '.[dev]'
+	$(BIN)/pip install --quiet -e '.[dev,ray]'
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -33,3 +33,13 @@ model: $(STAMP)
 	$(BIN)/sunlit train single estimator/recipes/train-compact.yaml --data $(DATA)/train-pano $(DATA)/train-pano-clouds --out $(RUN)
 	cp $(RUN)/model.onnx estimator/assets/sunnet-compact.onnx
 	cp $(RUN)/model.json estimator/assets/sunnet-compact.json
+
+# The end-to-end model's recipe (after `make model`, whose run it starts from): train on the same panoramas,
+# evaluate against the four-stage model on the held-back sequences, ship its ONNX.
+E2E_RUN ?= runs/e2e-compact
+model-e2e: $(STAMP)
+	$(BIN)/sunlit train e2e estimator/recipes/train-e2e-compact.yaml --data $(DATA)/train-pano $(DATA)/train-pano-clouds --out $(E2E_RUN)
+	$(BIN)/sunlit render estimator/recipes/eval-sequences.yaml --out $(DATA)/eval-seq --count 7 --seed 90000 --resume
+	$(BIN)/sunlit eval estimator --method e2e --model $(E2E_RUN)/model.onnx --data $(DATA)/eval-seq --out $(E2E_RUN)/eval-seq
+	cp $(E2E_RUN)/model.onnx estimator/assets/e2e-compact.onnx
+	cp $(E2E_RUN)/model.json estimator/assets/e2e-compact.json

@@ -145,21 +145,10 @@ class OnnxE2ENet:
     """ONNX Runtime session of an exported end-to-end model: ``predict(crops (T,3,S,S), posenc (T,W)) -> (T, 12)``."""
 
     def __init__(self, path: str | Path, threads: int = 0):
-        import onnxruntime as ort
-
-        from .inference import model_card
+        from .inference import model_card, onnx_session
 
         self.path = Path(path)
-        if not self.path.is_file():
-            raise ModelError(f"model file {self.path} does not exist")
-        opts = ort.SessionOptions()
-        if threads:
-            opts.intra_op_num_threads = int(threads)
-        opts.log_severity_level = 3
-        try:
-            self.session = ort.InferenceSession(str(self.path), opts, providers=["CPUExecutionProvider"])
-        except Exception as exc:
-            raise ModelError(f"model file {self.path} is not a valid ONNX model ({exc})") from exc
+        self.session = onnx_session(self.path, threads)
         self.card = model_card(self.path)
         if self.card.get("kind") != "e2e":
             raise ModelError(f"{self.path}: its model card does not describe an end-to-end model "

@@ -75,8 +75,9 @@ def load_eval_sequence(s: Path, seed: int, work_width: int):
         poses = json.loads((s / "poses.json").read_text())
         truth = np.asarray(poses["sun_world"])
         fo = load_footage(s, s / "poses.json", work_width=work_width, warn=lambda m: None)
-        meta = json.loads((s / Path(poses["frames"][0]["image"]).parent / "meta.json").read_text())
-        kind = poses.get("path")
+        meta_path = s / Path(poses["frames"][0]["image"]).parent / "meta.json"
+        meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
+        kind = poses.get("path") or "sequence"
     lm = (meta.get("sky") or {}).get("lalonde_matthews")
     return fo, truth, (lm_vector(lm) if lm else None), kind
 

@@ -59,23 +59,28 @@ def model_card(path: Path) -> dict:
     return {}
 
 
+def onnx_session(path: Path, threads: int = 0):
+    """An ONNX Runtime CPU session of ``path``, with a clear error for a missing or corrupt file."""
+    import onnxruntime as ort
+
+    if not Path(path).is_file():
+        raise ModelError(f"model file {path} does not exist")
+    opts = ort.SessionOptions()
+    if threads:
+        opts.intra_op_num_threads = int(threads)
+    opts.log_severity_level = 3
+    try:
+        return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+    except Exception as exc:  # onnxruntime raises its own exception types for corrupt files
+        raise ModelError(f"model file {path} is not a valid ONNX model ({exc})") from exc
+
+
 class OnnxSunNet:
     """ONNX Runtime session of an exported SunNet: ``predict((N, 3, S, S) float32) -> (N, 3)``."""
 
     def __init__(self, path: str | Path | None = None, threads: int = 0):
-        import onnxruntime as ort
-
         self.path = Path(path) if path else DEFAULT_MODEL
-        if not self.path.is_file():
-            raise ModelError(f"model file {self.path} does not exist")
-        opts = ort.SessionOptions()
-        if threads:
-            opts.intra_op_num_threads = int(threads)
-        opts.log_severity_level = 3
-        try:
-            self.session = ort.InferenceSession(str(self.path), opts, providers=["CPUExecutionProvider"])
-        except Exception as exc:  # onnxruntime raises its own exception types for corrupt files
-            raise ModelError(f"model file {self.path} is not a valid ONNX model ({exc})") from exc
+        self.session = onnx_session(self.path, threads)
         inp = self.session.get_inputs()[0]
         self.input_name = inp.name
         shape = inp.shape

@@ -25,7 +25,8 @@ from . import config as _cfg
 from .e2e import MAX_FRAMES, PARAM_GROUPS, ParamCodec, lm_vector, tokens_for_frames
 from .errors import InputError
 from .posenc import ENCODINGS
-from .training import CsvLog, EarlyStopping, close_epoch, load_checkpoint, prepare_run_dir, save_checkpoint
+from .training import (CsvLog, EarlyStopping, close_epoch, load_checkpoint, save_checkpoint, split_by_index,
+                       start_run)
 
 
 @dataclass(frozen=True)
@@ -230,18 +231,8 @@ def train(cfg: TrainE2EConfig, data_dirs, run_dir: str | Path, resume: bool = Fa
     from .models import build_e2e
     from .models.e2e import align_mean as align_mean_torch
 
-    run_dir = prepare_run_dir(run_dir, resume)
-    if cfg.threads:
-        torch.set_num_threads(cfg.threads)
-    torch.manual_seed(cfg.seed)
-    (run_dir / "config.yaml").write_text(_cfg.dump_yaml({"train_e2e": _cfg.to_dict(cfg),
-                                                         "data": [str(d) for d in data_dirs]}))
-    indexed = discover(data_dirs)
-    train_src = [s for i, s in indexed if i % cfg.val_every != 0]
-    val_src = [s for i, s in indexed if i % cfg.val_every == 0]
-    if not train_src or not val_src:
-        raise InputError(f"--data: need at least {cfg.val_every + 1} panoramas/sequences for a train and a "
-                         f"validation split (found {len(indexed)})")
+    run_dir = start_run(run_dir, resume, "train_e2e", cfg, data_dirs, cfg.threads, cfg.seed)
+    train_src, val_src = split_by_index(discover(data_dirs), cfg.val_every)
     with_params = [s.params for s in train_src if s.params is not None]
     if cfg.loss == "light" and not with_params:
         raise InputError("--data: no sample records Lalonde-Matthews parameters; use `loss: sun` in the config")

@@ -22,7 +22,8 @@ from . import config as _cfg
 from .crops import cut_crops, perspective_from_equirect, sample_crops, sample_view
 from .errors import InputError
 from .exr import read_exr
-from .training import CsvLog, EarlyStopping, close_epoch, load_checkpoint, prepare_run_dir, save_checkpoint
+from .training import (CsvLog, EarlyStopping, close_epoch, load_checkpoint, save_checkpoint, split_by_index,
+                       start_run)
 
 
 @dataclass(frozen=True)
@@ -179,18 +180,8 @@ def train(cfg: TrainSingleConfig, data_dirs, run_dir: str | Path, resume: bool =
     from .losses import angular_error_deg_t, sun_losses
     from .models import build_sunnet
 
-    run_dir = prepare_run_dir(run_dir, resume)
-    if cfg.threads:
-        torch.set_num_threads(cfg.threads)
-    torch.manual_seed(cfg.seed)
-    (run_dir / "config.yaml").write_text(_cfg.dump_yaml({"train_single": _cfg.to_dict(cfg),
-                                                         "data": [str(d) for d in data_dirs]}))
-    indexed = discover(data_dirs)
-    train_src = [s for i, s in indexed if i % cfg.val_every != 0]
-    val_src = [s for i, s in indexed if i % cfg.val_every == 0]
-    if not train_src or not val_src:
-        raise InputError(f"--data: need at least {cfg.val_every + 1} panoramas/sequences for a train and a "
-                         f"validation split (found {len(indexed)} sources)")
+    run_dir = start_run(run_dir, resume, "train_single", cfg, data_dirs, cfg.threads, cfg.seed)
+    train_src, val_src = split_by_index(discover(data_dirs), cfg.val_every)
     for s in tqdm(train_src + val_src, desc="load data", unit="src", disable=not progress, leave=False):
         load_pixels(s)
     model = build_sunnet(cfg.model)

@@ -26,6 +26,32 @@ def prepare_run_dir(run_dir: str | Path, resume: bool) -> Path:
     return run_dir
 
 
+def start_run(run_dir: str | Path, resume: bool, section: str, cfg, data_dirs, threads: int, seed: int) -> Path:
+    """The common start of a training command: the run folder, torch's threads and seed, and ``config.yaml``
+    with the resolved configuration under ``section`` and the data folders."""
+    import torch
+
+    from . import config as _cfg
+
+    run_dir = prepare_run_dir(run_dir, resume)
+    if threads:
+        torch.set_num_threads(threads)
+    torch.manual_seed(seed)
+    (run_dir / "config.yaml").write_text(_cfg.dump_yaml({section: _cfg.to_dict(cfg),
+                                                         "data": [str(d) for d in data_dirs]}))
+    return run_dir
+
+
+def split_by_index(indexed: list, val_every: int) -> tuple[list, list]:
+    """(train, validation) of ``(sample index, item)`` pairs: every ``val_every``-th index is held back."""
+    train = [s for i, s in indexed if i % val_every != 0]
+    val = [s for i, s in indexed if i % val_every == 0]
+    if not train or not val:
+        raise InputError(f"--data: need at least {val_every + 1} samples for a train and a validation split "
+                         f"(found {len(indexed)})")
+    return train, val
+
+
 def save_checkpoint(path: Path, payload: dict) -> None:
     import torch
 

@@ -12,7 +12,8 @@ import numpy as np
 
 from estimator import config as _cfg
 from estimator.errors import InputError
-from estimator.training import CsvLog, EarlyStopping, close_epoch, load_checkpoint, prepare_run_dir, save_checkpoint
+from estimator.training import (CsvLog, EarlyStopping, close_epoch, load_checkpoint, save_checkpoint,
+                                split_by_index, start_run)
 
 from .data import collate, find_triplets, load_triplet
 
@@ -68,17 +69,9 @@ def train(cfg: TrainIntrinsicConfig, data_dirs, run_dir, resume=False, progress=
 
     from .models import build
 
-    run_dir = prepare_run_dir(run_dir, resume)
-    if cfg.threads:
-        torch.set_num_threads(cfg.threads)
-    torch.manual_seed(cfg.seed)
-    (run_dir / "config.yaml").write_text(_cfg.dump_yaml({"train_intrinsic": _cfg.to_dict(cfg),
-                                                         "data": [str(d) for d in data_dirs]}))
+    run_dir = start_run(run_dir, resume, "train_intrinsic", cfg, data_dirs, cfg.threads, cfg.seed)
     folders = find_triplets(data_dirs)
-    train_f = [f for f in folders if int(f.name.split("_")[1]) % cfg.val_every != 0]
-    val_f = [f for f in folders if int(f.name.split("_")[1]) % cfg.val_every == 0]
-    if not train_f or not val_f:
-        raise InputError(f"--data: need at least {cfg.val_every + 1} triplets for train and validation splits")
+    train_f, val_f = split_by_index([(int(f.name.split("_")[1]), f) for f in folders], cfg.val_every)
     model = build(cfg.model)
     size = model.cfg.input_size
     data = {f: load_triplet(f, size, cfg.input) for f in tqdm(folders, desc="load triplets", disable=not progress, leave=False)}

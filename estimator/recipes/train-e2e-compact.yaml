@@ -7,9 +7,9 @@ crops_per_frame: 4
 batch_size: 8
 lr: 0.0005
 backbone_lr: 0.0001
-epochs: 22
+epochs: 18
 steps_per_epoch: 60
 patience: 6
-max_minutes: 36
+max_minutes: 45
 init_backbone: runs/sunnet-compact/best.pt
 freeze_backbone_epochs: 2

@@ -1,0 +1,75 @@
+"""Ablations of the end-to-end model (Tables 4.5 to 4.7 analogues) at a fixed, short CPU budget: loss terms,
+positional encoding (cyclic, standard sinusoidal, none) and the number of frames and crops. Each variant is
+the compact recipe with one switch changed, trained for ``--minutes`` from the same start, then evaluated on
+the held-back panoramas (every 10th, cut into sequences as in training validation). Prints a table and
+writes it to ``--out``/ablations.md.
+
+    python benchmarks/e2e_ablations.py --data data/train-pano data/train-pano-clouds --minutes 4
+"""
+
+import argparse
+import json
+import os
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+
+from estimator.evaluate import evaluate_sequences  # noqa: E402
+from estimator.train_e2e import load_train_config, train  # noqa: E402
+
+VARIANTS = {
+    "baseline (L_sun + L_param, cyclic, 8x4)": {},
+    "loss: L_sun only": {"loss": "sun"},
+    "posenc: standard sinusoidal": {"posenc": "sinusoidal"},
+    "posenc: none": {"posenc": "none"},
+    "4 frames x 4 crops": {"frames": 4},
+    "16 frames x 2 crops": {"frames": 16, "crops_per_frame": 2},
+    "8 frames x 8 crops": {"crops_per_frame": 8, "batch_size": 4},
+}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--data", nargs="+", required=True)
+    ap.add_argument("--recipe", default="estimator/recipes/train-e2e-compact.yaml")
+    ap.add_argument("--minutes", type=float, default=4.0, help="training budget per variant (default 4)")
+    ap.add_argument("--out", default="runs/e2e-ablations")
+    ap.add_argument("--only", nargs="*", help="variant names (substrings) to run")
+    args = ap.parse_args()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    base = load_train_config(args.recipe)
+    rows = []
+    for name, change in VARIANTS.items():
+        if args.only and not any(s in name for s in args.only):
+            continue
+        slug = "".join(c if c.isalnum() else "-" for c in name).strip("-")[:40]
+        run = out / slug
+        cfg = replace(base, **change, max_minutes=args.minutes, epochs=100, steps_per_epoch=20, patience=100)
+        t = time.perf_counter()
+        if not (run / "model.onnx").is_file():
+            train(cfg, args.data, run, progress=False, log=lambda m: print(f"  [{slug}] {m}", file=sys.stderr))
+        rep = evaluate_sequences(args.data, run / "model.onnx", run / "eval", seed=0, progress=False,
+                                 panorama_every=10, method="e2e")
+        st = rep["stats"]["e2e sequence"]
+        rmse = rep["sky_rmse"].get("normalised", {})
+        rows.append((name, st["median"], st["mean"], rep["token_std_deg"], sum(rmse.values()) / max(len(rmse), 1),
+                     json.loads((run / "model.json").read_text())["sequences_seen"], time.perf_counter() - t))
+        print(f"{name:42s} median {st['median']:6.2f}  mean {st['mean']:6.2f}  token std {rep['token_std_deg']:6.2f}",
+              flush=True)
+    lines = [f"End-to-end ablations, {args.minutes:g} min of CPU training each (compact recipe, one switch changed), "
+             f"evaluated on {len(rep['sequences'])} held-back panorama sequences", "",
+             "| variant | median deg | mean deg | token std deg | mean sky RMSE (normalised) | sequences seen |",
+             "|---|---|---|---|---|---|"]
+    lines += [f"| {r[0]} | {r[1]:.2f} | {r[2]:.2f} | {r[3]:.2f} | {r[4]:.3f} | {r[5]} |" for r in rows]
+    text = "\n".join(lines)
+    (out / "ablations.md").write_text(text + "\n")
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
