@@ -58,7 +58,7 @@ def main():
     par, has = torch.randn(8, 9), torch.ones(8, dtype=torch.bool)
 
     def step():
-        s_, p_ = align_mean(m(xb, peb), R)
+        s_, p_, _ = align_mean(m(xb, peb), R)
         loss = light_losses(s_, p_, sun, par, has, True)["total"]
         opt.zero_grad()
         loss.backward()

@@ -49,9 +49,11 @@ class TrainE2EConfig:
     crop_frac: tuple[float, float] = (0.35, 0.7)
     hfov_deg: tuple[float, float] = (50.0, 80.0)
     pitch_deg: tuple[float, float] = (-10.0, 10.0)
+    yaw_span_deg: tuple[float, ...] = ()  # (lo, hi): panorama sequences pan over an arc of lo..hi deg; (): any yaws
     posenc: str = "cyclic"
     alpha: float = 1.0
     loss: str = "light"  # light: L_sun + L_param | sun: L_sun only
+    token_loss: float = 0.0  # weight of L_sun on every token's own aligned estimate (0: on the mean only)
     init_backbone: str = ""  # a `sunlit train single` run's best.pt with the same trunk
     freeze_backbone_epochs: int = 0
     val_every: int = 10  # every val_every-th panorama / sequence (by index) is held back
@@ -77,6 +79,8 @@ def load_train_config(path=None, preset=None) -> TrainE2EConfig:
         raise InputError(f"config: posenc must be one of {', '.join(ENCODINGS)}, got {cfg.posenc!r}")
     if cfg.loss not in ("light", "sun"):
         raise InputError(f"config: loss must be light or sun, got {cfg.loss!r}")
+    if cfg.yaw_span_deg and (len(cfg.yaw_span_deg) != 2 or not 0 <= cfg.yaw_span_deg[0] <= cfg.yaw_span_deg[1]):
+        raise InputError("config: yaw_span_deg must be [lo, hi] with 0 <= lo <= hi, or [] for any yaws")
     if not 1 <= cfg.frames <= MAX_FRAMES or cfg.crops_per_frame < 1:
         raise InputError(f"config: need 1 <= frames <= {MAX_FRAMES} and crops_per_frame >= 1")
     return cfg
@@ -138,7 +142,8 @@ def make_sequence(src: SeqSource, cfg: TrainE2EConfig, rng: np.random.Generator,
         w = cfg.work_width
         h = int(round(w / float(rng.choice(cfg.aspect))))
         imgs, poses, hfov = cut_sequence(src.pixels.astype(np.float32), rng, cfg.frames, (w, h), cfg.hfov_deg,
-                                         cfg.pitch_deg, pipeline=cfg.pipeline)
+                                         cfg.pitch_deg, pipeline=cfg.pipeline,
+                                         yaw_span_deg=tuple(cfg.yaw_span_deg) or None)
         hfovs = [hfov] * cfg.frames
     else:
         pick = rng.choice(len(src.frames), cfg.frames, replace=len(src.frames) < cfg.frames)
@@ -178,8 +183,10 @@ def validation_set(val: list[SeqSource], cfg: TrainE2EConfig, codec: ParamCodec,
 # ------------------------------------------------------------------------------------------ losses
 
 
-def light_losses(sun_mean, params_mean, sun_true, params_true, has_params, use_param: bool) -> dict:
-    """Eq. 4.11: L_light = L_sun (Eq. 4.4, on the aligned mean, world up = +Z) + L_param (Eq. 4.10)."""
+def light_losses(sun_mean, params_mean, sun_true, params_true, has_params, use_param: bool, sun_tokens=None,
+                 token_weight: float = 0.0) -> dict:
+    """Eq. 4.11: L_light = L_sun (Eq. 4.4, on the aligned mean, world up = +Z) + L_param (Eq. 4.10), plus
+    ``token_weight`` x L_sun on every token's aligned estimate (B, T, 3) when given."""
     import torch
 
     from .losses import sun_losses
@@ -187,12 +194,19 @@ def light_losses(sun_mean, params_mean, sun_true, params_true, has_params, use_p
     up = torch.tensor([0.0, 0.0, 1.0]).expand_as(sun_true)
     terms = sun_losses(sun_mean, sun_true, up)
     terms = {"sun": terms["total"], "cosine": terms["cosine"], "norm": terms["norm"], "hemi": terms["hemi"]}
+    if sun_tokens is not None and token_weight > 0:
+        b, t = sun_tokens.shape[:2]
+        tok = sun_losses(sun_tokens.reshape(b * t, 3), sun_true.repeat_interleave(t, dim=0),
+                         up.repeat_interleave(t, dim=0))
+        terms["token"] = tok["total"]
     sq = (params_mean - params_true) ** 2
     groups = [sq[:, g].mean(dim=1) for g in PARAM_GROUPS.values()]  # Eq. 4.5 to 4.9
     l_param_each = torch.stack(groups, dim=1).mean(dim=1)  # Eq. 4.10
     mask = has_params.float()
     terms["param"] = (l_param_each * mask).sum() / mask.sum().clamp_min(1.0)
     terms["total"] = terms["sun"] + (terms["param"] if use_param else 0.0)
+    if "token" in terms:
+        terms["total"] = terms["total"] + token_weight * terms["token"]
     return terms
 
 
@@ -253,7 +267,8 @@ def train(cfg: TrainE2EConfig, data_dirs, run_dir: str | Path, resume: bool = Fa
                                                 total_steps=cfg.epochs * cfg.steps_per_epoch, pct_start=0.1)
     card = {"kind": "e2e", "name": f"e2e-{cfg.model}", "model_config": cfg.model, "input_size": size,
             "width": width, "frames": cfg.frames, "crops_per_frame": cfg.crops_per_frame, "posenc": cfg.posenc,
-            "alpha": cfg.alpha, "loss": cfg.loss, "work_width": cfg.work_width, "param_stats": codec.as_dict(),
+            "alpha": cfg.alpha, "loss": cfg.loss, "token_loss": cfg.token_loss,
+            "yaw_span_deg": list(cfg.yaw_span_deg), "work_width": cfg.work_width, "param_stats": codec.as_dict(),
             "data": [str(d) for d in data_dirs], "train_sources": len(train_src), "val_sources": len(val_src)}
     state = {"epoch": 0, "train_seconds": 0.0, "sequences_seen": 0}
     stopper = EarlyStopping(cfg.patience)
@@ -276,7 +291,7 @@ def train(cfg: TrainE2EConfig, data_dirs, run_dir: str | Path, resume: bool = Fa
         sun_p, par_p = [], []
         with torch.no_grad():
             for i in range(0, len(val[0]), 8):
-                s, p = align_mean_torch(model(val[0][i:i + 8], val[1][i:i + 8]), val[2][i:i + 8])
+                s, p, _ = align_mean_torch(model(val[0][i:i + 8], val[1][i:i + 8]), val[2][i:i + 8])
                 sun_p.append(s)
                 par_p.append(p)
         model.train()
@@ -313,8 +328,8 @@ def train(cfg: TrainE2EConfig, data_dirs, run_dir: str | Path, resume: bool = Fa
                        disable=not progress, leave=False, dynamic_ncols=True)
             for step in bar:
                 x, pe, R, sun, par, has = (torch.from_numpy(a) for a in q.get())
-                s_mean, p_mean = align_mean_torch(model(x, pe), R)
-                terms = light_losses(s_mean, p_mean, sun, par, has, cfg.loss == "light")
+                s_mean, p_mean, s_tok = align_mean_torch(model(x, pe), R)
+                terms = light_losses(s_mean, p_mean, sun, par, has, cfg.loss == "light", s_tok, cfg.token_loss)
                 opt.zero_grad(set_to_none=True)
                 terms["total"].backward()
                 opt.step()

@@ -96,7 +96,7 @@ def test_alignment_brings_camera_estimates_to_the_world_frame():
     d, params, tok = aggregate_tokens(out, R)
     assert angular_error_deg(d, sun) < 1e-9 and np.allclose(tok, sun)
     assert np.allclose(params, 5.5)
-    s, p = align_mean(torch.from_numpy(out[None]), torch.from_numpy(R[None]))  # training's copy agrees
+    s, p, _ = align_mean(torch.from_numpy(out[None]), torch.from_numpy(R[None]))  # training's copy agrees
     assert np.allclose(s.numpy()[0], sun) and np.allclose(p.numpy(), 5.5)
 
 
@@ -140,7 +140,7 @@ def test_training_overfits_one_batch():
     opt = torch.optim.Adam(m.parameters(), 3e-3)
     losses = []
     for _ in range(150):
-        s, p = align_mean(m(x, pe), R)
+        s, p, _ = align_mean(m(x, pe), R)
         loss = light_losses(s, p, sun, par, has, True)["total"]
         opt.zero_grad()
         loss.backward()
@@ -231,3 +231,31 @@ def test_hemisphere_render_puts_the_sun_where_it_is():
     y, x = np.unravel_index(np.argmax(img.sum(-1)), img.shape[:2])
     assert angular_error_deg(hemisphere_directions(129)[0][y, x], sun_vector(40, 90)) < 2.0
     assert not img[~hemisphere_directions(129)[1]].any()
+
+
+def test_token_loss_sees_spread_that_the_mean_hides():
+    sun = torch.tensor([[0.0, 0.0, 1.0]])
+    p = torch.zeros(1, 9)
+    has = torch.tensor([True])
+    tokens = torch.tensor([[[0.6, 0.0, 0.8], [-0.6, 0.0, 0.8]]])  # mean points straight at the sun
+    mean = tokens.mean(dim=1) / tokens.mean(dim=1).norm()
+    t = light_losses(mean, p, sun, p, has, True, tokens, 0.5)
+    assert float(t["sun"]) < 1e-6 and float(t["token"]) > 0.15
+    assert abs(float(t["total"]) - 0.5 * float(t["token"])) < 1e-6
+    assert "token" not in light_losses(mean, p, sun, p, has, True, tokens, 0.0)
+
+
+def test_panning_sequences_stay_within_their_arc(tmp_path):
+    from estimator.geometry import camera_yaw_deg
+    from estimator.panoseq import cut_sequence
+    from synthetic import panorama
+
+    pano = panorama(64, 30, 100)
+    for seed in range(3):
+        _, poses, _ = cut_sequence(pano, np.random.default_rng(seed), 6, (16, 12), yaw_span_deg=(10, 40))
+        yaws = np.unwrap(np.radians([camera_yaw_deg(R) for R in poses]))
+        assert np.degrees(yaws.max() - yaws.min()) <= 40 + 1e-6
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("yaw_span_deg: [50, 10]\n")
+    with pytest.raises(InputError, match="yaw_span_deg"):
+        load_train_config(bad)

@@ -64,10 +64,12 @@ def apply_result(scene, props, result, static: bool) -> None:
     props.frames_used = len(result.frames)
     props.static_camera = bool(static)
     props.has_result = True
+    if getattr(result, "sky", None):  # the end-to-end method estimates the Lalonde-Matthews sky too
+        props.turbidity = float(result.sky["turbidity"])
     if props.set_world:
         set_sky(scene, result.sun_world, props.turbidity)
     if props.add_shadow_catcher:
         add_shadow_catcher(scene)
     props.status = (f"elevation {result.elevation_deg:.1f}°, azimuth {result.azimuth_deg:.1f}°, spread "
-                    f"{result.spread_deg:.1f}° over {len(result.frames)} frames"
+                    f"{result.spread_deg:.1f}° over {len(result.frames)} frames ({result.method})"
                     + (" (static camera: world = scene camera orientation)" if static else ""))

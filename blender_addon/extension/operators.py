@@ -12,8 +12,9 @@ from bpy.props import BoolProperty, StringProperty
 
 from . import apply, frames, prefs
 from .estimator.errors import SunlitError
+from .estimator.e2e import estimate_sequence_e2e, load_e2e_model
 from .estimator.four_stage import estimate_sequence
-from .estimator.inference import OnnxSunNet
+from .estimator.inference import OnnxSunNet, auto_method, model_method
 
 _RUNNING: list = []  # cancel events of running estimates (unregister stops them)
 
@@ -27,19 +28,36 @@ def cancel_running():
         ev.set()
 
 
-def _load_model(context):
+def _load_model(context, props):
+    """(method, model): the panel's method, ``auto`` resolved from the model file or the shipped cards."""
     p = prefs.get(context)
     path = bpy.path.abspath(p.model_path) if p and p.model_path else None
-    return OnnxSunNet(path, threads=p.threads if p else 0)
+    threads = p.threads if p else 0
+    method = props.method
+    if method == "auto":
+        method = model_method(path) if path else auto_method()
+    if method == "e2e":
+        return method, load_e2e_model(path, threads)
+    return method, OnnxSunNet(path, threads=threads)
 
 
 def _prepare(context, op):
     props = context.scene.sunlit
     if op.clip:
         props.clip_name = op.clip
-    model = _load_model(context)
+    method, model = _load_model(context, props)
     footage = frames.gather(context, props, int(model.card.get("work_width", 160)))
-    return props, model, footage
+    return props, (method, model), footage
+
+
+def _estimate(method_model, footage, props, progress=None):
+    method, model = method_model
+    if method == "e2e":
+        result = estimate_sequence_e2e(footage, model, props.seed)
+        if progress:
+            progress(1, 1)
+        return result
+    return estimate_sequence(footage, model, props.crops, props.seed, progress)
 
 
 class SUNLIT_OT_estimate_sun(bpy.types.Operator):
@@ -61,7 +79,7 @@ class SUNLIT_OT_estimate_sun(bpy.types.Operator):
     def execute(self, context):
         try:
             props, model, footage = _prepare(context, self)
-            result = estimate_sequence(footage, model, props.crops, props.seed)
+            result = _estimate(model, footage, props)
             apply.apply_result(context.scene, props, result, footage.static)
         except (SunlitError, ValueError) as exc:
             return self._fail(str(exc))
@@ -92,7 +110,7 @@ class SUNLIT_OT_estimate_sun(bpy.types.Operator):
 
         def work():
             try:
-                self._queue.put(("done", estimate_sequence(footage, model, props.crops, props.seed, progress)))
+                self._queue.put(("done", _estimate(model, footage, props, progress)))
             except Cancelled:
                 self._queue.put(("cancelled", None))
             except Exception as exc:  # reported by the timer on the main thread

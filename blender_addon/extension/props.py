@@ -10,14 +10,17 @@ class SunlitSceneProps(bpy.types.PropertyGroup):
     frame_count: IntProperty(name="Frames", default=8, min=1, max=256, description="Frames to sample from the clip")
     frame_start: IntProperty(name="Start", default=0, description="First frame to sample (0: the clip's first)")
     frame_end: IntProperty(name="End", default=0, description="Last frame to sample (0: the clip's last)")
-    method: EnumProperty(name="Method", items=[("four-stage", "Four-stage", "Crops, single-image network, "
-                                                 "spatial and temporal aggregation (Sec. 4.2.1)")])
+    method: EnumProperty(name="Method", default="auto", items=[
+        ("auto", "Auto", "The bundled model with the lower error on the project's held-back sequences"),
+        ("four-stage", "Four-stage", "Crops, single-image network, spatial and temporal aggregation (Sec. 4.2.1)"),
+        ("e2e", "End-to-end", "Transformer over 8 frames x 4 crops; also estimates the sky's turbidity (Sec. 4.2.2)")])
     crops: IntProperty(name="Crops per frame", default=32, min=1, max=256)
     seed: IntProperty(name="Seed", default=0, min=0)
     # what to set
     sun_object: StringProperty(name="Sun lamp", description="Sun lamp to point (empty: create or reuse 'Sun')")
     set_world: BoolProperty(name="Set sky", default=False, description="Set the World to a matching sky texture")
-    turbidity: FloatProperty(name="Turbidity", default=3.0, min=1.7, max=10.0)
+    turbidity: FloatProperty(name="Turbidity", default=3.0, min=1.7, max=10.0,
+                             description="Sky turbidity for 'Set sky' (the end-to-end method sets it from footage)")
     add_shadow_catcher: BoolProperty(name="Shadow catcher", default=False,
                                      description="Add a shadow-catcher ground plane to judge the match")
     # results

@@ -127,12 +127,12 @@ class E2ENet(nn.Module):
         return len(feats)
 
 
-def align_mean(out: torch.Tensor, R_world_from_camera: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def align_mean(out: torch.Tensor, R_world_from_camera: torch.Tensor):
     """(B, T, 12) token outputs and (B, T, 3, 3) poses -> world sun vector (B, 3) and parameters (B, 9), the
-    means over tokens after alignment (Sec. 4.2.2, Alignment). Training's copy of
-    :func:`estimator.e2e.aggregate_tokens`, kept differentiable."""
+    means over tokens after alignment (Sec. 4.2.2, Alignment), and every token's aligned sun (B, T, 3).
+    Training's copy of :func:`estimator.e2e.aggregate_tokens`, kept differentiable."""
     sun = torch.einsum("btij,btj->bti", R_world_from_camera, out[..., :3])
-    return sun.mean(dim=1), out[..., 3:].mean(dim=1)
+    return sun.mean(dim=1), out[..., 3:].mean(dim=1), sun
 
 
 def build_e2e(name: str) -> E2ENet:
