@@ -8,6 +8,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from .errors import InputError
+
 TRAIN_SUB = None  # other packages add `sunlit train <model>` subcommands here
 EVAL_SUB = None
 
@@ -85,6 +87,9 @@ def register(sub) -> None:
     ve.add_argument("--ray", nargs="?", const="local", metavar="ADDRESS",
                     help="run the sequences as Ray tasks (the sunlit[ray] extra); without ADDRESS a local Ray "
                          "instance is started, with one the cluster is joined (same figures either way)")
+    ve.add_argument("--record-cards", action="store_true",
+                    help="with --method e2e: write both methods' median errors into the evaluated model's card "
+                         "and the shipped four-stage card (heldout_median_deg, which --method auto compares)")
     ve.set_defaults(func=cmd_eval_estimator)
 
 
@@ -167,4 +172,13 @@ def cmd_eval_estimator(args) -> int:
                                 panorama_every=args.panorama_every, method=args.method,
                                 ray_address=args.ray)
     print(report["text"])
+    if args.record_cards:
+        from .evaluate import record_heldout
+        from .inference import DEFAULT_MODEL
+
+        if args.method != "e2e" or not args.model:
+            raise InputError("--record-cards: needs --method e2e and --model FILE.onnx")
+        record_heldout(report, Path(args.model).with_suffix(".json"), DEFAULT_MODEL.with_suffix(".json"))
+        print(f"recorded held-out medians in {Path(args.model).with_suffix('.json')} and "
+              f"{DEFAULT_MODEL.with_suffix('.json')}")
     return 0

@@ -324,3 +324,16 @@ def evaluate_sequences_e2e(data_dirs, model_path=None, out_dir="eval-estimator",
     report["text"] = "\n".join(lines)
     (out / "report.txt").write_text(report["text"] + "\n")
     return report
+
+
+def record_heldout(report: dict, e2e_card: Path, four_stage_card: Path) -> None:
+    """Write the two methods' median sequence errors of an e2e report into their model cards, as
+    ``heldout_median_deg`` (what ``--method auto`` compares) with the evaluated set's size."""
+    for card_path, key in ((Path(e2e_card), "e2e sequence"), (Path(four_stage_card), "four-stage sequence")):
+        card = json.loads(card_path.read_text()) if card_path.is_file() else {}
+        card["heldout_median_deg"] = report["stats"][key]["median"]
+        card["heldout_mean_deg"] = report["stats"][key]["mean"]
+        card["heldout_sequences"] = report["stats"][key]["count"]
+        tmp = card_path.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(card, indent=2))
+        tmp.replace(card_path)

@@ -71,6 +71,21 @@ elif scenario == "animated":
     sky = [n for n in scene.world.node_tree.nodes if n.bl_idname == "ShaderNodeTexSky"]
     out["sky_dir"] = list(sky[0].sun_direction) if sky else None
     out["catcher"] = bool(bpy.data.objects.get("Sunlit Shadow Catcher") and bpy.data.objects["Sunlit Shadow Catcher"].is_shadow_catcher)
+elif scenario == "e2e":
+    scene.active_clip = clip
+    for k, fr in enumerate(poses["frames"]):
+        cam.matrix_world = matrix(np.asarray(fr["R_world_from_camera"]))
+        cam.keyframe_insert("rotation_euler", frame=clip.frame_start + k)
+    scene.sunlit.frame_count = clip.frame_duration
+    scene.sunlit.method = "e2e"
+    scene.sunlit.set_world = True
+    scene.sunlit.turbidity = 9.5
+    out["run"] = run()
+    out["lamp"] = lamp_dir()
+    out["turbidity"] = scene.sunlit.turbidity
+    out["status"] = scene.sunlit.status
+    sky = [n for n in scene.world.node_tree.nodes if n.bl_idname == "ShaderNodeTexSky"] if scene.world else []
+    out["sky_turbidity"] = sky[0].turbidity if sky else None
 elif scenario == "errors":
     before = sorted(o.name for o in scene.objects)
     out["no_clip"] = run()

@@ -74,6 +74,21 @@ def test_animated_camera_matches_cli_and_sets_sky(built, tmp_path):
     assert r["catcher"]
 
 
+def test_e2e_method_sets_lamp_and_sky_turbidity(built, tmp_path):
+    from estimator.inference import shipped_model
+
+    r = drive(built, "e2e", tmp_path)
+    if shipped_model("e2e") is None:  # this version ships no end-to-end model: a clear error, nothing changed
+        assert "no end-to-end model" in r["run"]["error"] and r["sky_turbidity"] is None
+        return
+    assert r["run"] == {"result": ["FINISHED"]} and "(e2e)" in r["status"]
+    seq_dir = built[1]
+    cli = cli_estimate(seq_dir, tmp_path, "--poses", str(seq_dir / "poses.json"), "--method", "e2e")
+    assert angular_error_deg(r["lamp"], cli["sun_world"]) < 0.5
+    assert abs(r["turbidity"] - cli["sky"]["turbidity"]) < 1e-3 and r["turbidity"] != 9.5
+    assert abs(r["sky_turbidity"] - r["turbidity"]) < 1e-3
+
+
 def test_error_paths_report_and_change_nothing(built, tmp_path):
     r = drive(built, "errors", tmp_path)
     assert "no movie clip" in r["no_clip"]["error"]

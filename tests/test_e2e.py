@@ -259,3 +259,25 @@ def test_panning_sequences_stay_within_their_arc(tmp_path):
     bad.write_text("yaw_span_deg: [50, 10]\n")
     with pytest.raises(InputError, match="yaw_span_deg"):
         load_train_config(bad)
+
+
+def test_auto_picks_the_shipped_model_with_the_lower_heldout_error(tmp_path, monkeypatch):
+    from estimator import inference
+    from estimator.evaluate import record_heldout
+
+    fs, e2e = tmp_path / "fs.onnx", tmp_path / "e2e.onnx"
+    monkeypatch.setattr(inference, "SHIPPED", {"four-stage": fs, "e2e": e2e})
+    assert inference.auto_method() == "four-stage"  # nothing shipped
+    fs.write_bytes(b"x")
+    assert inference.auto_method() == "four-stage"
+    e2e.write_bytes(b"x")
+    e2e.with_suffix(".json").write_text(json.dumps({"kind": "e2e"}))
+    assert inference.auto_method() == "four-stage"  # no held-out figures: keep four-stage
+    report = {"stats": {"e2e sequence": {"median": 20.0, "mean": 25.0, "count": 25},
+                        "four-stage sequence": {"median": 30.0, "mean": 31.0, "count": 25}}}
+    record_heldout(report, e2e.with_suffix(".json"), fs.with_suffix(".json"))
+    assert inference.auto_method() == "e2e"
+    assert json.loads(e2e.with_suffix(".json").read_text())["kind"] == "e2e"  # the card keeps its fields
+    report["stats"]["e2e sequence"]["median"] = 40.0
+    record_heldout(report, e2e.with_suffix(".json"), fs.with_suffix(".json"))
+    assert inference.auto_method() == "four-stage"
