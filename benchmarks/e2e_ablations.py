@@ -1,17 +1,16 @@
-"""Ablations of the end-to-end model (Tables 4.5 to 4.7 analogues) at a fixed, short CPU budget: loss terms,
+"""Ablations of the end-to-end model (Tables 4.5 to 4.7 analogues) at a fixed, short budget: loss terms,
 positional encoding (cyclic, standard sinusoidal, none) and the number of frames and crops. Each variant is
-the compact recipe with one switch changed, trained for ``--minutes`` from the same start, then evaluated on
-the held-back panoramas (every 10th, cut into sequences as in training validation). Prints a table and
-writes it to ``--out``/ablations.md.
+the compact recipe with one switch changed, trained for the same number of steps (``--steps``, of 8
+sequences each) from the same start, then evaluated on the held-back panoramas (every 10th, cut into
+sequences as for evaluation). Prints a table and writes it to ``--out``/ablations.md.
 
-    python benchmarks/e2e_ablations.py --data data/train-pano data/train-pano-clouds --minutes 4
+    python benchmarks/e2e_ablations.py --data data/train-pano data/train-pano-clouds --steps 120
 """
 
 import argparse
 import json
 import os
 import sys
-import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -36,7 +35,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--data", nargs="+", required=True)
     ap.add_argument("--recipe", default="estimator/recipes/train-e2e-compact.yaml")
-    ap.add_argument("--minutes", type=float, default=4.0, help="training budget per variant (default 4)")
+    ap.add_argument("--steps", type=int, default=120, help="training steps per variant (default 120)")
     ap.add_argument("--out", default="runs/e2e-ablations")
     ap.add_argument("--only", nargs="*", help="variant names (substrings) to run")
     args = ap.parse_args()
@@ -49,8 +48,8 @@ def main():
             continue
         slug = "".join(c if c.isalnum() else "-" for c in name).strip("-")[:40]
         run = out / slug
-        cfg = replace(base, **change, max_minutes=args.minutes, epochs=100, steps_per_epoch=20, patience=100)
-        t = time.perf_counter()
+        cfg = replace(base, **change, max_minutes=0.0, epochs=max(1, args.steps // 20), steps_per_epoch=20,
+                      patience=100)
         if not (run / "model.onnx").is_file():
             train(cfg, args.data, run, progress=False, log=lambda m: print(f"  [{slug}] {m}", file=sys.stderr))
         rep = evaluate_sequences(args.data, run / "model.onnx", run / "eval", seed=0, progress=False,
@@ -58,14 +57,15 @@ def main():
         st = rep["stats"]["e2e sequence"]
         rmse = rep["sky_rmse"].get("normalised", {})
         rows.append((name, st["median"], st["mean"], rep["token_std_deg"], sum(rmse.values()) / max(len(rmse), 1),
-                     json.loads((run / "model.json").read_text())["sequences_seen"], time.perf_counter() - t))
+                     json.loads((run / "model.json").read_text())["sequences_seen"],
+                     json.loads((run / "model.json").read_text())["train_seconds"] / 60))
         print(f"{name:42s} median {st['median']:6.2f}  mean {st['mean']:6.2f}  token std {rep['token_std_deg']:6.2f}",
               flush=True)
-    lines = [f"End-to-end ablations, {args.minutes:g} min of CPU training each (compact recipe, one switch changed), "
+    lines = [f"End-to-end ablations, {args.steps} training steps each (compact recipe, one switch changed), "
              f"evaluated on {len(rep['sequences'])} held-back panorama sequences", "",
-             "| variant | median deg | mean deg | token std deg | mean sky RMSE (normalised) | sequences seen |",
-             "|---|---|---|---|---|---|"]
-    lines += [f"| {r[0]} | {r[1]:.2f} | {r[2]:.2f} | {r[3]:.2f} | {r[4]:.3f} | {r[5]} |" for r in rows]
+             "| variant | median deg | mean deg | token std deg | mean sky RMSE (normalised) | sequences seen | train min |",
+             "|---|---|---|---|---|---|---|"]
+    lines += [f"| {r[0]} | {r[1]:.2f} | {r[2]:.2f} | {r[3]:.2f} | {r[4]:.3f} | {r[5]} | {r[6]:.1f} |" for r in rows]
     text = "\n".join(lines)
     (out / "ablations.md").write_text(text + "\n")
     print(text)

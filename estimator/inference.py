@@ -25,14 +25,19 @@ def shipped_model(method: str) -> Path | None:
 
 
 def auto_method() -> str:
-    """``--method auto``: the shipped method with the lower median error on the project's held-back
-    sequences, as recorded in the model cards (``heldout_median_deg``); four-stage when only it ships."""
-    scores = {}
-    for method in SHIPPED:
-        p = shipped_model(method)
-        if p is not None:
-            scores[method] = float(model_card(p).get("heldout_median_deg", float("inf")))
-    return min(scores, key=lambda m: (scores[m], m != "four-stage")) if scores else "four-stage"
+    """``--method auto``: the end-to-end model when it ships and its card shows a lower median error than the
+    four-stage card on every kind of held-back footage (``heldout_by_kind``, else the overall
+    ``heldout_median_deg``), so that auto never trades a loss on one kind for a gain on another; otherwise
+    four-stage."""
+    fs, e2e = shipped_model("four-stage"), shipped_model("e2e")
+    if e2e is None or fs is None:
+        return "four-stage" if fs is not None or e2e is None else "e2e"
+    a, b = model_card(e2e), model_card(fs)
+    ka, kb = a.get("heldout_by_kind") or {}, b.get("heldout_by_kind") or {}
+    if ka and set(ka) == set(kb):
+        return "e2e" if all(ka[k]["median_deg"] < kb[k]["median_deg"] for k in ka) else "four-stage"
+    inf = float("inf")
+    return "e2e" if float(a.get("heldout_median_deg", inf)) < float(b.get("heldout_median_deg", inf)) else "four-stage"
 
 
 def model_method(path: str | Path) -> str:

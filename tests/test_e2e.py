@@ -273,11 +273,15 @@ def test_auto_picks_the_shipped_model_with_the_lower_heldout_error(tmp_path, mon
     e2e.write_bytes(b"x")
     e2e.with_suffix(".json").write_text(json.dumps({"kind": "e2e"}))
     assert inference.auto_method() == "four-stage"  # no held-out figures: keep four-stage
-    report = {"stats": {"e2e sequence": {"median": 20.0, "mean": 25.0, "count": 25},
-                        "four-stage sequence": {"median": 30.0, "mean": 31.0, "count": 25}}}
+    rows = [{"path": "pan", "error_deg": 20.0, "four_stage_error_deg": 30.0},
+            {"path": "panorama", "error_deg": 10.0, "four_stage_error_deg": 35.0}]
+    report = {"stats": {"e2e sequence": {"median": 15.0, "mean": 15.0, "count": 2},
+                        "four-stage sequence": {"median": 32.5, "mean": 32.5, "count": 2}}, "sequences": rows}
     record_heldout(report, e2e.with_suffix(".json"), fs.with_suffix(".json"))
-    assert inference.auto_method() == "e2e"
-    assert json.loads(e2e.with_suffix(".json").read_text())["kind"] == "e2e"  # the card keeps its fields
-    report["stats"]["e2e sequence"]["median"] = 40.0
+    assert inference.auto_method() == "e2e"  # better on both kinds of held-back footage
+    card = json.loads(e2e.with_suffix(".json").read_text())
+    assert card["kind"] == "e2e" and card["heldout_by_kind"]["panorama cuts"]["median_deg"] == 10.0
+    rows[0]["error_deg"] = 40.0  # better overall, worse on rendered sequences: auto keeps four-stage
+    report["stats"]["e2e sequence"]["median"] = 25.0
     record_heldout(report, e2e.with_suffix(".json"), fs.with_suffix(".json"))
     assert inference.auto_method() == "four-stage"
