@@ -25,8 +25,8 @@ from . import config as _cfg
 from .e2e import MAX_FRAMES, PARAM_GROUPS, ParamCodec, lm_vector, tokens_for_frames
 from .errors import InputError
 from .posenc import ENCODINGS
-from .training import (CsvLog, EarlyStopping, close_epoch, load_checkpoint, save_checkpoint, split_by_index,
-                       start_run)
+from .training import (CsvLog, EarlyStopping, close_epoch, load_checkpoint, resume_run, save_checkpoint,
+                       split_by_index, start_run)
 
 
 @dataclass(frozen=True)
@@ -273,13 +273,9 @@ def train(cfg: TrainE2EConfig, data_dirs, run_dir: str | Path, resume: bool = Fa
     state = {"epoch": 0, "train_seconds": 0.0, "sequences_seen": 0}
     stopper = EarlyStopping(cfg.patience)
     if resume:
-        ck = load_checkpoint(run_dir / "last.pt")
-        model.load_state_dict(ck["model"])
-        opt.load_state_dict(ck["optimizer"])
-        sched.load_state_dict(ck["scheduler"])
+        ck = resume_run(run_dir, model, opt, stopper, sched)
         state, card = ck["state"], ck["card"]
         codec = ParamCodec.from_dict(card["param_stats"])
-        stopper.load(ck["early_stopping"])
         log(f"resumed {run_dir} at epoch {state['epoch']}")
     val = [torch.from_numpy(a) for a in validation_set(val_src, cfg, codec, width, size)]
     logger = CsvLog(run_dir / "log.csv", ["epoch", "lr", "loss", "sun", "param", "train_median_deg",

@@ -22,8 +22,8 @@ from . import config as _cfg
 from .crops import cut_crops, perspective_from_equirect, sample_crops, sample_view
 from .errors import InputError
 from .exr import read_exr
-from .training import (CsvLog, EarlyStopping, close_epoch, load_checkpoint, save_checkpoint, split_by_index,
-                       start_run)
+from .training import (CsvLog, EarlyStopping, close_epoch, load_checkpoint, resume_run, save_checkpoint,
+                       split_by_index, start_run)
 
 
 @dataclass(frozen=True)
@@ -192,12 +192,7 @@ def train(cfg: TrainSingleConfig, data_dirs, run_dir: str | Path, resume: bool =
     state = {"epoch": 0, "train_seconds": 0.0, "crops_seen": 0}
     stopper = EarlyStopping(cfg.patience)
     if resume:
-        ck = load_checkpoint(run_dir / "last.pt")
-        model.load_state_dict(ck["model"])
-        opt.load_state_dict(ck["optimizer"])
-        sched.load_state_dict(ck["scheduler"])
-        state = ck["state"]
-        stopper.load(ck["early_stopping"])
+        state = resume_run(run_dir, model, opt, stopper, sched)["state"]
         log(f"resumed {run_dir} at epoch {state['epoch']}")
     xv, yv = validation_set(val_src, cfg, size)
     logger = CsvLog(run_dir / "log.csv", ["epoch", "lr", "loss", "cosine", "norm", "hemi", "train_median_deg",

@@ -60,6 +60,18 @@ def save_checkpoint(path: Path, payload: dict) -> None:
     os.replace(tmp, path)
 
 
+def resume_run(run_dir: Path, model, opt, stopper: "EarlyStopping", sched=None) -> dict:
+    """Load ``last.pt`` of a run into the model, optimiser, scheduler and early stopping; returns the
+    checkpoint (its ``state`` and anything else the trainer stored)."""
+    ck = load_checkpoint(Path(run_dir) / "last.pt")
+    model.load_state_dict(ck["model"])
+    opt.load_state_dict(ck["optimizer"])
+    if sched is not None:
+        sched.load_state_dict(ck["scheduler"])
+    stopper.load(ck["early_stopping"])
+    return ck
+
+
 def load_checkpoint(path: Path) -> dict:
     import torch
 

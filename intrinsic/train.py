@@ -12,8 +12,8 @@ import numpy as np
 
 from estimator import config as _cfg
 from estimator.errors import InputError
-from estimator.training import (CsvLog, EarlyStopping, close_epoch, load_checkpoint, save_checkpoint,
-                                split_by_index, start_run)
+from estimator.training import (CsvLog, EarlyStopping, close_epoch, load_checkpoint, resume_run,
+                                save_checkpoint, split_by_index, start_run)
 
 from .data import collate, find_triplets, load_triplet
 
@@ -79,11 +79,7 @@ def train(cfg: TrainIntrinsicConfig, data_dirs, run_dir, resume=False, progress=
     state = {"epoch": 0, "train_seconds": 0.0}
     stopper = EarlyStopping(cfg.patience)
     if resume:
-        ck = load_checkpoint(run_dir / "last.pt")
-        model.load_state_dict(ck["model"])
-        opt.load_state_dict(ck["optimizer"])
-        state = ck["state"]
-        stopper.load(ck["early_stopping"])
+        state = resume_run(run_dir, model, opt, stopper)["state"]
     cols = ["epoch", "loss", "recon", "L1", "L2", "L3", "L4", "lighting", "supervised", "val_loss", "val_median_deg",
             "triplets_per_s", "train_seconds"]
     logger = CsvLog(run_dir / "log.csv", cols)
