@@ -56,8 +56,7 @@ def main():
             rates[f"Ray, {w} worker{'s' if w > 1 else ''}"] = len(rep.rendered) / wall
             sh = rep.ray["shards"]
             render_s = {r["index"]: r["wall_s"] for r in rep.rendered}
-            own = [s_["wall_s"] - s_["startup_s"] - sum(render_s[i] for i in range(s_["shard"], args.count, args.count))
-                   for s_ in sh]
+            own = [s_["wall_s"] - s_["startup_s"] - render_s[s_["shard"]] for s_ in sh]  # shard k = sample k
             print(f"Ray {w} worker(s): {len(sh)} shards; per shard: Blender start-up "
                   f"{sum(s_['startup_s'] for s_ in sh) / len(sh):.2f} s (first per worker process, 0 after), "
                   f"scheduling and bookkeeping {1000 * sum(own) / len(own):.0f} ms; job wall {wall:.1f} s")

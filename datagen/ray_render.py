@@ -1,8 +1,8 @@
 """``sunlit render --ray [ADDRESS]``: the same dataset, rendered across a Ray cluster.
 
-The missing samples are dealt into shards (sample i into shard i % N); each shard is one Ray task that keeps
-one warm Blender (a :class:`datagen.render.Renderer`, cached per worker process) and renders its samples in
-order. Sample i is drawn from (seed, i) alone, so the result is the single-process dataset, sample for sample.
+The missing samples are dealt into N shards (the k-th missing sample into shard k % N); each shard is one Ray
+task that keeps one warm Blender (a :class:`datagen.render.Renderer`, cached per worker process) and renders
+its samples in order. Sample i is drawn from (seed, i) alone, so the result is the single-process dataset, sample for sample.
 
 A ``Collector`` actor on the driver's node is the job's one source of truth: tasks ask it before rendering a
 sample and report every completed one to it, so a task that Ray retries after its worker died skips what was

@@ -22,7 +22,7 @@ import numpy as np
 from .crops import cut_crops, sample_crops
 from .errors import InputError, ModelError
 from .four_stage import FrameResult, SequenceResult
-from .geometry import angular_error_deg, camera_yaw_deg, elevation_azimuth
+from .geometry import angular_error_deg, camera_yaw_deg, elevation_azimuth, world_to_camera
 from .posenc import stacked_encoding
 
 PARAM_NAMES = ("w_sun_r", "w_sun_g", "w_sun_b", "w_sky_r", "w_sky_g", "w_sky_b", "beta", "kappa", "turbidity")
@@ -235,8 +235,8 @@ def estimate_sequence_e2e(footage, model, seed: int = 0, max_frames: int | None 
         fw = unit_tok[m].mean(axis=0)
         fw /= max(float(np.linalg.norm(fw)), 1e-9)
         R = footage.poses[i]
-        frames.append(FrameResult(footage.names[i], R.T @ fw, fw, unit_tok[m] @ R, unit_tok[m],
-                                  np.ones(int(m.sum()), bool)))
+        frames.append(FrameResult(footage.names[i], world_to_camera(fw, R), fw, world_to_camera(unit_tok[m], R),
+                                  unit_tok[m], np.ones(int(m.sum()), bool)))
     el, az = elevation_azimuth(sun)
     spread, std = token_spread_deg(unit_tok, sun)
     return SequenceResult(sun, float(el), float(az), spread, frames, "e2e", model.name,

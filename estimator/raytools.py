@@ -1,5 +1,5 @@
-"""Running work on a Ray cluster (the optional ``sunlit[ray]`` extra): connecting, and mapping a function
-over items in chunks with a progress bar. ``sunlit render --ray`` (:mod:`datagen.ray_render`) and
+"""Running work on a Ray cluster (the optional ``sunlit[ray]`` extra): connecting, and waiting on tasks with
+a progress bar. ``sunlit render --ray`` (:mod:`datagen.ray_render`) and
 ``sunlit eval estimator --ray`` build on it.
 
 Without an address a local Ray instance is started on this machine; with one (``ray://host:10001`` or
@@ -8,8 +8,6 @@ environment (``pip install 'sunlit[ray]'``), as the tasks import it.
 """
 
 from __future__ import annotations
-
-import time
 
 from .errors import InputError
 
@@ -51,12 +49,6 @@ def driver_node_affinity(ray):
     return NodeAffinitySchedulingStrategy(ray.get_runtime_context().get_node_id(), soft=False)
 
 
-def chunks(items: list, n: int) -> list[list]:
-    """``items`` dealt into ``n`` interleaved chunks (item i into chunk i % n), empty chunks dropped."""
-    n = max(1, min(int(n), len(items)))
-    return [c for c in (items[k::n] for k in range(n)) if c]
-
-
 def wait_all(ray, refs: list, bar=None, poll=None, interval: float = 0.5) -> list:
     """Results of ``refs`` in order, updating ``bar`` as each finishes (or by ``poll()`` -> done count)."""
     pending = list(refs)
@@ -65,7 +57,4 @@ def wait_all(ray, refs: list, bar=None, poll=None, interval: float = 0.5) -> lis
         if bar is not None:
             done = poll() if poll else len(refs) - len(pending)
             bar.update(done - bar.n)
-        if not pending:
-            break
-        time.sleep(0.01)
     return ray.get(refs)

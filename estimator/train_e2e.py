@@ -99,27 +99,24 @@ class SeqSource:
     pixels: np.ndarray | None = None  # panorama: float16 linear
 
 
-def _lm(meta: dict):
-    lm = (meta.get("sky") or {}).get("lalonde_matthews")
+def _lm(sky: dict | None):
+    lm = (sky or {}).get("lalonde_matthews")
     return lm_vector(lm) if lm else None
 
 
 def discover(data_dirs) -> list[tuple[int, SeqSource]]:
-    from .train_single import Source, discover as discover_frames
+    from .train_single import discover as discover_frames
 
     out, seqs = [], {}
     for idx, src in discover_frames(data_dirs):
         if src.kind == "panorama":
-            meta = json.loads((src.path.parent / "meta.json").read_text())
-            out.append((idx, SeqSource("panorama", src.path, src.sun_world, _lm(meta))))
+            out.append((idx, SeqSource("panorama", src.path, src.sun_world, _lm(src.sky))))
         else:
             folder = src.path.parent.parent
             if folder not in seqs:
-                meta = json.loads((src.path.parent / "meta.json").read_text())
-                seqs[folder] = SeqSource("sequence", folder, src.sun_world, _lm(meta))
+                seqs[folder] = SeqSource("sequence", folder, src.sun_world, _lm(src.sky))
                 out.append((idx, seqs[folder]))
-            seqs[folder].frames.append(Source(src.kind, src.path, src.sun_world, src.R_world_from_camera,
-                                              src.hfov_deg))
+            seqs[folder].frames.append(src)
     return out
 
 

@@ -79,6 +79,7 @@ class Source:
     R_world_from_camera: np.ndarray | None = None
     hfov_deg: float | None = None
     pixels: np.ndarray | None = None  # panorama: float16 linear; frame: uint8 sRGB
+    sky: dict | None = None  # meta.json's sky block (the e2e trainer reads its Lalonde-Matthews parameters)
 
 
 def discover(data_dirs) -> list[tuple[int, Source]]:
@@ -92,14 +93,16 @@ def discover(data_dirs) -> list[tuple[int, Source]]:
         for s in sorted(d.iterdir()):
             if s.name.startswith("pano_") and (s / "meta.json").is_file():
                 m = json.loads((s / "meta.json").read_text())
-                out.append((int(m["index"]), Source("panorama", s / "image.exr", np.asarray(m["sun_world"]))))
+                out.append((int(m["index"]), Source("panorama", s / "image.exr", np.asarray(m["sun_world"]),
+                                                           sky=m.get("sky"))))
             elif s.name.startswith("seq_") and (s / "poses.json").is_file():
                 p = json.loads((s / "poses.json").read_text())
                 idx = int(s.name.split("_")[1])
                 for fr in p["frames"]:
                     m = json.loads(((s / fr["image"]).parent / "meta.json").read_text())
                     out.append((idx, Source("frame", s / fr["image"], np.asarray(m["sun_world"]),
-                                            np.asarray(m["R_world_from_camera"]), float(m["hfov_deg"]))))
+                                            np.asarray(m["R_world_from_camera"]), float(m["hfov_deg"]),
+                                            sky=m.get("sky"))))
     if not out:
         raise InputError(f"--data: no panoramas or sequences found in {', '.join(map(str, data_dirs))}")
     return out

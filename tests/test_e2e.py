@@ -201,8 +201,10 @@ def test_estimate_e2e_fills_the_sky_block(run, tmp_path):
                         str(folder / "poses.json"), "--model", str(out / "best.pt")], capture_output=True, text=True)
     assert p.returncode == 0 and "(e2e," in p.stdout, p.stderr
     # a four-stage model is refused by --method e2e
+    from estimator.inference import DEFAULT_MODEL
+
     p = subprocess.run([sys.executable, "-m", "estimator.cli", "estimate", str(folder), "--method", "e2e", "--model",
-                        "estimator/assets/sunnet-compact.onnx"], capture_output=True, text=True)
+                        str(DEFAULT_MODEL)], capture_output=True, text=True)
     assert p.returncode != 0 and "end-to-end" in p.stderr
 
 
