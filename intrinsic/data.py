@@ -2,8 +2,11 @@
 
 Inputs are the linear EXR images, scaled per triplet by one factor (so that I = A * S still holds across the
 three views), or the camera-pipeline sRGB previews (``input: srgb``), since real footage arrives that way. The
-reconstruction target is always the scaled linear image: the decomposition is physical. Pixels that are not
-geometry (sky) are masked out of every image loss, since there I != A * S.
+reconstruction target is always the scaled linear image: the decomposition is physical. Both are clipped at
+``clip`` (4.0: 22 times the mean luminance), like a sensor's white point: the few sunlit highlights above it
+would otherwise dominate every MSE term (a pixel at 20 weighs as much as 10 000 pixels at 0.2) with values
+the input cannot show. Pixels that are not geometry (sky) are masked out of every image loss, since there
+I != A * S.
 """
 
 from __future__ import annotations
@@ -39,9 +42,9 @@ def _chw(a: np.ndarray, size: int) -> np.ndarray:
     return np.ascontiguousarray(a.transpose(2, 0, 1), dtype=np.float32)
 
 
-def load_triplet(folder: Path, size: int, input_kind: str = "linear") -> dict:
+def load_triplet(folder: Path, size: int, input_kind: str = "linear", clip: float = 4.0) -> dict:
     """Arrays (3 views each) of inputs x, targets I, ground-truth albedo A and shading S, the geometry mask,
-    and the sun in each view's camera frame."""
+    and the sun in each view's camera frame. ``clip`` <= 0 keeps the targets unclipped."""
     from PIL import Image
 
     views = [folder / v for v in VIEWS]
@@ -51,7 +54,8 @@ def load_triplet(folder: Path, size: int, input_kind: str = "linear") -> dict:
     mask = (albs[0].max(axis=-1) > 1e-4)[..., None].astype(np.float32)
     lum = imgs[0] @ np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)
     k = 0.18 / max(float(lum[mask[..., 0] > 0].mean()) if mask.any() else float(lum.mean()), 1e-6)
-    out = {"I": [_chw(i * k, size) for i in imgs], "A": [_chw(a, size) for a in albs],
+    hi = clip if clip > 0 else np.inf
+    out = {"I": [_chw(np.clip(i * k, 0, hi), size) for i in imgs], "A": [_chw(a, size) for a in albs],
            "S": [_chw(s * k, size) for s in shs], "mask": _chw(mask, size)[:1] > 0.5,
            "sun": [np.asarray(json.loads((v / "meta.json").read_text())["sun_camera"], dtype=np.float32) for v in views]}
     if input_kind == "srgb":
@@ -59,6 +63,15 @@ def load_triplet(folder: Path, size: int, input_kind: str = "linear") -> dict:
                     for v in views]
     else:
         out["x"] = [np.clip(i, 0, 4.0) for i in out["I"]]
+    return out
+
+
+def mirror(item: dict) -> dict:
+    """The triplet seen in a mirror (left-right): every image flipped and the sun's camera-frame x negated
+    (+X is right). All three views flip together, so the cross-reconstruction pairs stay pixel-aligned."""
+    out = {k: [np.ascontiguousarray(a[..., ::-1]) for a in item[k]] for k in ("x", "I", "A", "S")}
+    out["mask"] = np.ascontiguousarray(item["mask"][..., ::-1])
+    out["sun"] = [s * np.array([-1, 1, 1], dtype=np.float32) for s in item["sun"]]
     return out
 
 

@@ -47,7 +47,7 @@ def evaluate(checkpoint, data_dirs, out_dir="eval-intrinsic", grid_samples: int 
             errs, m = [], {"albedo_si_mse": [], "shading_si_mse": [], "albedo_lmse": [], "shading_lmse": []}
             grid = []
             for f in fs:
-                t = load_triplet(f, size, input_kind)
+                t = load_triplet(f, size, input_kind, ck["train_config"].get("clip", 0.0))
                 with torch.no_grad():
                     x = torch.from_numpy(t["x"][0])[None]
                     A, S, v = model(x)
@@ -77,6 +77,12 @@ def evaluate(checkpoint, data_dirs, out_dir="eval-intrinsic", grid_samples: int 
     return report
 
 
+def _exposed(lin: np.ndarray) -> np.ndarray:
+    """A linear image exposed as in training (data.py): mean luminance 0.18, clipped at 4."""
+    lum = float((lin @ np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)).mean())
+    return np.clip(lin * (0.18 / max(lum, 1e-6)), 0, 4.0).astype(np.float32)
+
+
 def decompose(images, checkpoint, out_dir) -> list[dict]:
     """Albedo and shading images plus the sun estimate (camera frame) for any sRGB or EXR image."""
     import torch
@@ -89,6 +95,7 @@ def decompose(images, checkpoint, out_dir) -> list[dict]:
 
     model, ck = load_model(checkpoint)
     size = model.cfg.input_size
+    srgb_model = ck["train_config"]["input"] == "srgb"
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     results = []
@@ -97,16 +104,16 @@ def decompose(images, checkpoint, out_dir) -> list[dict]:
             raise InputError(f"{path}: no such image")
         if path.suffix.lower() == ".exr":
             lin = read_exr(path)[..., :3]
-            x = lin * (0.18 / max(float(lin.mean()), 1e-6))
-            if ck["train_config"]["input"] == "srgb":
+            x = _exposed(lin)
+            if srgb_model:
                 x = np.clip(x, 0, 1) ** (1 / 2.2)
         else:
             try:
                 x = np.asarray(Image.open(path).convert("RGB"), dtype=np.float32) / 255.0
             except OSError as exc:
                 raise InputError(f"{path}: unreadable image ({exc})") from exc
-            if ck["train_config"]["input"] == "linear":
-                x = np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4)
+            if not srgb_model:
+                x = _exposed(np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4))
         xt = torch.from_numpy(resample(x, size, size).transpose(2, 0, 1).copy())[None].float()
         with torch.no_grad():
             A, S, v = model(xt)

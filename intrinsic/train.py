@@ -15,7 +15,7 @@ from estimator.errors import InputError
 from estimator.training import (CsvLog, EarlyStopping, close_epoch, load_checkpoint, resume_run,
                                 save_checkpoint, split_by_index, start_run)
 
-from .data import collate, find_triplets, load_triplet
+from .data import collate, find_triplets, load_triplet, mirror
 
 
 @dataclass(frozen=True)
@@ -31,6 +31,8 @@ class TrainIntrinsicConfig:
     w_light: float = 1.0
     w_supervised: float = 0.0  # > 0 adds MSE against the ground-truth albedo and shading passes
     val_every: int = 10
+    clip: float = 4.0  # white point of inputs and reconstruction targets (scaled linear); <= 0: targets unclipped
+    flip: float = 0.0  # probability of training on a triplet's mirror image (sun x negated)
     seed: int = 0
     threads: int = 0
 
@@ -38,7 +40,7 @@ class TrainIntrinsicConfig:
 PRESETS = {
     "compact": {},
     "paper": {"model": "paper", "batch_size": 8, "lr": 1e-4, "epochs": 24},
-    "tiny": {"model": "tiny", "batch_size": 2, "epochs": 2},
+    "tiny": {"model": "tiny", "batch_size": 2, "epochs": 2, "flip": 0.5},
 }
 
 
@@ -74,7 +76,7 @@ def train(cfg: TrainIntrinsicConfig, data_dirs, run_dir, resume=False, progress=
     train_f, val_f = split_by_index([(int(f.name.split("_")[1]), f) for f in folders], cfg.val_every)
     model = build(cfg.model)
     size = model.cfg.input_size
-    data = {f: load_triplet(f, size, cfg.input) for f in tqdm(folders, desc="load triplets", disable=not progress, leave=False)}
+    data = {f: load_triplet(f, size, cfg.input, cfg.clip) for f in tqdm(folders, desc="load triplets", disable=not progress, leave=False)}
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr)
     state = {"epoch": 0, "train_seconds": 0.0}
     stopper = EarlyStopping(cfg.patience)
@@ -112,7 +114,8 @@ def train(cfg: TrainIntrinsicConfig, data_dirs, run_dir, resume=False, progress=
             t0 = time.perf_counter()
             steps = range(0, len(order), cfg.batch_size)
             for i in tqdm(steps, desc=f"epoch {state['epoch'] + 1}/{cfg.epochs}", disable=not progress, leave=False):
-                terms, _ = step_losses(model, collate([data[f] for f in order[i:i + cfg.batch_size]]), cfg)
+                items = [mirror(data[f]) if rng.random() < cfg.flip else data[f] for f in order[i:i + cfg.batch_size]]
+                terms, _ = step_losses(model, collate(items), cfg)
                 opt.zero_grad(set_to_none=True)
                 terms["total"].backward()
                 opt.step()

@@ -84,6 +84,30 @@ def triplets(tmp_path_factory):
     return root / "ds"
 
 
+def test_targets_clip_at_the_white_point_and_mirror_keeps_triplets_consistent(triplets):
+    from intrinsic.data import collate, find_triplets, load_triplet, mirror
+
+    f = find_triplets([triplets])[0]
+    raw, t = load_triplet(f, 32, clip=0.0), load_triplet(f, 32, clip=0.5)
+    for a, b in zip(raw["I"], t["I"]):
+        np.testing.assert_array_equal(b, np.minimum(a, 0.5))
+    assert max(float(a.max()) for a in raw["I"]) > 0.5  # the clip did cut something
+    m = mirror(raw)
+    np.testing.assert_array_equal(m["x"][1], raw["x"][1][..., ::-1])
+    np.testing.assert_array_equal(m["mask"], raw["mask"][..., ::-1])
+    for s0, s1 in zip(raw["sun"], m["sun"]):
+        np.testing.assert_allclose(s1, s0 * [-1, 1, 1])
+    back = mirror(m)
+    assert all(np.array_equal(a, b) for k in ("x", "I", "A", "S") for a, b in zip(back[k], raw[k]))
+    # the three views flip together: ground-truth cross-reconstruction is as good mirrored as not
+    for item in (raw, m):
+        b = collate([item])
+        err = recon_terms([a * b["mask"] for a in b["A"]], [s * b["mask"] for s in b["S"]],
+                          [i * b["mask"] for i in b["I"]])
+        item["err"] = {k: float(v) for k, v in err.items()}
+    assert raw["err"] == pytest.approx(m["err"], rel=1e-5, abs=1e-9)
+
+
 def test_train_resume_eval_decompose(triplets, tmp_path):
     base = [sys.executable, "-m", "estimator.cli"]
     run = tmp_path / "run"
