@@ -10,6 +10,7 @@ import torch  # noqa: E402
 
 from intrinsic.losses import total_loss  # noqa: E402
 from intrinsic.models import build  # noqa: E402
+from intrinsic.train import export_onnx  # noqa: E402
 
 
 def main():
@@ -34,8 +35,7 @@ def main():
         x = torch.rand(1, 3, size, size)
         with tempfile.TemporaryDirectory() as tmp:
             path = os.path.join(tmp, "u.onnx")
-            torch.onnx.export(m, x, path, input_names=["image"], output_names=["albedo", "shading", "sun"],
-                              opset_version=17, dynamo=False)
+            export_onnx(m, path)
             sess = ort.InferenceSession(path, providers=["CPUExecutionProvider"])
             with torch.no_grad():
                 t_torch = timeit(lambda: m(x), 5)

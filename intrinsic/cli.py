@@ -11,7 +11,7 @@ def register(sub) -> None:
     t = cli_estimate.TRAIN_SUB.add_parser(
         "intrinsic", help="the Chapter 3 U-Net Siamese intrinsic decomposition",
         description="Siamese triplet training (Eq. 3.1 + Eq. 3.2) on datagen triplets. Writes config.yaml, "
-                    "log.csv (every loss term), last.pt, best.pt and summary.json into --out.")
+                    "log.csv (every loss term), last.pt, best.pt, summary.json and model.onnx (of best.pt) into --out.")
     t.add_argument("config", nargs="?", help="YAML over the preset's values")
     t.add_argument("--preset", help="compact (default, CPU), paper (288x288 U-Net), tiny (tests)")
     t.add_argument("--data", nargs="+", required=True, help="datagen triplet datasets")

@@ -139,9 +139,36 @@ def train(cfg: TrainIntrinsicConfig, data_dirs, run_dir, resume=False, progress=
         logger.close()
     summary = {"stop": stop, "best_val_loss": stopper.best, "epochs": state["epoch"], "train_triplets": len(train_f),
                "val_triplets": len(val_f), "train_seconds": state["train_seconds"]}
+    if (run_dir / "best.pt").is_file():
+        best, _ = load_model(run_dir / "best.pt")
+        summary["onnx_max_abs_diff"] = export_onnx(best, run_dir / "model.onnx")
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     log(f"{stop}; best validation loss {stopper.best:.4f}")
     return summary
+
+
+def export_onnx(model, path: Path, batches=(1, 3)) -> float:
+    """Export (inputs ``image`` N x 3 x S x S; outputs ``albedo``, ``shading``, ``sun``) with a dynamic batch
+    axis; returns the largest |torch - ONNX Runtime| over random batches of the sizes in ``batches``."""
+    import onnxruntime as ort
+    import torch
+
+    model.eval()
+    size = model.cfg.input_size
+    torch.onnx.export(model, torch.rand(1, 3, size, size), str(path), input_names=["image"],
+                      output_names=["albedo", "shading", "sun"],
+                      dynamic_axes={k: {0: "batch"} for k in ("image", "albedo", "shading", "sun")},
+                      opset_version=17, dynamo=False)
+    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    g = torch.Generator().manual_seed(0)
+    worst = 0.0
+    for n in batches:
+        x = torch.rand(n, 3, size, size, generator=g)
+        with torch.no_grad():
+            ref = [t.numpy() for t in model(x)]
+        got = sess.run(None, {"image": x.numpy()})
+        worst = max(worst, max(float(np.abs(a - b).max()) for a, b in zip(ref, got)))
+    return worst
 
 
 def load_model(checkpoint: str | Path):

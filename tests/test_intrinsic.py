@@ -60,16 +60,10 @@ def test_few_steps_reduce_the_loss():
 
 
 def test_onnx_export_matches_torch(tmp_path):
-    import onnxruntime as ort
+    from intrinsic.train import export_onnx
 
-    m = build("tiny").eval()
-    x = torch.rand(1, 3, 32, 32)
-    torch.onnx.export(m, x, tmp_path / "u.onnx", input_names=["image"], output_names=["albedo", "shading", "sun"],
-                      opset_version=17, dynamo=False)
-    with torch.no_grad():
-        ref = [t.numpy() for t in m(x)]
-    got = ort.InferenceSession(str(tmp_path / "u.onnx"), providers=["CPUExecutionProvider"]).run(None, {"image": x.numpy()})
-    assert all(np.abs(a - b).max() < 1e-4 for a, b in zip(ref, got))
+    for name in ("tiny", "compact"):
+        assert export_onnx(build(name), tmp_path / f"{name}.onnx") < 1e-4
 
 
 @pytest.fixture(scope="module")
@@ -115,6 +109,8 @@ def test_train_resume_eval_decompose(triplets, tmp_path):
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert len((run / "log.csv").read_text().splitlines()) == 3  # header + 2 epochs
+    summary = json.loads((run / "summary.json").read_text())
+    assert (run / "model.onnx").is_file() and summary["onnx_max_abs_diff"] < 1e-4
     from intrinsic.train import load_model
 
     m1, _ = load_model(run / "best.pt")
