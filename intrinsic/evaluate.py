@@ -2,7 +2,8 @@
 
 Per dataset: the Table 3.1 statistics of the sun direction (median, mean, min, max angular error), the
 decomposition errors against the ground-truth passes (scale-invariant MSE and local MSE for albedo and
-shading, on geometry pixels), and a PNG grid of image / predicted albedo / predicted shading / ground truth.
+shading, on geometry pixels), a naive baseline (always the training split's mean camera-frame sun), and a PNG
+grid of image / predicted albedo / predicted shading / ground truth.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from estimator.errors import InputError
+from estimator.geometry import angular_error_deg
 from estimator.stats import error_stats
 
 from .data import find_triplets, load_triplet
@@ -21,6 +23,10 @@ from .data import find_triplets, load_triplet
 def _to_u8(chw: np.ndarray, scale: float = 1.0) -> np.ndarray:
     x = np.clip(np.transpose(chw, (1, 2, 0)) * scale, 0, 1)
     return (np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055) * 255).astype(np.uint8)
+
+
+def _ref_sun(folder: Path) -> np.ndarray:
+    return np.asarray(json.loads((folder / "ref" / "meta.json").read_text())["sun_camera"], dtype=np.float64)
 
 
 def evaluate(checkpoint, data_dirs, out_dir="eval-intrinsic", grid_samples: int = 4) -> dict:
@@ -38,10 +44,14 @@ def evaluate(checkpoint, data_dirs, out_dir="eval-intrinsic", grid_samples: int 
     out.mkdir(parents=True, exist_ok=True)
     report = {}
     lines = [f"intrinsic model {ck['model_config']} ({checkpoint}), input {input_kind}"]
+    splits = {d: {s: [f for f in find_triplets([d]) if (int(f.name.split("_")[1]) % val_every == 0) == (s == "held-back")]
+                  for s in ("held-back", "train")} for d in data_dirs}
+    # The naive baseline: always answer the mean camera-frame sun of the training split of every dataset given.
+    train_suns = [_ref_sun(f) for d in data_dirs for f in splits[d]["train"]]
+    mean_sun = np.mean(train_suns, axis=0) if train_suns else np.array([0.0, 1.0, 0.0])
+    mean_sun /= max(float(np.linalg.norm(mean_sun)), 1e-9)
     for d in data_dirs:
-        folders = find_triplets([d])
-        for split in ("held-back", "train"):
-            fs = [f for f in folders if (int(f.name.split("_")[1]) % val_every == 0) == (split == "held-back")]
+        for split, fs in splits[d].items():
             if not fs:
                 continue
             errs, m = [], {"albedo_si_mse": [], "shading_si_mse": [], "albedo_lmse": [], "shading_lmse": []}
@@ -57,17 +67,18 @@ def evaluate(checkpoint, data_dirs, out_dir="eval-intrinsic", grid_samples: int 
                 m["shading_si_mse"].append(float(si_mse(S, gS, mask)))
                 m["albedo_lmse"].append(float(local_mse(A, gA, max(size // 14, 4), mask)))
                 m["shading_lmse"].append(float(local_mse(S, gS, max(size // 14, 4), mask)))
-                p = v[0].numpy()
-                c = float(p @ t["sun"][0] / max(np.linalg.norm(p), 1e-9))
-                errs.append(float(np.degrees(np.arccos(np.clip(c, -1, 1)))))
+                errs.append(float(angular_error_deg(v[0].numpy(), t["sun"][0])))
                 if len(grid) < grid_samples:
                     row = [_to_u8(t["I"][0]), _to_u8(A[0].numpy()), _to_u8(S[0].numpy(), 0.5), _to_u8(gA[0].numpy()),
                            _to_u8(gS[0].numpy(), 0.5)]
                     grid.append(np.concatenate(row, axis=1))
             key = f"{Path(d).name}/{split}"
             st = error_stats(errs)
-            report[key] = {"sun": st.as_dict(), **{k: float(np.mean(v)) for k, v in m.items()}, "triplets": len(fs)}
-            lines.append(st.row(key) + "   " + "  ".join(f"{k} {np.mean(v):.4f}" for k, v in m.items()))
+            base = error_stats(angular_error_deg(np.array([_ref_sun(f) for f in fs]), mean_sun))
+            report[key] = {"sun": st.as_dict(), "sun_mean_baseline": base.as_dict(),
+                           **{k: float(np.mean(v)) for k, v in m.items()}, "triplets": len(fs)}
+            lines.append(st.row(key) + f"  (mean-sun baseline median {base.median:.2f})   "
+                         + "  ".join(f"{k} {np.mean(v):.4f}" for k, v in m.items()))
             if grid:
                 png = out / f"grid_{Path(d).name}_{split}.png"
                 Image.fromarray(np.concatenate(grid, axis=0)).save(png)

@@ -123,6 +123,7 @@ def test_train_resume_eval_decompose(triplets, tmp_path):
     assert r.returncode == 0, r.stderr
     rep = json.loads((tmp_path / "ev/report.json").read_text())
     assert rep["ds/held-back"]["triplets"] == 2 and "albedo_si_mse" in rep["ds/train"]
+    assert 0 <= rep["ds/held-back"]["sun_mean_baseline"]["median"] <= 180 and "mean-sun baseline" in r.stdout
     assert (tmp_path / "ev/grid_ds_held-back.png").is_file()
     img = next(triplets.glob("triplet_*/ref/image.png"))
     r = subprocess.run(base + ["decompose", str(img), "--checkpoint", str(run / "best.pt"), "--out", str(tmp_path / "d")],
