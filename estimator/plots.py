@@ -54,3 +54,29 @@ def plot_sequence_estimate(result, out: str | Path, truth=None, title: str | Non
                           f"spread {result.spread_deg:.1f}°", fontsize=10)
     fig.tight_layout()
     return save_figure(fig, out)
+
+
+def plot_training_log(log_csv: str | Path, out: str | Path, panels: dict[str, list[str]], x: str = "epoch") -> Path:
+    """A trainer's log.csv as curves: one panel per entry of ``panels`` (title -> columns; columns the log
+    lacks are left out)."""
+    import csv
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    with open(log_csv, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    fig, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 3.6), dpi=120, squeeze=False)
+    for ax, (title, cols) in zip(axes[0], panels.items()):
+        for c in cols:
+            pts = [(float(r[x]), float(r[c])) for r in rows if r.get(c) not in (None, "")]
+            if pts:
+                ax.plot(*zip(*pts), marker=".", label=c)
+        ax.set_xlabel(x)
+        ax.set_title(title)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    return save_figure(fig, out)

@@ -15,7 +15,8 @@ import numpy as np
 
 from estimator.errors import InputError
 from estimator.geometry import angular_error_deg
-from estimator.stats import error_stats
+from estimator.plots import plot_training_log
+from estimator.stats import error_stats, plot_cumulative
 
 from .data import find_triplets, load_triplet
 
@@ -50,6 +51,7 @@ def evaluate(checkpoint, data_dirs, out_dir="eval-intrinsic", grid_samples: int 
     train_suns = [_ref_sun(f) for d in data_dirs for f in splits[d]["train"]]
     mean_sun = np.mean(train_suns, axis=0) if train_suns else np.array([0.0, 1.0, 0.0])
     mean_sun /= max(float(np.linalg.norm(mean_sun)), 1e-9)
+    errs_by_key, base_held_back = {}, []
     for d in data_dirs:
         for split, fs in splits[d].items():
             if not fs:
@@ -74,7 +76,11 @@ def evaluate(checkpoint, data_dirs, out_dir="eval-intrinsic", grid_samples: int 
                     grid.append(np.concatenate(row, axis=1))
             key = f"{Path(d).name}/{split}"
             st = error_stats(errs)
-            base = error_stats(angular_error_deg(np.array([_ref_sun(f) for f in fs]), mean_sun))
+            errs_by_key[key] = errs
+            base_errs = angular_error_deg(np.array([_ref_sun(f) for f in fs]), mean_sun)
+            base = error_stats(base_errs)
+            if split == "held-back":
+                base_held_back.append(base_errs)
             report[key] = {"sun": st.as_dict(), "sun_mean_baseline": base.as_dict(),
                            **{k: float(np.mean(v)) for k, v in m.items()}, "triplets": len(fs)}
             lines.append(st.row(key) + f"  (mean-sun baseline median {base.median:.2f})   "
@@ -83,6 +89,15 @@ def evaluate(checkpoint, data_dirs, out_dir="eval-intrinsic", grid_samples: int 
                 png = out / f"grid_{Path(d).name}_{split}.png"
                 Image.fromarray(np.concatenate(grid, axis=0)).save(png)
                 lines.append(f"  grid (image | albedo | shading | GT albedo | GT shading): {png}")
+    curves = {key: np.asarray(e) for key, e in errs_by_key.items() if key.endswith("held-back")}
+    if base_held_back:
+        curves["mean-sun baseline, held back"] = np.concatenate(base_held_back)
+    lines.append(f"  cumulative error: {plot_cumulative(curves, out / 'cumulative_error.png', 'Sun direction, held-back triplets', 180.0)}")
+    log_csv = Path(checkpoint).parent / "log.csv"
+    if log_csv.is_file():
+        png = plot_training_log(log_csv, out / "training_curves.png",
+                                {"losses": ["loss", "val_loss", "recon", "lighting"], "sun, validation split": ["val_median_deg"]})
+        lines.append(f"  training curves: {png}")
     (out / "report.json").write_text(json.dumps(report, indent=2))
     report["text"] = "\n".join(lines)
     return report

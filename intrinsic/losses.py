@@ -48,12 +48,20 @@ def si_mse(pred: torch.Tensor, gt: torch.Tensor, mask: torch.Tensor | None = Non
 
 
 def local_mse(pred: torch.Tensor, gt: torch.Tensor, window: int = 20, mask=None) -> torch.Tensor:
-    """Local MSE: scale-invariant MSE over half-overlapping windows, averaged (Grosse et al. 2009)."""
-    step = window // 2
-    vals = []
+    """Local MSE: scale-invariant MSE over half-overlapping windows, averaged (Grosse et al. 2009). Per-window
+    sums come from one pooling pass each: with a = <p, g> / <p, p>, the window's error is
+    a^2 <p, p> - 2 a <p, g> + <g, g> over its (masked) pixels and channels."""
+    if mask is None:
+        mask = torch.ones_like(gt[:, :1])
+    m = mask.expand_as(gt)
     H, W = gt.shape[-2:]
-    for y in range(0, max(H - window, 0) + 1, step):
-        for x in range(0, max(W - window, 0) + 1, step):
-            sl = (slice(None), slice(None), slice(y, y + window), slice(x, x + window))
-            vals.append(si_mse(pred[sl], gt[sl], None if mask is None else mask[sl]))
-    return torch.stack(vals).mean(dim=0)
+    kh, kw = min(window, H), min(window, W)
+    step = max(window // 2, 1)
+
+    def sums(x):  # (N, C, H, W) -> (N, windows): sum over channels and each window
+        return F.avg_pool2d(x.sum(dim=1, keepdim=True), (kh, kw), stride=step).flatten(1) * (kh * kw)
+
+    pp, pg, gg, n = sums(pred * pred * m), sums(pred * gt * m), sums(gt * gt * m), sums(m)
+    alpha = pg / pp.clamp_min(1e-10)
+    err = (alpha * alpha * pp - 2 * alpha * pg + gg).clamp_min(0)
+    return (err / n.clamp_min(1)).mean(dim=1)

@@ -30,6 +30,20 @@ def test_losses_zero_for_perfect_and_grow_for_wrong():
     assert float(si_mse(A[0] * 4, A[0]).max()) < 1e-10  # scale-invariant
 
 
+def test_local_mse_is_the_mean_of_windowed_scale_invariant_errors():
+    from intrinsic.losses import local_mse
+
+    g = torch.Generator().manual_seed(3)
+    pred, gt = torch.rand(2, 3, 24, 20, generator=g), torch.rand(2, 3, 24, 20, generator=g)
+    mask = (torch.rand(2, 1, 24, 20, generator=g) > 0.3).float()
+    w, step = 8, 4
+    ref = torch.stack([si_mse(pred[..., y:y + w, x:x + w], gt[..., y:y + w, x:x + w], mask[..., y:y + w, x:x + w])
+                       for y in range(0, 24 - w + 1, step) for x in range(0, 20 - w + 1, step)]).mean(dim=0)
+    torch.testing.assert_close(local_mse(pred, gt, w, mask), ref, rtol=1e-4, atol=1e-6)
+    assert float(local_mse(pred * 3, pred, w, mask).max()) < 1e-6  # scale-invariant per window
+    assert float(local_mse(gt, gt, 64).max()) < 1e-6  # a window larger than the image
+
+
 @pytest.mark.parametrize("name", list(CONFIGS))
 def test_models_forward(name):
     m = build(name).eval()
@@ -125,6 +139,7 @@ def test_train_resume_eval_decompose(triplets, tmp_path):
     assert rep["ds/held-back"]["triplets"] == 2 and "albedo_si_mse" in rep["ds/train"]
     assert 0 <= rep["ds/held-back"]["sun_mean_baseline"]["median"] <= 180 and "mean-sun baseline" in r.stdout
     assert (tmp_path / "ev/grid_ds_held-back.png").is_file()
+    assert (tmp_path / "ev/cumulative_error.png").is_file() and (tmp_path / "ev/training_curves.png").is_file()
     img = next(triplets.glob("triplet_*/ref/image.png"))
     r = subprocess.run(base + ["decompose", str(img), "--checkpoint", str(run / "best.pt"), "--out", str(tmp_path / "d")],
                        capture_output=True, text=True)
