@@ -5,7 +5,7 @@ the sun direction (a 3D vector in the camera frame). ``skip=False`` gives the au
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import torch
 from torch import nn
@@ -67,7 +67,14 @@ class IntrinsicUNet(nn.Module):
         return torch.sigmoid(self.albedo(h)), nn.functional.softplus(self.shading(h)), sun
 
 
-def build(name: str) -> IntrinsicUNet:
+def build(name: str, input_size: int = 0) -> IntrinsicUNet:
+    """The named configuration; ``input_size`` > 0 trains and runs it at another square size (the network is
+    fully convolutional up to the pooled sun head), which must be a multiple of 2**depth."""
     if name not in CONFIGS:
         raise InputError(f"unknown intrinsic model {name!r} (choose from {', '.join(CONFIGS)})")
-    return IntrinsicUNet(CONFIGS[name])
+    cfg = CONFIGS[name]
+    if input_size:
+        if input_size < 0 or input_size % 2**cfg.depth:
+            raise InputError(f"input_size {input_size}: must be a positive multiple of {2**cfg.depth} for {name!r}")
+        cfg = replace(cfg, input_size=input_size)
+    return IntrinsicUNet(cfg)

@@ -22,6 +22,7 @@ from .data import collate, find_triplets, load_triplet, mirror
 class TrainIntrinsicConfig:
     model: str = "compact"  # paper (288, U-Net), paper-autoencoder (no skips, Sec. 3.5), compact, tiny
     input: Literal["linear", "srgb"] = "linear"
+    input_size: int = 0  # 0: the model's own (paper 288, compact 128); else a multiple of 2**depth
     batch_size: int = 4
     lr: float = 1e-3
     epochs: int = 30
@@ -74,7 +75,7 @@ def train(cfg: TrainIntrinsicConfig, data_dirs, run_dir, resume=False, progress=
     run_dir = start_run(run_dir, resume, "train_intrinsic", cfg, data_dirs, cfg.threads, cfg.seed)
     folders = find_triplets(data_dirs)
     train_f, val_f = split_by_index([(int(f.name.split("_")[1]), f) for f in folders], cfg.val_every)
-    model = build(cfg.model)
+    model = build(cfg.model, cfg.input_size)
     size = model.cfg.input_size
     data = {f: load_triplet(f, size, cfg.input, cfg.clip) for f in tqdm(folders, desc="load triplets", disable=not progress, leave=False)}
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr)
@@ -175,7 +176,7 @@ def load_model(checkpoint: str | Path):
     from .models import build
 
     ck = load_checkpoint(Path(checkpoint))
-    model = build(ck["model_config"])
+    model = build(ck["model_config"], ck["train_config"].get("input_size", 0))
     model.load_state_dict(ck["model"])
     model.eval()
     return model, ck

@@ -54,6 +54,17 @@ def test_models_forward(name):
     assert float(a.min()) >= 0 and float(a.max()) <= 1 and float(sh.min()) >= 0
 
 
+def test_input_size_switch():
+    from estimator.errors import InputError
+
+    m = build("compact", 64).eval()
+    with torch.no_grad():
+        a, _, v = m(torch.rand(2, 3, 64, 64))
+    assert m.cfg.input_size == 64 and a.shape == (2, 3, 64, 64) and v.shape == (2, 3)
+    with pytest.raises(InputError, match="multiple of 16"):
+        build("compact", 100)
+
+
 def test_few_steps_reduce_the_loss():
     from intrinsic.losses import total_loss
 
