@@ -46,10 +46,10 @@ model-e2e: $(STAMP)
 	cp $(E2E_RUN)/model.json estimator/assets/e2e-compact.json
 
 # The Chapter 3 experiment (docs/results.md): render primitive and realistic triplets at 128x128, train the
-# compact U-Net for an hour, report Table 3.1's statistics and the decomposition errors per dataset and split.
+# compact U-Net for 55 minutes, report Table 3.1's statistics and the decomposition errors per dataset and split.
 INTRINSIC_RUN ?= runs/intrinsic-compact
 intrinsic: $(STAMP)
-	$(BIN)/sunlit render intrinsic/recipes/primitive-128.yaml --out $(DATA)/tri-prim --count 1000 --seed 300 --resume
-	$(BIN)/sunlit render intrinsic/recipes/realistic-128.yaml --out $(DATA)/tri-real --count 600 --seed 400 --resume
+	$(BIN)/sunlit render intrinsic/recipes/primitive-128.yaml --out $(DATA)/tri-prim --count 800 --seed 300 --resume
+	$(BIN)/sunlit render intrinsic/recipes/realistic-128.yaml --out $(DATA)/tri-real --count 500 --seed 400 --resume
 	$(BIN)/sunlit train intrinsic intrinsic/recipes/train-compact.yaml --data $(DATA)/tri-prim $(DATA)/tri-real --out $(INTRINSIC_RUN)
 	$(BIN)/sunlit eval intrinsic --checkpoint $(INTRINSIC_RUN)/best.pt --data $(DATA)/tri-prim $(DATA)/tri-real --out $(INTRINSIC_RUN)/eval
