@@ -13,6 +13,7 @@ import numpy as np
 from PIL import Image
 from scipy.ndimage import gaussian_filter
 
+from estimator.crops import srgb_encode
 from estimator.sky import luminance
 
 
@@ -29,11 +30,6 @@ def sample_params(cfg, rng: np.random.Generator) -> dict:
     }
 
 
-def _srgb_oetf(x):
-    x = np.clip(x, 0.0, 1.0)
-    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
-
-
 def _filmic(x):
     """Hable's filmic curve, white point 11.2, then sRGB encoding."""
     a, b, c, d, e, f = 0.15, 0.50, 0.10, 0.20, 0.02, 0.30
@@ -41,14 +37,14 @@ def _filmic(x):
     def h(v):
         return (v * (a * v + c * b) + d * e) / (v * (a * v + b) + d * f) - e / f
 
-    return _srgb_oetf(h(2.0 * x) / h(11.2))
+    return srgb_encode(h(2.0 * x) / h(11.2))
 
 
 def _reinhard(x):
-    return _srgb_oetf(x * (1 + x / 16.0) / (1 + x))
+    return srgb_encode(x * (1 + x / 16.0) / (1 + x))
 
 
-TONES = {"srgb": _srgb_oetf, "filmic": _filmic, "reinhard": _reinhard}
+TONES = {"srgb": srgb_encode, "filmic": _filmic, "reinhard": _reinhard}
 
 
 def apply(linear_rgb: np.ndarray, params: dict) -> np.ndarray:
@@ -74,4 +70,4 @@ def apply(linear_rgb: np.ndarray, params: dict) -> np.ndarray:
 
 def linear_to_srgb_u8(linear_rgb: np.ndarray, exposure: float = 1.0) -> np.ndarray:
     """Plain preview without the randomised pipeline (for clean pictures)."""
-    return np.clip(np.round(_srgb_oetf(np.asarray(linear_rgb)[..., :3] * exposure) * 255), 0, 255).astype(np.uint8)
+    return np.clip(np.round(srgb_encode(np.asarray(linear_rgb)[..., :3] * exposure) * 255), 0, 255).astype(np.uint8)

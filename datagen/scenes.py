@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from estimator.crops import srgb_decode
 from estimator.geometry import camera_pose, rotation_z
 
 
@@ -96,14 +97,9 @@ _ROLE_SCALE = {"building": (1.0, 1.6), "sidewalk": (0.3, 1.2), "road": (0.15, 0.
                "foliage": (0.1, 0.4), "trunk": (0.05, 0.2)}
 
 
-def _srgb_to_linear(c):
-    c = np.asarray(c, dtype=np.float64)
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
-
-
 def _colour(rng, hue, sat, val) -> tuple[float, float, float]:
     r, g, b = colorsys.hsv_to_rgb(rng.uniform(*hue) % 1.0, rng.uniform(*sat), rng.uniform(*val))
-    lin = _srgb_to_linear([r, g, b])
+    lin = srgb_decode(np.asarray([r, g, b], dtype=np.float64))
     return tuple(float(x) for x in np.clip(lin, 0.005, 0.9))
 
 

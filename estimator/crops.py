@@ -60,6 +60,18 @@ def resample(image: np.ndarray, out_w: int, out_h: int, box=None) -> np.ndarray:
     return np.tensordot(tmp, wx[:, cols[0]:cols[-1] + 1], axes=(1, 1)).transpose(0, 2, 1)
 
 
+def srgb_encode(linear):
+    """The sRGB transfer function (IEC 61966-2-1) of linear values, clipped to [0, 1] first."""
+    x = np.clip(np.asarray(linear), 0.0, 1.0)
+    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+
+
+def srgb_decode(encoded):
+    """Linear values of sRGB-encoded ones in [0, 1] (the inverse of :func:`srgb_encode`)."""
+    c = np.asarray(encoded)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
 def resize_to_width(frame: np.ndarray, width: int) -> np.ndarray:
     """Downscale (never upscale) an (H, W, 3) uint8 frame to ``width`` pixels wide, antialiased."""
     h, w = frame.shape[:2]

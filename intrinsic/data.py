@@ -52,8 +52,7 @@ def load_triplet(folder: Path, size: int, input_kind: str = "linear", clip: floa
     albs = [read_exr(v / "albedo.exr")[..., :3] for v in views]
     shs = [read_exr(v / "shading.exr")[..., :3] for v in views]
     mask = (albs[0].max(axis=-1) > 1e-4)[..., None].astype(np.float32)
-    lum = imgs[0] @ np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)
-    k = 0.18 / max(float(lum[mask[..., 0] > 0].mean()) if mask.any() else float(lum.mean()), 1e-6)
+    k = exposure_scale(imgs[0], mask[..., 0] > 0)
     hi = clip if clip > 0 else np.inf
     out = {"I": [_chw(np.clip(i * k, 0, hi), size) for i in imgs], "A": [_chw(a, size) for a in albs],
            "S": [_chw(s * k, size) for s in shs], "mask": _chw(mask, size)[:1] > 0.5,
@@ -62,8 +61,21 @@ def load_triplet(folder: Path, size: int, input_kind: str = "linear", clip: floa
         out["x"] = [_chw(np.asarray(Image.open(v / "image.png").convert("RGB"), dtype=np.float32) / 255.0, size)
                     for v in views]
     else:
-        out["x"] = [np.clip(i, 0, 4.0) for i in out["I"]]
+        out["x"] = [np.clip(i, 0, input_white(clip)) for i in out["I"]]
     return out
+
+
+def exposure_scale(linear: np.ndarray, mask: np.ndarray | None = None) -> float:
+    """The factor that brings the mean luminance of ``linear`` (over ``mask`` where given) to 0.18."""
+    lum = linear[..., :3] @ np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)
+    if mask is not None and mask.any():
+        lum = lum[mask]
+    return 0.18 / max(float(lum.mean()), 1e-6)
+
+
+def input_white(clip: float) -> float:
+    """The white point of the linear network input: ``clip``, or 4.0 where the targets are unclipped."""
+    return clip if clip > 0 else 4.0
 
 
 def mirror(item: dict) -> dict:

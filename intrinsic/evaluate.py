@@ -13,17 +13,17 @@ from pathlib import Path
 
 import numpy as np
 
+from estimator.crops import srgb_decode, srgb_encode
 from estimator.errors import InputError
 from estimator.geometry import angular_error_deg
 from estimator.plots import plot_training_log
 from estimator.stats import error_stats, plot_cumulative
 
-from .data import find_triplets, load_triplet
+from .data import exposure_scale, find_triplets, input_white, load_triplet
 
 
 def _to_u8(chw: np.ndarray, scale: float = 1.0) -> np.ndarray:
-    x = np.clip(np.transpose(chw, (1, 2, 0)) * scale, 0, 1)
-    return (np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055) * 255).astype(np.uint8)
+    return (srgb_encode(np.transpose(chw, (1, 2, 0)) * scale) * 255).astype(np.uint8)
 
 
 def _ref_sun(folder: Path) -> np.ndarray:
@@ -103,12 +103,6 @@ def evaluate(checkpoint, data_dirs, out_dir="eval-intrinsic", grid_samples: int 
     return report
 
 
-def _exposed(lin: np.ndarray) -> np.ndarray:
-    """A linear image exposed as in training (data.py): mean luminance 0.18, clipped at 4."""
-    lum = float((lin @ np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)).mean())
-    return np.clip(lin * (0.18 / max(lum, 1e-6)), 0, 4.0).astype(np.float32)
-
-
 def decompose(images, checkpoint, out_dir) -> list[dict]:
     """Albedo and shading images plus the sun estimate (camera frame) for any sRGB or EXR image."""
     import torch
@@ -122,6 +116,11 @@ def decompose(images, checkpoint, out_dir) -> list[dict]:
     model, ck = load_model(checkpoint)
     size = model.cfg.input_size
     srgb_model = ck["train_config"]["input"] == "srgb"
+    white = input_white(ck["train_config"].get("clip", 0.0))
+
+    def exposed(lin):  # as in training (data.py), without a geometry mask: the whole image's mean
+        return np.clip(lin * exposure_scale(lin), 0, white).astype(np.float32)
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     results = []
@@ -130,7 +129,7 @@ def decompose(images, checkpoint, out_dir) -> list[dict]:
             raise InputError(f"{path}: no such image")
         if path.suffix.lower() == ".exr":
             lin = read_exr(path)[..., :3]
-            x = _exposed(lin)
+            x = exposed(lin)
             if srgb_model:
                 x = np.clip(x, 0, 1) ** (1 / 2.2)
         else:
@@ -139,7 +138,7 @@ def decompose(images, checkpoint, out_dir) -> list[dict]:
             except OSError as exc:
                 raise InputError(f"{path}: unreadable image ({exc})") from exc
             if not srgb_model:
-                x = _exposed(np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4))
+                x = exposed(srgb_decode(x))
         xt = torch.from_numpy(resample(x, size, size).transpose(2, 0, 1).copy())[None].float()
         with torch.no_grad():
             A, S, v = model(xt)

@@ -7,7 +7,7 @@ import re
 import bpy
 import numpy as np
 
-from .estimator.crops import resize_to_width
+from .estimator.crops import resize_to_width, srgb_encode
 from .estimator.errors import InputError
 
 
@@ -78,8 +78,7 @@ def read_frame(clip, frame: int, work_width: int) -> np.ndarray:
         img.pixels.foreach_get(px)
         px = px.reshape(h, w, img.channels)[::-1, :, :3]
         if img.is_float:  # linear scene-referred plate: encode as sRGB for the network
-            px = np.clip(px, 0, 1)
-            px = np.where(px <= 0.0031308, 12.92 * px, 1.055 * np.power(px, 1 / 2.4) - 0.055)
+            px = srgb_encode(px)
         u8 = np.clip(np.round(px * 255.0), 0, 255).astype(np.uint8)
     finally:
         bpy.data.images.remove(img)
