@@ -46,7 +46,7 @@ model-e2e: $(STAMP)
 	cp $(E2E_RUN)/model.json estimator/assets/e2e-compact.json
 
 # The Chapter 3 experiment (docs/results.md): render primitive and realistic triplets at 128x128, train the
-# compact U-Net for 55 minutes, report Table 3.1's statistics and the decomposition errors per dataset and split.
+# compact U-Net for 65 minutes, report Table 3.1's statistics and the decomposition errors per dataset and split.
 INTRINSIC_RUN ?= runs/intrinsic-compact
 intrinsic: $(STAMP)
 	$(BIN)/sunlit render intrinsic/recipes/primitive-128.yaml --out $(DATA)/tri-prim --count 800 --seed 300 --resume
