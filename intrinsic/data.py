@@ -19,6 +19,7 @@ import numpy as np
 from estimator.crops import resample
 from estimator.errors import InputError
 from estimator.exr import read_exr
+from estimator.sky import luminance
 
 VIEWS = ("ref", "same_albedo", "same_shading")
 
@@ -67,7 +68,7 @@ def load_triplet(folder: Path, size: int, input_kind: str = "linear", clip: floa
 
 def exposure_scale(linear: np.ndarray, mask: np.ndarray | None = None) -> float:
     """The factor that brings the mean luminance of ``linear`` (over ``mask`` where given) to 0.18."""
-    lum = linear[..., :3] @ np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)
+    lum = luminance(linear[..., :3])
     if mask is not None and mask.any():
         lum = lum[mask]
     return 0.18 / max(float(lum.mean()), 1e-6)

@@ -40,6 +40,15 @@ def lamp_dir(name="Sun"):
     return [m[0][2], m[1][2], m[2][2]]
 
 
+def animate_camera_along_poses():
+    """Keyframe the camera along the plate's poses and estimate from every frame of the clip."""
+    scene.active_clip = clip
+    for k, fr in enumerate(poses["frames"]):
+        cam.matrix_world = matrix(np.asarray(fr["R_world_from_camera"]))
+        cam.keyframe_insert("rotation_euler", frame=clip.frame_start + k)
+    scene.sunlit.frame_count = clip.frame_duration
+
+
 def run(**kw):
     try:
         r = bpy.ops.sunlit.estimate_sun(blocking=True, **kw)
@@ -58,11 +67,7 @@ if scenario == "static":
     out["sun_world"] = list(scene.sunlit.sun_world)
     out["R0"] = R0.tolist()
 elif scenario == "animated":
-    scene.active_clip = clip
-    for k, fr in enumerate(poses["frames"]):
-        cam.matrix_world = matrix(np.asarray(fr["R_world_from_camera"]))
-        cam.keyframe_insert("rotation_euler", frame=clip.frame_start + k)
-    scene.sunlit.frame_count = clip.frame_duration
+    animate_camera_along_poses()
     scene.sunlit.set_world = True
     scene.sunlit.add_shadow_catcher = True
     out["run"] = run()
@@ -72,11 +77,7 @@ elif scenario == "animated":
     out["sky_dir"] = list(sky[0].sun_direction) if sky else None
     out["catcher"] = bool(bpy.data.objects.get("Sunlit Shadow Catcher") and bpy.data.objects["Sunlit Shadow Catcher"].is_shadow_catcher)
 elif scenario == "e2e":
-    scene.active_clip = clip
-    for k, fr in enumerate(poses["frames"]):
-        cam.matrix_world = matrix(np.asarray(fr["R_world_from_camera"]))
-        cam.keyframe_insert("rotation_euler", frame=clip.frame_start + k)
-    scene.sunlit.frame_count = clip.frame_duration
+    animate_camera_along_poses()
     scene.sunlit.method = "e2e"
     scene.sunlit.set_world = True
     scene.sunlit.turbidity = 9.5
