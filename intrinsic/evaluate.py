@@ -56,7 +56,8 @@ def evaluate(checkpoint, data_dirs, out_dir="eval-intrinsic", grid_samples: int 
         for split, fs in splits[d].items():
             if not fs:
                 continue
-            errs, m = [], {"albedo_si_mse": [], "shading_si_mse": [], "albedo_lmse": [], "shading_lmse": []}
+            errs, truths = [], []
+            m = {"albedo_si_mse": [], "shading_si_mse": [], "albedo_lmse": [], "shading_lmse": []}
             grid = []
             for f in fs:
                 t = load_triplet(f, size, input_kind, ck["train_config"].get("clip", 0.0))
@@ -70,6 +71,7 @@ def evaluate(checkpoint, data_dirs, out_dir="eval-intrinsic", grid_samples: int 
                 m["albedo_lmse"].append(float(local_mse(A, gA, max(size // 14, 4), mask)))
                 m["shading_lmse"].append(float(local_mse(S, gS, max(size // 14, 4), mask)))
                 errs.append(float(angular_error_deg(v[0].numpy(), t["sun"][0])))
+                truths.append(t["sun"][0])
                 if len(grid) < grid_samples:
                     row = [_to_u8(t["I"][0]), _to_u8(A[0].numpy()), _to_u8(S[0].numpy(), 0.5), _to_u8(gA[0].numpy()),
                            _to_u8(gS[0].numpy(), 0.5)]
@@ -77,7 +79,7 @@ def evaluate(checkpoint, data_dirs, out_dir="eval-intrinsic", grid_samples: int 
             key = f"{Path(d).name}/{split}"
             st = error_stats(errs)
             errs_by_key[key] = errs
-            base_errs = angular_error_deg(np.array([_ref_sun(f) for f in fs]), mean_sun)
+            base_errs = angular_error_deg(np.array(truths), mean_sun)
             base = error_stats(base_errs)
             if split == "held-back":
                 base_held_back.append(base_errs)
@@ -131,7 +133,7 @@ def decompose(images, checkpoint, out_dir) -> list[dict]:
             lin = read_exr(path)[..., :3]
             x = exposed(lin)
             if srgb_model:
-                x = np.clip(x, 0, 1) ** (1 / 2.2)
+                x = srgb_encode(x).astype(np.float32)
         else:
             try:
                 x = np.asarray(Image.open(path).convert("RGB"), dtype=np.float32) / 255.0

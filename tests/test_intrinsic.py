@@ -149,6 +149,12 @@ def test_train_resume_eval_decompose(triplets, tmp_path):
     rep = json.loads((tmp_path / "ev/report.json").read_text())
     assert rep["ds/held-back"]["triplets"] == 2 and "albedo_si_mse" in rep["ds/train"]
     assert 0 <= rep["ds/held-back"]["sun_mean_baseline"]["median"] <= 180 and "mean-sun baseline" in r.stdout
+    suns = {int(f.parent.parent.name.split("_")[1]): json.loads(f.read_text())["sun_camera"]
+            for f in triplets.glob("triplet_*/ref/meta.json")}
+    mean = np.mean([v for i, v in suns.items() if i % 10], axis=0)
+    cos = [np.dot(v, mean) / np.linalg.norm(mean) for i, v in suns.items() if i % 10 == 0]
+    expected = np.median(np.degrees(np.arccos(np.clip(cos, -1, 1))))
+    assert rep["ds/held-back"]["sun_mean_baseline"]["median"] == pytest.approx(expected, abs=1e-3)
     assert (tmp_path / "ev/grid_ds_held-back.png").is_file()
     assert (tmp_path / "ev/cumulative_error.png").is_file() and (tmp_path / "ev/training_curves.png").is_file()
     img = next(triplets.glob("triplet_*/ref/image.png"))
