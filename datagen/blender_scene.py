@@ -133,6 +133,56 @@ def set_sky_blender(scene, sun_world, turbidity: float, sky_type: str = "PREETHA
     nt.links.new(sky.outputs["Color"], bg.inputs["Color"])
 
 
+SCATTERING_SKIES = ("MULTIPLE_SCATTERING", "SINGLE_SCATTERING")
+
+
+def bake_scattering_sky(sky_type: str, sun_world, width: int = 512, aerosol_density: float = 1.0,
+                        air_density: float = 1.0, ozone_density: float = 1.0, samples: int = 4) -> np.ndarray:
+    """Blender's physically based sky (MULTIPLE_SCATTERING or SINGLE_SCATTERING) without its sun disc,
+    rendered once to an equirectangular (W/2, W, 3) float32 image in the layout of
+    :func:`estimator.sky.equirect_directions`. The scattering skies cost about 1.5 s of scene sync per render
+    (shared notes); a baked image costs nothing per later render and lets us measure the sky's irradiance.
+    The lamp lights the scene and the camera sees the sun as the Lalonde-Matthews lobe, as for other skies."""
+    import tempfile
+
+    from estimator.geometry import elevation_azimuth
+
+    if sky_type not in SCATTERING_SKIES:
+        raise ValueError(f"bake_scattering_sky: {sky_type} is not a scattering sky")
+    main = bpy.context.window.scene
+    bake = bpy.data.scenes.new("sunlit_sky_bake")
+    try:
+        setup_render(bake, width, width // 2, samples, passes=False, denoise=False, filter_width_px=0.01)
+        world = bpy.data.worlds.new("sunlit_sky_bake")
+        bake.world = world
+        world.use_nodes = True
+        nt = world.node_tree
+        bg = next(n for n in nt.nodes if n.bl_idname == "ShaderNodeBackground")
+        sky = nt.nodes.new("ShaderNodeTexSky")
+        sky.sky_type = sky_type
+        sky.sun_disc = False
+        el, az = elevation_azimuth(sun_world)
+        sky.sun_elevation = math.radians(float(el))
+        sky.sun_rotation = math.radians(float(az))  # atan2(dx, dy): the shared notes' measured convention
+        sky.aerosol_density = float(aerosol_density)
+        sky.air_density = float(air_density)
+        sky.ozone_density = float(ozone_density)
+        nt.links.new(sky.outputs["Color"], bg.inputs["Color"])
+        add_panorama_camera(bake, (0.0, 0.0, 0.0), name="sunlit_sky_bake")
+        bpy.context.window.scene = bake
+        with tempfile.TemporaryDirectory() as tmp:
+            passes = read_passes(render(bake, Path(tmp) / "sky.exr"))
+        return passes["Combined"][..., :3].astype(np.float32)
+    finally:
+        bpy.context.window.scene = main
+        cam = bake.camera
+        bpy.data.scenes.remove(bake)
+        if cam is not None:
+            data = cam.data
+            bpy.data.objects.remove(cam)
+            bpy.data.cameras.remove(data)
+
+
 def set_sky_image(scene, exr_path: str | Path, strength: float = 1.0):
     """An equirectangular sky image (e.g. ``sunlit sky`` output) as an Environment Texture, default mapping."""
     nt, bg = _world(scene)

@@ -1,5 +1,6 @@
-"""Camera pipeline for the sRGB preview (``image.png``): automatic exposure, white balance, blur, sensor noise,
-tone curve, highlight clipping, 8-bit quantisation and JPEG compression, all randomised and recorded.
+"""Camera pipeline for the sRGB preview (``image.png``): white balance, automatic exposure, lens glare (bloom),
+vignetting, blur, sensor noise, tone curve, highlight clipping, 8-bit quantisation and JPEG compression, all
+randomised and recorded.
 
 The linear EXR passes stay clean; only the preview goes through this. Real footage arrives this way, so the
 estimators can train on it (the domain gap is the main enemy).
@@ -27,6 +28,8 @@ def sample_params(cfg, rng: np.random.Generator) -> dict:
         "read_noise": float(rng.uniform(*cfg.read_noise)),
         "jpeg_quality": int(rng.integers(cfg.jpeg_quality[0], cfg.jpeg_quality[1] + 1)),
         "noise_seed": int(rng.integers(2**31)),
+        "vignette": float(rng.uniform(*cfg.vignette)),  # drawn last: older datasets keep their other draws
+        "bloom": float(rng.uniform(*cfg.bloom)),
     }
 
 
@@ -44,7 +47,33 @@ def _reinhard(x):
     return srgb_encode(x * (1 + x / 16.0) / (1 + x))
 
 
-TONES = {"srgb": srgb_encode, "filmic": _filmic, "reinhard": _reinhard}
+def _gamma(x):
+    """A plain 1/2.2 power, without sRGB's linear toe."""
+    return np.clip(x, 0.0, 1.0) ** (1 / 2.2)
+
+
+def _log(x):
+    """A flat log encoding as log-profile footage shows it ungraded: 0.18 maps to about 0.42, 8 to 1."""
+    return np.clip(np.log10(1 + 40 * np.maximum(x, 0)) / np.log10(1 + 40 * 8.0), 0.0, 1.0)
+
+
+def _aces(x):
+    """Narkowicz's fit of the ACES filmic curve, then sRGB encoding."""
+    x = np.maximum(x, 0) * 0.6
+    return srgb_encode(np.clip(x * (2.51 * x + 0.03) / (x * (2.43 * x + 0.59) + 0.14), 0, 1))
+
+
+TONES = {"srgb": srgb_encode, "filmic": _filmic, "reinhard": _reinhard, "gamma": _gamma, "log": _log, "aces": _aces}
+
+
+def bloom(img: np.ndarray, strength: float) -> np.ndarray:
+    """Lens glare: a fraction ``strength`` of every pixel's light spread by a point-spread function with a
+    narrow core and a wide tail (three Gaussians of 0.6 %, 2 % and 6 % of the image width), as scattering in
+    the lens and on the sensor does. Only very bright sources (the sun) show it: around a disc 1e4 times the
+    sky, 1 % of the light clips a halo of several degrees, as real footage does."""
+    w = img.shape[1]
+    halo = sum(gaussian_filter(img, sigma=(s * w, s * w, 0)) * f for s, f in ((0.006, 0.5), (0.02, 0.3), (0.06, 0.2)))
+    return img * (1 - strength) + halo * strength
 
 
 def apply(linear_rgb: np.ndarray, params: dict) -> np.ndarray:
@@ -55,6 +84,13 @@ def apply(linear_rgb: np.ndarray, params: dict) -> np.ndarray:
     lum = luminance(img)
     log_mean = float(np.exp(np.mean(np.log(np.clip(lum, 1e-6, None)))))
     img = img * (params["exposure_key"] / max(log_mean, 1e-8))
+    if params.get("bloom", 0.0) > 0:
+        img = bloom(img, params["bloom"])
+    if params.get("vignette", 0.0) > 0:
+        h, w = img.shape[:2]
+        yy, xx = np.mgrid[0:h, 0:w]
+        r2 = (((xx + 0.5) / w - 0.5) ** 2 + ((yy + 0.5) / h - 0.5) ** 2) / 0.5
+        img = img * (1 - params["vignette"] * r2)[..., None]
     if params["blur_sigma_px"] > 0.05:
         img = gaussian_filter(img, sigma=(params["blur_sigma_px"], params["blur_sigma_px"], 0))
     # Poisson-Gaussian sensor noise in linear exposure (approximated as Gaussian with signal-dependent variance)

@@ -3,7 +3,9 @@
 Checks: files present and readable; shapes agree; metadata complete and consistent (sun_camera is
 R^T sun_world); image = albedo * shading on geometry pixels (diffuse-only materials); in triplets, the views
 that must share albedo do, and the "same shading" pair's departure (indirect light carries albedo colour) is
-measured and bounded; sequences' poses.json matches their frames.
+measured and bounded; sequences' poses.json matches their frames. Against ``dataset.yaml``: the recorded count
+(of one shard with ``--shard``) is all there, from the recorded seed, and nothing half-written is left in
+``.tmp/``.
 """
 
 from __future__ import annotations
@@ -127,11 +129,52 @@ def check_view(folder: Path, rep: CheckReport, name: str, panorama: bool = False
     return out
 
 
-def check_dataset(root: Path) -> CheckReport:
+def check_counts(root: Path, rep: CheckReport, shard: tuple[int, int] = (0, 1)) -> None:
+    """Against ``dataset.yaml``: every index of the recorded count (of this shard) present, nothing beyond it,
+    every sample from the recorded seed, and no half-written samples left in ``.tmp/``."""
+    from estimator.config import read_yaml
+
+    from .render import SAMPLE_PREFIX, sample_name
+
+    record = read_yaml(root / "dataset.yaml")
+    kind, count, seed = record.get("kind"), int(record.get("count", 0)), record.get("seed")
+    if kind not in SAMPLE_PREFIX:
+        rep.add("dataset.yaml", f"unknown kind {kind!r}")
+        return
+    k, n = shard
+    expected = {sample_name(kind, i): i for i in range(k, count, n)}
+    present = {p.name for p in root.iterdir() if p.is_dir() and p.name.startswith(SAMPLE_PREFIX[kind] + "_")}
+    missing = sorted(expected[m] for m in set(expected) - present)
+    if missing:
+        shown = ", ".join(map(str, missing[:20])) + (f" and {len(missing) - 20} more" if len(missing) > 20 else "")
+        rep.add("dataset.yaml", f"{len(missing)} of {len(expected)} samples missing (count {count}"
+                                f"{f', shard {k}/{n}' if n > 1 else ''}): indices {shown}; `--resume` renders them")
+    extra = sorted(present - set(expected))
+    if extra and n == 1:
+        rep.add("dataset.yaml", f"{len(extra)} sample(s) beyond the recorded count {count}: {', '.join(extra[:5])}")
+    tmp = root / ".tmp"
+    left = sorted(p.name for p in tmp.iterdir()) if tmp.is_dir() else []
+    if left:
+        rep.add(".tmp", f"{len(left)} half-written sample(s) left by an interrupted run ({', '.join(left[:5])}); "
+                        f"`--resume` completes them and cleans .tmp/")
+    for name in sorted(present & set(expected)):
+        meta = next((root / name).rglob("meta.json"), None)
+        if meta is None:
+            continue
+        try:
+            got = json.loads(meta.read_text()).get("seed")
+        except (OSError, json.JSONDecodeError):
+            continue  # reported by the per-sample checks
+        if seed is not None and got != seed:
+            rep.add(name, f"rendered with seed {got}, but dataset.yaml records seed {seed}")
+
+
+def check_dataset(root: Path, shard: tuple[int, int] = (0, 1)) -> CheckReport:
     root = Path(root)
     if not (root / "dataset.yaml").is_file():
         raise InputError(f"{root}: no dataset.yaml here; not a sunlit dataset")
     rep = CheckReport()
+    check_counts(root, rep, shard)
     for sample in sorted(p for p in root.iterdir() if p.is_dir() and not p.name.startswith(".")):
         rep.samples += 1
         name = sample.name

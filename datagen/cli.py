@@ -26,6 +26,9 @@ def register(sub) -> None:
     p.add_argument("--resume", action="store_true", help="continue a killed run; completed samples are kept")
     p.add_argument("--workers", type=int, default=1, help="Blender processes in parallel (default 1)")
     p.add_argument("--check", metavar="DIR", help="verify an existing dataset instead of rendering")
+    p.add_argument("--develop", metavar="DIR", help="develop the linear renders of an existing dataset again "
+                                                   "through CONFIG's camera pipeline (only 'pipeline' may differ; "
+                                                   "no Blender, seconds per thousand views)")
     r = p.add_argument_group("Ray (the sunlit[ray] extra): render across a cluster")
     r.add_argument("--ray", nargs="?", const="local", metavar="ADDRESS",
                    help="render as Ray tasks, one warm Blender per shard; without ADDRESS a local Ray instance "
@@ -45,17 +48,24 @@ def run(args) -> int:
     if args.check:
         from .check import check_dataset
 
-        report = check_dataset(Path(args.check))
+        from .render import parse_shard
+
+        report = check_dataset(Path(args.check), parse_shard(args.shard))
         print(report.text())
         return 0 if report.ok else 1
     if bool(args.config) == bool(args.preset):
         raise InputError("give either a CONFIG.yaml or --preset NAME")
-    if not args.out:
+    if not args.out and not args.develop:
         raise InputError("--out: the dataset folder is required")
     from .config import load_config
     from .render import parse_shard, render_dataset
 
     cfg = load_config(args.config, args.preset)
+    if args.develop:
+        from .develop import develop_dataset
+
+        print(f"developed {develop_dataset(cfg, args.develop)} views of {args.develop}")
+        return 0
     if args.ray:
         if args.shard or args.workers != 1:
             raise InputError("--ray: shards and workers come from the Ray cluster; drop --shard and --workers")

@@ -17,7 +17,7 @@ Range = tuple[float, float]
 
 @dataclass(frozen=True)
 class SceneConfig:
-    kind: Literal["primitive", "realistic", "mixed"] = "primitive"  # mixed: 30 % primitive, 70 % realistic
+    kind: Literal["primitive", "realistic", "park", "mixed"] = "primitive"  # mixed: 30 % primitive, 70 % realistic
     objects: tuple[int, int] = (4, 10)  # primitives per scene (primitive kind)
     texture_probability: float = 0.6  # chance that a material is a procedural texture, not a flat colour
     albedo_value: Range = (0.05, 0.85)  # range of albedo brightness (HSV value)
@@ -28,6 +28,10 @@ class SceneConfig:
 @dataclass(frozen=True)
 class SunConfig:
     elevation_deg: Range = (5.0, 85.0)
+    # Real footage is rich in low suns: with this probability the elevation is drawn from low_elevation_deg
+    # instead (e.g. 0.33 and [1, 15] for a third below 15 deg); 0 keeps the plain uniform range.
+    low_probability: float = 0.0
+    low_elevation_deg: Range = (1.0, 15.0)
     azimuth_deg: Range = (0.0, 360.0)
     angle_deg: Range = (0.5, 2.5)  # angular diameter of the lamp: soft shadows
     direct_to_diffuse: Range = (1.5, 6.0)  # horizontal direct irradiance / sky irradiance
@@ -35,7 +39,9 @@ class SunConfig:
 
 @dataclass(frozen=True)
 class SkyConfig:
-    model: Literal["preetham", "hosek_wilkie", "lm", "random"] = "preetham"  # random: one of the three per sample
+    # random: one of preetham, hosek_wilkie, lm per sample. multiple_scattering / single_scattering are
+    # Blender's physically based skies, baked once per sample to an environment image.
+    model: Literal["preetham", "hosek_wilkie", "lm", "multiple_scattering", "single_scattering", "random"] = "preetham"
     turbidity: Range = (2.0, 6.0)
     beta: Range = (50.0, 300.0)  # Lalonde-Matthews sun lobe, also drawn for the camera-visible sun
     kappa: Range = (0.01, 0.05)
@@ -53,6 +59,7 @@ class CameraConfig:
     pitch_deg: Range = (-10.0, 10.0)
     roll_deg: Range = (-2.0, 2.0)
     height_m: Range = (1.4, 2.2)  # eye to car-roof height
+    sun_in_view_probability: float = 0.0  # sequences: chance that the path is turned to have the sun in view
 
 
 @dataclass(frozen=True)
@@ -74,7 +81,10 @@ class PipelineConfig:
     enabled: bool = True
     exposure_key: Range = (0.10, 0.22)  # mean log-luminance maps to this linear grey
     white_balance: Range = (0.92, 1.08)  # per-channel gain jitter
-    tone: tuple[str, ...] = ("srgb", "filmic", "reinhard")
+    tone: tuple[str, ...] = ("srgb", "filmic", "reinhard")  # also: gamma, log, aces
+    vignette: Range = (0.0, 0.0)  # light fall-off at the corners, as a fraction
+    bloom: Range = (0.0, 0.0)  # fraction of the light that lens glare spreads (0.005 to 0.03 is a real lens)
+    per_sequence: bool = False  # sequences: one camera response for all frames (each keeps its own noise)
     blur_sigma_px: Range = (0.0, 0.8)
     shot_noise: Range = (0.0, 0.01)
     read_noise: Range = (0.0, 0.004)
@@ -85,7 +95,7 @@ class PipelineConfig:
 class OutputConfig:
     kind: Literal["triplet", "sequence", "panorama"] = "triplet"
     frames: int = 8  # frames per sequence
-    path: Literal["random", "driving", "pan", "orbit"] = "random"
+    path: Literal["random", "driving", "pan", "orbit", "static", "any"] = "random"  # any: random or static
     panorama_width: int = 512  # equirectangular renders are W x W/2
 
 
@@ -110,13 +120,16 @@ class RenderConfig:
             raise InputError("config key 'sky.turbidity': must lie in [1.7, 10]")
         if self.image.width < 8 or self.image.height < 8 or self.image.samples < 1:
             raise InputError("config key 'image': width/height must be >= 8 and samples >= 1")
+        if not 0.0 <= self.sun.low_probability <= 1.0 or not 0 < self.sun.low_elevation_deg[0] <= self.sun.low_elevation_deg[1] <= 90:
+            raise InputError("config key 'sun.low_probability' / 'sun.low_elevation_deg': a probability in [0, 1] "
+                             "and a range within (0, 90]")
         if self.output.frames < 1:
             raise InputError("config key 'output.frames': must be >= 1")
         if self.output.panorama_width % 2 or self.output.panorama_width < 16:
             raise InputError("config key 'output.panorama_width': must be even and >= 16")
         if self.scene.user_meshes and not Path(self.scene.user_meshes).is_dir():
             raise InputError(f"config key 'scene.user_meshes': {self.scene.user_meshes} is not a folder")
-        bad = set(self.pipeline.tone) - {"srgb", "filmic", "reinhard"}
+        bad = set(self.pipeline.tone) - {"srgb", "filmic", "reinhard", "gamma", "log", "aces"}
         if bad:
             raise InputError(f"config key 'pipeline.tone': unknown tone curve(s) {sorted(bad)}")
         return self

@@ -8,7 +8,7 @@ radiance, so that ``w_sky f_P`` reproduces the Preetham sky's luminance distribu
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -36,6 +36,10 @@ class Lighting:
     clouds: dict | None = None  # coverage, scale, brightness (Blender radiance), offset
 
 
+    def clouds_free_aerosol(self) -> float:
+        """Blender's scattering-sky aerosol density for this turbidity (1 at T = 3, a clear day)."""
+        return float(np.clip((self.turbidity - 1.5) / 1.5, 0.3, 8.0))
+
     @property
     def sun_world(self) -> np.ndarray:
         return sun_vector(self.elevation_deg, self.azimuth_deg)
@@ -59,7 +63,8 @@ def sun_colour(elevation_deg: float, rng: np.random.Generator) -> tuple[float, f
 
 def sample_sun_direction(sun_cfg, rng, avoid=None, min_separation_deg: float = 25.0) -> tuple[float, float]:
     for _ in range(100):
-        el = float(rng.uniform(*sun_cfg.elevation_deg))
+        low = getattr(sun_cfg, "low_probability", 0.0)
+        el = float(rng.uniform(*(sun_cfg.low_elevation_deg if low > 0 and rng.random() < low else sun_cfg.elevation_deg)))
         az = float(rng.uniform(*sun_cfg.azimuth_deg)) % 360.0
         if avoid is None or angular_error_deg(sun_vector(el, az), avoid) >= min_separation_deg:
             return el, az
@@ -101,3 +106,28 @@ def sample_lighting(cfg, rng: np.random.Generator, avoid_sun=None) -> Lighting:
                   "offset": [float(x) for x in rng.uniform(-100, 100, 3)]}
     return Lighting(el, az, float(rng.uniform(*cfg.sun.angle_deg)), float(strength), colour, model, T,
                     float(k), ratio, lm, bool(cfg.sky.sun_visible), clouds)
+
+
+def equirect_irradiance(img: np.ndarray) -> tuple[float, np.ndarray]:
+    """(horizontal irradiance of the luminance, zenith RGB) of an equirectangular sky image laid out as
+    :func:`estimator.sky.equirect_directions`."""
+    h, w = img.shape[:2]
+    el = (0.5 - (np.arange(h) + 0.5) / h) * np.pi
+    weight = np.maximum(np.sin(el), 0) * np.cos(el) * (np.pi / h) * (2 * np.pi / w)
+    e = float(np.sum(luminance(img[..., :3]).sum(axis=1) * weight))
+    zenith = img[: max(1, h // 64)].reshape(-1, img.shape[-1])[:, :3].mean(axis=0)
+    return e, zenith
+
+
+def rescale_to_sky(light: Lighting, sky_img: np.ndarray) -> Lighting:
+    """The light with its lamp strength (and LM w_sun, w_sky) set from a baked sky image: horizontal direct
+    irradiance stays ``direct_to_diffuse`` times the sky's own horizontal irradiance."""
+    e_sky, zenith = equirect_irradiance(sky_img)
+    e_sky *= light.sky_strength
+    strength = light.direct_to_diffuse * e_sky / max(np.sin(np.radians(light.elevation_deg)), 0.05)
+    w_sun = np.asarray(light.sun_color) * strength / lm_sun_solid_angle(light.lm.beta, light.lm.kappa)
+    w_sky = np.clip(zenith * light.sky_strength, 0.0, None)
+    clouds = None if light.clouds is None else {**light.clouds, "brightness": float(
+        light.clouds["brightness"] / max(light.lm.w_sky[1], 1e-9) * max(float(w_sky[1]), 1e-9))}
+    lm = replace(light.lm, w_sun=tuple(float(x) for x in w_sun), w_sky=tuple(float(x) for x in w_sky))
+    return replace(light, sun_strength=float(strength), lm=lm, clouds=clouds)

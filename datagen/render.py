@@ -8,11 +8,14 @@ or a panorama) is written into ``DIR/.tmp/`` and renamed into place when complet
 from __future__ import annotations
 
 import json
+import multiprocessing
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -96,9 +99,21 @@ class Renderer:
         return scene
 
     def _apply_lighting(self, scene, light, tmpdir: Path):
+        """Set the world and the lamp for ``light``; returns the light as applied (a scattering sky is baked
+        first, and the lamp's strength and the LM record follow the baked sky's irradiance and zenith)."""
         bs = self.bs
         sun = light.sun_world
-        if light.sky_model == "lm":
+        if light.sky_model in ("multiple_scattering", "single_scattering"):
+            from estimator.exr import write_exr
+
+            from .lighting import rescale_to_sky
+
+            img = bs.bake_scattering_sky(light.sky_model.upper(), sun, 512,
+                                         aerosol_density=light.clouds_free_aerosol())
+            light = rescale_to_sky(light, img)
+            path = write_exr(tmpdir / f"sky_{os.getpid()}_{time.monotonic_ns()}.exr", img * light.sky_strength)
+            bs.set_sky_image(scene, path, strength=1.0 if light.sky_strength > 0 else 0.0)
+        elif light.sky_model == "lm":
             from estimator.exr import write_exr
             from estimator.sky import preetham_relative_luminance, equirect_directions
 
@@ -123,11 +138,14 @@ class Renderer:
             lamp.data.energy = light.sun_strength
             lamp.data.angle = np.radians(light.angle_deg)
         lamp.data.color = light.sun_color
+        return light
 
     def _render(self, scene, tmpdir: Path, tag: str) -> dict:
         path = tmpdir / f"render_{tag}.exr"
         t0 = time.perf_counter()
         self.bs.render(scene, path)
+        if _STOP.is_set():  # Ctrl-C arrived while Cycles ran; stop here, outside Blender's code
+            raise KeyboardInterrupt
         wall = time.perf_counter() - t0
         passes = self.bs.read_passes(path)
         header = passes.pop("__header__")
@@ -145,7 +163,8 @@ class Renderer:
                                 "cycles_sync_s": secs("synchronization_time"), "cycles_total_s": secs("total_time")}
         return passes
 
-    def _write_view(self, folder: Path, passes: dict, cam, light, meta_extra: dict, pipeline_rng, panorama=False):
+    def _write_view(self, folder: Path, passes: dict, cam, light, meta_extra: dict, pipeline_rng, panorama=False,
+                    pipeline_params: dict | None = None):
         from estimator.exr import write_exr
         from estimator.geometry import world_to_camera
 
@@ -166,6 +185,8 @@ class Renderer:
                 write_exr(folder / "depth.exr", passes["Depth"][..., 0])
         if c.pipeline.enabled:
             params = sample_params(c.pipeline, pipeline_rng)
+            if pipeline_params is not None:  # the sequence's one camera, this frame's own sensor noise
+                params = {**pipeline_params, "noise_seed": params["noise_seed"]}
             png = apply_pipeline(image, params)
         else:
             params = None
@@ -239,7 +260,7 @@ class Renderer:
         base = self._base_meta(seed, index, desc1)
         timings = []
         for view, light, desc in (("ref", light1, desc1), ("same_albedo", light2, desc1), ("same_shading", light1, desc3)):
-            self._apply_lighting(scene, light, work)
+            light = self._apply_lighting(scene, light, work)
             if view == "same_shading":
                 self.bs.assign_materials(objs, desc3)
             passes = self._render(scene, work, view)
@@ -252,28 +273,40 @@ class Renderer:
 
     def _render_sequence(self, stage: Path, work: Path, seed: int, index: int) -> list:
         from .lighting import sample_lighting
-        from .scenes import camera_path
+        from .scenes import camera_path, face_sun
 
         g_geo, g_mat1, _, g_l1, _, g_cam, g_pipe, _ = sample_rngs(seed, index)
         c = self.cfg
         desc = self._scene_desc(g_geo, g_mat1)
-        path_kind, cams = camera_path(desc, g_cam, c.camera, c.output.frames, c.output.path)
+        path = c.output.path
+        if path == "any":
+            path = "static" if g_cam.random() < 0.35 else "random"
+        path_kind, cams = camera_path(desc, g_cam, c.camera, c.output.frames, path)
         light = sample_lighting(c, g_l1)
+        sun_in_view = c.camera.sun_in_view_probability > 0 and g_cam.random() < c.camera.sun_in_view_probability
+        if sun_in_view:
+            cams = face_sun(cams, light.elevation_deg, light.azimuth_deg, g_cam)
         scene = self._new_scene(c.image.width, c.image.height, True, c.image.denoise)
         self.bs.build_objects(scene, desc)
         cam_obj = self.bs.add_camera(scene, cams[0].R_world_from_camera, cams[0].location, cams[0].hfov_deg)
-        self._apply_lighting(scene, light, work)
-        base = {**self._base_meta(seed, index, desc), "path": path_kind}
+        light = self._apply_lighting(scene, light, work)
+        base = {**self._base_meta(seed, index, desc), "path": path_kind, "sun_in_view": bool(sun_in_view)}
         frames, timings = [], []
+        shot = None
+        if c.pipeline.per_sequence:
+            from .camera_pipeline import sample_params
+
+            shot = sample_params(c.pipeline, g_cam)
         for k, cam in enumerate(cams):
             self.bs.set_camera_pose(cam_obj, cam.R_world_from_camera, cam.location)
             passes = self._render(scene, work, f"f{k}")
             timings.append(passes["__timing__"])
             fname = f"frame_{k:02d}"
-            self._write_view(stage / fname, passes, cam, light, {**base, "frame": k}, g_pipe)
+            self._write_view(stage / fname, passes, cam, light, {**base, "frame": k}, g_pipe, pipeline_params=shot)
             frames.append({"image": f"{fname}/image.png", "R_world_from_camera": cam.R_world_from_camera.tolist()})
         _write_json(stage / "poses.json", {"hfov_deg": cams[0].hfov_deg, "frames": frames,
-                                           "sun_world": [float(x) for x in light.sun_world], "path": path_kind})
+                                           "sun_world": [float(x) for x in light.sun_world], "path": path_kind,
+                                           "sun_in_view": bool(sun_in_view)})
         return timings
 
     def _render_panorama(self, stage: Path, work: Path, seed: int, index: int) -> list:
@@ -291,7 +324,7 @@ class Renderer:
         scene = self._new_scene(W, W // 2, False, c.image.denoise)
         self.bs.build_objects(scene, desc)
         self.bs.add_panorama_camera(scene, spot.location)
-        self._apply_lighting(scene, light, work)
+        light = self._apply_lighting(scene, light, work)
         passes = self._render(scene, work, "pano")
         cam = CameraSpec(spot.location, 90.0, 0.0, 0.0, 360.0)
         assert np.allclose(cam.R_world_from_camera, camera_pose(90.0))
@@ -303,6 +336,17 @@ class Renderer:
 
 _WORKER: Renderer | None = None
 _WORKER_ERROR: str | None = None
+_STOP = threading.Event()
+
+
+def _on_sigint(signum, frame) -> None:
+    """Ctrl-C while rendering: Blender swallows a KeyboardInterrupt raised inside Cycles and renders on, so the
+    first Ctrl-C only asks to stop after the current render (a few seconds; the sample in flight stays in
+    .tmp/ and --resume redoes it), and a second one ends the process at once."""
+    if _STOP.is_set():
+        os._exit(130)
+    _STOP.set()
+    print("\ninterrupting after the current render (Ctrl-C again to stop at once)", file=sys.stderr, flush=True)
 
 
 def _clean_sys_path() -> None:
@@ -317,6 +361,8 @@ def _worker_init(cfg_dict: dict, threads: int) -> None:
     workers forever, so the error is kept and reported per sample instead."""
     global _WORKER, _WORKER_ERROR
     _clean_sys_path()
+    if multiprocessing.parent_process() is not None:  # a pool worker: the parent handles Ctrl-C and ends the pool
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         from .config import RenderConfig as _RC
 
@@ -389,11 +435,16 @@ def render_dataset(cfg: RenderConfig, out_dir: str | Path, count: int, seed: int
     t0 = time.perf_counter()
     bar = tqdm(total=len(todo), unit="sample", desc=f"render {kind}", disable=not progress, dynamic_ncols=True)
     jobs = [(str(out_dir), seed, i) for i in todo]
+    _STOP.clear()
+    in_main = threading.current_thread() is threading.main_thread()
+    old_handler = signal.signal(signal.SIGINT, _on_sigint) if in_main and workers == 1 else None
     try:
         if workers == 1 or len(todo) <= 1:
             _worker_init(_cfg.to_dict(cfg), threads)
-            results = map(_worker_render, jobs)
-            for r in results:
+            for job in jobs:
+                if _STOP.is_set():
+                    raise KeyboardInterrupt
+                r = _worker_render(job)
                 (failed if "error" in r else rendered).append(r)
                 bar.update(1)
         else:
@@ -406,6 +457,8 @@ def render_dataset(cfg: RenderConfig, out_dir: str | Path, count: int, seed: int
                     bar.update(1)
     finally:
         bar.close()
+        if old_handler is not None:
+            signal.signal(signal.SIGINT, old_handler)
     if tmp_root.exists() and not any(tmp_root.iterdir()):
         tmp_root.rmdir()
     for f in failed:

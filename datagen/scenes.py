@@ -1,8 +1,10 @@
 """Pure scene descriptions for datagen: geometry from trimesh, materials as small specs, no bpy.
 
-Two kinds (issue "datagen"): ``primitive`` (cubes, spheres, cylinders, cones, tori on a ground plane) and
-``realistic`` (a street with sidewalks, buildings with window grids and roofs, poles, fences, parked cars,
-trees and bushes on uneven terrain). Every sampler takes an explicit ``numpy.random.Generator``.
+Three kinds: ``primitive`` (cubes, spheres, cylinders, cones, tori on a ground plane), ``realistic`` (a street
+with sidewalks, buildings with window grids and roofs, poles, fences, parked cars, trees and bushes on uneven
+terrain) and ``park`` (open lawn with paths, scattered trees, bushes and benches, a tree line and hills on a
+distant horizon; the project keeps it out of training as its held-out scene family). Every sampler takes an
+explicit ``numpy.random.Generator``.
 
 Geometry and materials are sampled separately, so a triplet's "same shading" image keeps the geometry,
 camera and light and draws new materials (:func:`resample_materials`).
@@ -362,7 +364,50 @@ def realistic_scene(rng: np.random.Generator, user_meshes: list[Path] = (), n_us
     return Scene("realistic", objs, focus=(0.0, 0.0, 2.0), street_heading_deg=heading, street_half_width=half)
 
 
+def park_scene(rng: np.random.Generator, user_meshes: list[Path] = (), n_user=(0, 2)) -> Scene:
+    """Open parkland: a lawn on gentle terrain with a gravel path, scattered trees, bushes and benches, a ring
+    of trees 60 to 120 m away and hills on the horizon. The camera stands in the open near the centre."""
+    objs: list[SceneObject] = []
+    noise = _smooth_noise(rng, float(rng.uniform(0.2, 1.2)), wavelengths=(60.0, 25.0, 9.0))
+    hill_h = rng.uniform(8, 45, 7)
+    hill_az = rng.uniform(0, 2 * np.pi, 7)
+
+    def terrain_h(X, Y):
+        r = np.hypot(X, Y)
+        a = np.arctan2(Y, X)
+        hills = sum(h * np.exp(-((np.angle(np.exp(1j * (a - az)))) / 0.5) ** 2) for h, az in zip(hill_h, hill_az))
+        far = np.clip((r - 150.0) / 200.0, 0, 1)
+        return noise(X, Y) * np.clip(r / 20.0, 0, 1) + far * hills - 0.02
+
+    objs.append(SceneObject("terrain", "terrain", *_grid(900, 900, 90, 90, terrain_h)))
+    path_w = float(rng.uniform(1.5, 3.5))
+    objs.append(SceneObject("path", "sidewalk", *_box(path_w, 160.0, 0.03, z0=-0.01, cx=float(rng.uniform(-8, 8)))))
+    for k in range(int(rng.integers(6, 16))):  # scattered trees, never within 9 m of the centre
+        r, a = float(rng.uniform(9, 45)), float(rng.uniform(0, 2 * np.pi))
+        objs += _tree(rng, f"tree_{k}", r * math.cos(a), r * math.sin(a))
+    for k in range(int(rng.integers(3, 10))):
+        r, a = float(rng.uniform(6, 35)), float(rng.uniform(0, 2 * np.pi))
+        objs.append(_bush(rng, f"bush_{k}", r * math.cos(a), r * math.sin(a)))
+    for k in range(int(rng.integers(0, 4))):
+        r, a = float(rng.uniform(5, 20)), float(rng.uniform(0, 2 * np.pi))
+        objs.append(SceneObject(f"bench_{k}", "fence", *_box(1.8, 0.5, 0.45), (r * math.cos(a), r * math.sin(a), 0.0),
+                                float(rng.uniform(0, 360))))
+    r_line = float(rng.uniform(60, 120))
+    for k, a in enumerate(np.arange(0, 2 * np.pi, rng.uniform(0.06, 0.12))):  # the tree line, with gaps
+        if rng.random() < 0.75:
+            rr = r_line + float(rng.uniform(-10, 10))
+            objs += _tree(rng, f"line_{k}", rr * math.cos(a), rr * math.sin(a))
+    objs += _user_objects(rng, user_meshes, n_user, extent=5.0)
+    for o in objs:  # trees and bushes sit on the terrain
+        if o.role in ("trunk", "foliage", "fence"):
+            x, y, z = o.location
+            o.location = (x, y, z + float(terrain_h(np.array(x), np.array(y))))
+    return Scene("park", objs, focus=(0.0, 0.0, 1.5))
+
+
 def build_scene(kind: str, rng: np.random.Generator, n_objects=(4, 10), user_meshes=(), n_user=(0, 3)) -> Scene:
+    if kind == "park":
+        return park_scene(rng, user_meshes, n_user)
     if kind == "mixed":
         kind = "primitive" if rng.random() < 0.3 else "realistic"
     if kind == "primitive":
@@ -417,6 +462,9 @@ def sample_camera(scene: Scene, rng: np.random.Generator, cam_cfg) -> CameraSpec
         yaw = (scene.street_heading_deg + float(rng.choice([0.0, 180.0])) + float(rng.uniform(-40, 40))) % 360
         pitch = float(rng.uniform(lo, hi))
         return CameraSpec((float(xy[0]), float(xy[1]), h), yaw, pitch, roll, hfov)
+    if scene.kind == "park":  # in the open near the centre, any heading
+        x, y = (float(t) for t in rng.uniform(-3, 3, 2))
+        return CameraSpec((x, y, h), float(rng.uniform(0, 360)), float(rng.uniform(lo, hi)), roll, hfov)
     fx, fy, fz = scene.focus
     dist = float(rng.uniform(4.5, 10.0))
     heading = float(rng.uniform(0, 360))  # camera looks along this heading towards the focus
@@ -429,12 +477,15 @@ def sample_camera(scene: Scene, rng: np.random.Generator, cam_cfg) -> CameraSpec
 
 
 def camera_path(scene: Scene, rng: np.random.Generator, cam_cfg, frames: int, kind: str = "random") -> tuple[str, list[CameraSpec]]:
-    """A camera path of ``frames`` poses: driving (forward with gentle turns), pan, or orbit."""
+    """A camera path of ``frames`` poses: driving (forward with gentle turns), pan, orbit, or static (one
+    pose for every frame, as a locked-off camera)."""
     if kind == "random":
         kind = str(rng.choice(["driving", "pan", "orbit"], p=[0.45, 0.3, 0.25]))
     start = sample_camera(scene, rng, cam_cfg)
     cams = []
-    if kind == "driving":
+    if kind == "static":
+        cams = [start] * frames
+    elif kind == "driving":
         step = float(rng.uniform(0.8, 2.5))
         turn = float(rng.uniform(-4, 4))
         x, y, z = start.location
@@ -463,3 +514,17 @@ def camera_path(scene: Scene, rng: np.random.Generator, cam_cfg, frames: int, ki
             yaw = math.degrees(math.atan2(fx - x, fy - y)) % 360
             cams.append(CameraSpec((x, y, start.location[2]), yaw, start.pitch_deg, start.roll_deg, start.hfov_deg))
     return kind, cams
+
+
+def face_sun(cams: list[CameraSpec], sun_elevation_deg: float, sun_azimuth_deg: float, rng: np.random.Generator,
+             pitch_range=(-10.0, 25.0)) -> list[CameraSpec]:
+    """Turn a whole path about the vertical so that its middle frame looks within a third of its field of
+    view of the sun's azimuth, and tilt it so that the sun sits inside that frame where the pitch range
+    allows: footage with the sun disc or its glare in view."""
+    mid = cams[len(cams) // 2]
+    turn = (sun_azimuth_deg + float(rng.uniform(-1, 1)) * mid.hfov_deg / 3) - mid.yaw_deg
+    v_half = math.degrees(math.atan(math.tan(math.radians(mid.hfov_deg / 2)) * 0.75))
+    target = sun_elevation_deg - float(rng.uniform(0.2, 0.8)) * v_half
+    tilt = float(np.clip(target, *pitch_range)) - mid.pitch_deg
+    return [replace(c, yaw_deg=(c.yaw_deg + turn) % 360, pitch_deg=float(np.clip(c.pitch_deg + tilt, -30, 30)))
+            for c in cams]

@@ -72,6 +72,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "frame is Blender's (+Z up, +Y north, +X east).",
     )
     p.add_argument("--version", action="version", version=f"sunlit {_version()}")
+    p.add_argument("--debug", action="store_true",
+                   help="show the full traceback of an error (also: environment variable SUNLIT_DEBUG=1)")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
     sp = sub.add_parser("sun-position", help="topocentric sun position (NREL SPA via pvlib)",
@@ -130,14 +132,32 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 0
+    debug = args.debug or os.environ.get("SUNLIT_DEBUG", "") not in ("", "0")
     try:
         return int(args.func(args) or 0)
     except SunlitError as exc:
+        if debug:
+            raise
         print(f"sunlit {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
+        if debug:
+            raise
         print(f"sunlit {args.command}: interrupted", file=sys.stderr)
         return 130
+    except OSError as exc:  # a file system refused something the checks could not foresee
+        if debug:
+            raise
+        where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
+        print(f"sunlit {args.command}: error: {exc.strerror or exc}{where}", file=sys.stderr)
+        return 1
+    except Exception as exc:
+        if debug:
+            raise
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+        print(f"sunlit {args.command}: error: unexpected {type(exc).__name__}: {msg} (run with --debug for the "
+              f"traceback)", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

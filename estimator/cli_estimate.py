@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import json
-import os
 import sys
-import tempfile
 from pathlib import Path
+
+import numpy as np
 
 from .errors import InputError
 
@@ -25,10 +25,13 @@ def register(sub) -> None:
     e.add_argument("path", help="folder of frames, one image, or a video file")
     e.add_argument("--poses", help="poses.json with R_world_from_camera per frame (see shared/contracts.md)")
     e.add_argument("--hfov", type=float, help="horizontal field of view in degrees (overrides poses.json)")
-    e.add_argument("--method", choices=["four-stage", "e2e", "auto"], default="auto",
+    e.add_argument("--method", choices=["four-stage", "e2e", "fused", "auto"], default="auto",
                    help="four-stage (Sec. 4.2.1), e2e (the Transformer of Sec. 4.2.2, which also estimates the "
-                        "Lalonde-Matthews sky) or auto (default: the shipped model with the lower error on the "
-                        "project's held-back sequences)")
+                        "Lalonde-Matthews sky), fused (a network plus the physical cues: the visible sun and a "
+                        "Preetham fit of the sky, with a confidence and an 'uncertain' flag) or auto (default: "
+                        "the fused estimator where its test figures beat the networks alone, see docs/cues.md)")
+    e.add_argument("--network", choices=["four-stage", "e2e"],
+                   help="fused: the network whose vote the cues are fused with (default: the fusion card's)")
     e.add_argument("--model", help="model file: .onnx (ONNX Runtime) or a training checkpoint .pt (torch); "
                                    "default: the shipped model")
     e.add_argument("--json", dest="json_out", help="write the result as JSON to this file")
@@ -39,6 +42,9 @@ def register(sub) -> None:
                    help="frames to sample at most (default 64; e2e uses the model's frame count, at most 16, "
                         "spread over these)")
     e.add_argument("--plot", help="write a PNG of the per-frame estimates and the result on the sky")
+    e.add_argument("--allow-unposed", action="store_true",
+                   help="with --poses: use only the frames that have a pose when PATH holds more (a warning counts "
+                        "the dropped ones); without it such footage is refused")
     e.set_defaults(func=cmd_estimate)
 
     t = sub.add_parser("train", help="train a model", description="Train one of the project's models.")
@@ -78,9 +84,13 @@ def register(sub) -> None:
     ve.add_argument("--panorama-every", type=int, default=1,
                     help="use every N-th panorama by index (10 = the training run's validation split)")
     ve.add_argument("--model", help="model file (default: the shipped model)")
-    ve.add_argument("--method", choices=["four-stage", "e2e"], default="four-stage",
-                    help="four-stage (default) or e2e (adds per-token spread, sky-parameter RMSE and sky "
-                         "hemisphere pictures)")
+    ve.add_argument("--method", choices=["four-stage", "e2e", "fused"], default="four-stage",
+                    help="four-stage (default), e2e (adds per-token spread, sky-parameter RMSE and sky "
+                         "hemisphere pictures) or fused (both networks, each physical cue and both fusions, by "
+                         "elevation band, static/moving camera and sun in view, with the confidence's rank "
+                         "correlation; shipped models only)")
+    ve.add_argument("--calibrate", action="store_true",
+                    help="with --method fused on the validation split: choose the fusion's calibration")
     ve.add_argument("--out", default="eval-estimator", help="report folder (default eval-estimator)")
     ve.add_argument("--crops", type=int, default=32, help="crops per frame (default 32)")
     ve.add_argument("--seed", type=int, default=0)
@@ -89,48 +99,59 @@ def register(sub) -> None:
                          "instance is started, with one the cluster is joined (same figures either way)")
     ve.add_argument("--record-cards", action="store_true",
                     help="with --method e2e: write both methods' median errors into the evaluated model's card "
-                         "and the shipped four-stage card (heldout_median_deg, which --method auto compares)")
+                         "and the shipped four-stage card (heldout_median_deg)")
+    ve.add_argument("--record-fusion-card", choices=["validation", "test"],
+                    help="with --method fused: write this split's figures into the fusion card "
+                         "(estimator/assets/fusion.json; validation needs --calibrate, which --method auto "
+                         "never reads; auto compares the test figures)")
     ve.set_defaults(func=cmd_eval_estimator)
-
-
-def _atomic_json(path: str | Path, data: dict) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".json", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(data, f, indent=2)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def cmd_estimate(args) -> int:
     from .footage import eprint, load_footage
-    from .four_stage import estimate_sequence
-    from .inference import auto_method, load_model, model_method
+    from .inference import load_model
 
-    method = args.method
-    if method == "auto":
-        method = model_method(args.model) if args.model else auto_method()
-    if method == "e2e":
-        from .e2e import estimate_sequence_e2e, load_e2e_model
+    import time
+
+    from .fusion import describe_cues, plan_method, run_estimate
+
+    from .outputs import PendingOutputs, check_output_file
+
+    t_start = time.perf_counter()
+    for path, flag in ((args.json_out, "--json"), (args.plot, "--plot")):  # before any work
+        if path:
+            check_output_file(path, flag)
+    network, fused = plan_method(args.method, args.model, args.network)
+    if network == "e2e":
+        from .e2e import load_e2e_model
 
         model = load_e2e_model(args.model)
     else:
         model = load_model(args.model)
     work_width = int(getattr(model, "card", {}).get("work_width", 160))
+    t_model = time.perf_counter()
     footage = load_footage(args.path, args.poses, args.hfov, work_width=work_width, max_frames=args.max_frames,
-                           warn=eprint)
-    if method == "e2e":
-        res = estimate_sequence_e2e(footage, model, args.seed)
-    else:
-        res = estimate_sequence(footage, model, args.crops, args.seed)
+                           warn=eprint, allow_unposed=args.allow_unposed)
+    t_decode = time.perf_counter()
+    res = run_estimate(footage, network, model, fused, args.seed, args.crops)
     res.model = str(args.model) if args.model else res.model
+    res.timings = {"load_model_s": t_model - t_start, "decode_s": t_decode - t_model, **res.timings,
+                   "total_s": time.perf_counter() - t_start}
     print(f"sun: elevation {res.elevation_deg:.1f} deg, azimuth {res.azimuth_deg:.1f} deg, spread "
           f"{res.spread_deg:.1f} deg over {len(res.frames)} frames ({'static camera' if footage.static else 'posed'})")
-    print(f"sun_world: [{', '.join(f'{x:.4f}' for x in res.sun_world)}] ({res.method}, {res.model})")
+    print(f"sun_world: [{', '.join(f'{x:.4f}' for x in res.sun_world)}] ({res.method}"
+          f"{' with ' + res.network_method if fused else ''}, {res.model})")
+    if footage.static and all(np.allclose(R, np.eye(3)) for R in footage.poses):
+        from .cues import level_pose
+        from .geometry import elevation_azimuth
+
+        el, rel = elevation_azimuth(level_pose() @ np.asarray(res.sun_world))
+        print(f"static camera, no poses: the world is the first frame's camera frame; if the camera is level, "
+              f"the sun is {float(el):.1f} deg above the horizon and {((float(rel) + 180) % 360) - 180:+.1f} deg "
+              f"right of the view direction")
+    if fused:
+        for line in describe_cues(res):
+            print(line)
     if res.sky:
         k = res.sky
         print(f"sky: turbidity {k['turbidity']:.2f}, beta {k['beta']:.1f}, kappa {k['kappa']:.4f}, w_sun "
@@ -138,14 +159,17 @@ def cmd_estimate(args) -> int:
     out = res.as_json()
     if footage.skipped:
         out["skipped"] = [{"image": n, "reason": r} for n, r in footage.skipped]
-    if args.json_out:
-        _atomic_json(args.json_out, out)
-        print(f"wrote {args.json_out}")
-    if args.plot:
-        from .plots import plot_sequence_estimate
+    with PendingOutputs() as pending:  # both files land together, or neither does
+        if args.json_out:
+            pending.stage(args.json_out, "--json").write_text(json.dumps(out, indent=2))
+        if args.plot:
+            from .plots import plot_sequence_estimate
 
-        plot_sequence_estimate(res, args.plot)
-        print(f"wrote {args.plot}")
+            plot_sequence_estimate(res, pending.stage(args.plot, "--plot"))
+        pending.commit()
+    for path in (args.json_out, args.plot):
+        if path:
+            print(f"wrote {path}")
     return 0
 
 
@@ -167,6 +191,18 @@ def cmd_train_e2e(args) -> int:
 
 def cmd_eval_estimator(args) -> int:
     from .evaluate import evaluate_sequences
+
+    if args.method == "fused":
+        from .eval_fused import evaluate_fused
+
+        if args.model or args.ray:
+            raise InputError("--method fused: evaluates the shipped models here (no --model, no --ray)")
+        report = evaluate_fused(args.data, args.out, args.seed, calibrate=args.calibrate,
+                                record=args.record_fusion_card)
+        print(report["text"])
+        return 0
+    if args.calibrate:
+        raise InputError("--calibrate: only with --method fused")
 
     report = evaluate_sequences(args.data, args.model, args.out, args.crops, args.seed,
                                 panorama_every=args.panorama_every, method=args.method,

@@ -1,13 +1,15 @@
 """Reading footage for ``sunlit estimate``: a folder of frames, one image, or a video file, with camera poses
-from a ``poses.json`` (shared/contracts.md) or a static camera.
+from a ``poses.json`` (docs/formats.md) or a static camera.
 
-Frames are decoded once and downscaled straight away to the working width, so very large frames are never
-held in memory at full size more than once. Unreadable or truncated frames are skipped and named.
+Frames are decoded at a reduced size and downscaled straight away to the working width, so large frames are
+never held in memory at full size; a video decodes only its sampled frames. Unreadable or truncated frames are
+skipped and named. With poses, PATH and the poses file must describe the same frames.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,54 +36,170 @@ class Footage:
     original_sizes: list[tuple[int, int]] = field(default_factory=list)
 
 
-def read_image(path: Path, work_width: int) -> tuple[np.ndarray, tuple[int, int]]:
-    """Decode one image as RGB uint8 at most ``work_width`` wide. Raises InputError if unreadable."""
+# Frames above this many megapixels are refused (environment variable SUNLIT_MAX_MEGAPIXELS overrides it);
+# below it they are reduced while decoding.
+MAX_MEGAPIXELS = 200.0
+PROGRESS_FRAMES = 16  # a video read shows a progress bar from this many sampled frames on
+
+
+def max_megapixels() -> float:
     try:
-        with Image.open(path) as im:
-            size = im.size
-            if im.format == "JPEG" and im.size[0] > 2 * work_width:
-                im.draft("RGB", (work_width, int(im.size[1] * work_width / im.size[0])))
-            im = im.convert("RGB")
-            im.load()
-            arr = np.asarray(im)
+        return float(os.environ.get("SUNLIT_MAX_MEGAPIXELS", MAX_MEGAPIXELS))
+    except ValueError:
+        return MAX_MEGAPIXELS
+
+
+def read_image(path: Path, work_width: int) -> tuple[np.ndarray, tuple[int, int]]:
+    """Decode one image as RGB uint8 at most ``work_width`` wide, as a viewer shows it (EXIF orientation
+    applied). JPEGs decode at a reduced scale (draft mode) and other formats are reduced by an integer factor
+    before they become arrays, so memory stays near the decoded file's own size. Frames above
+    :data:`MAX_MEGAPIXELS` are refused. Raises InputError if unreadable."""
+    import warnings
+
+    from PIL import ImageOps
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            saved = Image.MAX_IMAGE_PIXELS
+            Image.MAX_IMAGE_PIXELS = None  # our own ceiling below, with a message that says what to do
+            try:
+                with Image.open(path) as im:
+                    size = im.size
+                    mp = size[0] * size[1] / 1e6
+                    ceiling = max_megapixels()
+                    if mp > ceiling:
+                        raise InputError(f"{path.name}: {size[0]}x{size[1]} pixels ({mp:.1f} MP) is above the "
+                                         f"{ceiling:g} MP ceiling for footage frames; scale it down first")
+                    if im.format == "JPEG" and im.size[0] > 2 * work_width:
+                        im.draft("RGB", (2 * work_width, int(im.size[1] * 2 * work_width / im.size[0])))
+                    im = ImageOps.exif_transpose(im)
+                    factor = im.size[0] // (2 * work_width)
+                    if factor >= 2:
+                        im = im.reduce(factor)
+                    im = im.convert("RGB")
+                    im.load()
+                    arr = np.asarray(im)
+            finally:
+                Image.MAX_IMAGE_PIXELS = saved
+    except InputError:
+        raise
     except (OSError, UnidentifiedImageError, SyntaxError, ValueError) as exc:
         raise InputError(f"{path.name}: unreadable image ({exc})") from exc
     return resize_to_width(arr, work_width), size
 
 
-def _read_video(path: Path, work_width: int, max_frames: int) -> tuple[list[np.ndarray], list[str], list]:
-    import imageio.v3 as iio
+def _first_line(exc: Exception) -> str:
+    """The informative line of an ffmpeg error (no banner, no configuration dump)."""
+    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+    keep = [ln for ln in lines if not ln.startswith(("ffmpeg version", "built with", "configuration:", "lib"))]
+    return (keep or lines or [type(exc).__name__])[-1][:200]
 
+
+def video_frame_indices(n_frames: int, max_frames: int) -> np.ndarray:
+    return np.unique(np.linspace(0, n_frames - 1, min(max_frames, n_frames)).round().astype(int))
+
+
+def _video_frame_at(path: Path, t: float, scale_width: int) -> np.ndarray | None:
+    """The first frame at or after time ``t`` (seconds): ffmpeg seeks to the key frame before it and decodes from there,
+    scaled to ``scale_width`` on the way out, so one frame costs one short decode whatever the clip's length."""
+    import imageio_ffmpeg
+
+    gen = imageio_ffmpeg.read_frames(str(path), input_params=["-ss", f"{max(t, 0.0):.4f}"],
+                                     output_params=["-frames:v", "1", "-vf", f"scale='min({scale_width},iw)':-2"])
     try:
-        frames = []
-        for i, fr in enumerate(iio.imiter(path, plugin="FFMPEG")):
-            frames.append((i, resize_to_width(np.asarray(fr)[..., :3], work_width)))
-    except Exception as exc:  # imageio raises a variety of errors for broken files
-        raise InputError(f"{path}: cannot read video ({exc})") from exc
+        meta = next(gen)
+        w, h = meta["size"]
+        buf = next(gen, None)
+    finally:
+        gen.close()
+    if buf is None:
+        return None
+    return np.frombuffer(buf, np.uint8)[: w * h * 3].reshape(h, w, 3)
+
+
+def _read_video(path: Path, work_width: int, max_frames: int, warn=print) -> tuple[list[np.ndarray], list[str], list]:
+    """The sampled frames only: ``max_frames`` times spread over the clip, each reached by seeking (so a long
+    clip costs what its sampled frames cost), with a progress bar for many frames. ffmpeg applies the
+    container's rotation flag, and a variable frame rate is read at the times a player would show them."""
+    import imageio_ffmpeg
+    from tqdm import tqdm
+
+    if path.stat().st_size == 0:
+        raise InputError(f"{path}: the file is empty (0 bytes); it is not a video")
+    try:
+        gen = imageio_ffmpeg.read_frames(str(path))
+        meta = next(gen)
+        gen.close()
+    except Exception as exc:  # imageio-ffmpeg raises a variety of errors for broken files
+        raise InputError(f"{path}: cannot read video ({_first_line(exc)})") from exc
+    fps, dur = float(meta.get("fps") or 0), float(meta.get("duration") or 0)
+    n_est = int(round(fps * dur)) if fps > 0 and dur > 0 else 0
+    if n_est < 1:
+        raise InputError(f"{path}: the video reports no frames (duration {dur:g} s at {fps:g} fps)")
+    pick = video_frame_indices(n_est, max_frames)
+    frames, names = [], []
+    for i in tqdm(pick, desc=f"reading {path.name}", unit="frame", disable=len(pick) < PROGRESS_FRAMES,
+                  leave=False):
+        try:
+            fr = _video_frame_at(path, (i - 0.25) / fps, 2 * work_width)  # ffmpeg keeps frames from t on
+        except Exception as exc:
+            warn(f"warning: skipping {path.name}#{i}: {_first_line(exc)}")
+            continue
+        if fr is None:  # past the real end: the container's duration overstated the clip
+            continue
+        frames.append(resize_to_width(fr, work_width))
+        names.append(f"{path.name}#{int(i)}")
     if not frames:
-        raise InputError(f"{path}: the video has no frames")
-    pick = np.unique(np.linspace(0, len(frames) - 1, min(max_frames, len(frames))).round().astype(int))
-    return [frames[i][1] for i in pick], [f"{path.name}#{frames[i][0]}" for i in pick], [None] * len(pick)
+        raise InputError(f"{path}: the video has no readable frames")
+    return frames, names, [None] * len(frames)
+
+
+def _images_under(folder: Path) -> set[Path]:
+    return {p.resolve() for p in folder.rglob("*") if p.is_file() and p.suffix.lower() in IMAGE_EXTS}
+
+
+def _match_poses(path: Path, poses: Path, files: list[Path], allow_unposed: bool, warn) -> None:
+    """PATH and the poses file must describe the same frames: every frame the poses file names lies under
+    PATH (or is PATH, for one image), and PATH holds no frame without a pose unless ``allow_unposed``."""
+    named = [f.resolve() for f in files]
+    if path.is_file():
+        if len(named) != 1 or named[0] != path.resolve():
+            raise InputError(f"--poses: {poses} names {len(named)} frame(s) in {poses.parent}, not the file "
+                             f"{path}; give the folder of those frames as PATH")
+        return
+    root = path.resolve()
+    outside = [f for f in named if root not in f.parents]
+    if outside:
+        raise InputError(f"--poses: {poses} names frames outside {path} (e.g. {outside[0]}); PATH and the poses "
+                         f"file must describe the same frames")
+    unposed = sorted(_images_under(path) - set(named))
+    if unposed:
+        if not allow_unposed:
+            raise InputError(f"--poses: {path} holds {len(unposed)} frame(s) that {poses.name} gives no pose "
+                             f"(e.g. {unposed[0].name}); {len(named)} have one. Pass --allow-unposed to use "
+                             f"only the posed frames")
+        warn(f"warning: using the {len(named)} posed frame(s); dropping {len(unposed)} frame(s) without a pose "
+             f"(e.g. {unposed[0].name})")
 
 
 def load_footage(path: str | Path, poses: str | Path | None = None, hfov_deg: float | None = None,
-                 work_width: int = 160, max_frames: int = 64, warn=print) -> Footage:
+                 work_width: int = 160, max_frames: int = 64, warn=print, allow_unposed: bool = False) -> Footage:
     path = Path(path)
     if not path.exists():
         raise InputError(f"{path}: no such file or folder")
+    if int(max_frames) < 1:
+        raise InputError(f"--max-frames: must be at least 1, got {max_frames}")
     skipped: list[tuple[str, str]] = []
     if poses:
         entries, hfovs, poses_dir = _read_poses(Path(poses), hfov_deg)
         files = [poses_dir / e["image"] for e in entries]
         Rs = [e["R"] for e in entries]
-        if path.is_dir() and path.resolve() != poses_dir.resolve():
-            names_here = {p.name for p in path.iterdir() if p.suffix.lower() in IMAGE_EXTS}
-            if names_here and not {f.name for f in files} & names_here:
-                raise InputError(f"--poses: {poses} names none of the frames in {path}")
         missing = [str(f) for f in files if not f.exists()]
         if missing:
-            raise InputError(f"--poses: the poses file does not match the frames: missing {missing[:3]}"
+            raise InputError(f"--poses: {Path(poses).name} does not match the frames: missing {missing[:3]}"
                              + (f" and {len(missing) - 3} more" if len(missing) > 3 else ""))
+        _match_poses(path, Path(poses), files, allow_unposed, warn)
         static = False
     else:
         if path.is_dir():
@@ -93,8 +211,8 @@ def load_footage(path: str | Path, poses: str | Path | None = None, hfov_deg: fl
             if others:
                 warn(f"warning: ignoring {len(others)} non-image file(s) in {path}: {', '.join(others[:3])}")
         elif path.suffix.lower() in VIDEO_EXTS:
-            frames, names, _ = _read_video(path, work_width, max_frames)
             hf = _need_hfov(hfov_deg)
+            frames, names, _ = _read_video(path, work_width, max_frames, warn)
             warn("warning: no --poses given: the camera is taken as static and the world frame is the "
                  "first frame's camera frame")
             eye = np.eye(3)
@@ -106,7 +224,7 @@ def load_footage(path: str | Path, poses: str | Path | None = None, hfov_deg: fl
             raise InputError(f"{path}: not an image ({', '.join(sorted(IMAGE_EXTS))}), a video "
                              f"({', '.join(sorted(VIDEO_EXTS))}) or a folder of frames")
         if len(files) > max_frames:
-            files = [files[i] for i in np.unique(np.linspace(0, len(files) - 1, max_frames).round().astype(int))]
+            files = [files[i] for i in video_frame_indices(len(files), max_frames)]
         hf = _need_hfov(hfov_deg)
         Rs = [np.eye(3)] * len(files)
         hfovs = [hf] * len(files)
@@ -127,7 +245,8 @@ def load_footage(path: str | Path, poses: str | Path | None = None, hfov_deg: fl
         keep_h.append(h)
         sizes.append(size)
     if not frames:
-        raise InputError(f"{path}: no frame could be read ({len(skipped)} tried)")
+        raise InputError(f"{path}: no frame could be read ({len(skipped)} tried; the first: {skipped[0][1]})"
+                         if skipped else f"{path}: no frame could be read")
     return Footage(frames, names, keep_R, keep_h, static, skipped, sizes)
 
 
@@ -152,24 +271,34 @@ def _read_poses(path: Path, hfov_override: float | None):
         raise InputError(f"--poses: {path} does not exist")
     try:
         data = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InputError(f"--poses: {path} is not valid JSON ({exc})") from exc
     if not isinstance(data, dict) or not isinstance(data.get("frames"), list) or not data["frames"]:
         raise InputError(f"--poses: {path} needs a non-empty 'frames' list")
     top = data.get("hfov_deg")
+    if top is not None and hfov_override is None:
+        top = _valid_hfov(top, f"--poses: {path.name} hfov_deg")
     entries, hfovs = [], []
     for i, fr in enumerate(data["frames"]):
         where = f"--poses: {path.name} frame {i}"
         if not isinstance(fr, dict) or "image" not in fr or "R_world_from_camera" not in fr:
             raise InputError(f"{where}: needs 'image' and 'R_world_from_camera'")
         try:
-            R = check_rotation(fr["R_world_from_camera"], f"{where} R_world_from_camera")
+            R = check_rotation(fr["R_world_from_camera"], "R_world_from_camera")
+        except InputError as exc:
+            raise InputError(f"{where}: {exc}") from exc
         except (TypeError, ValueError) as exc:
             raise InputError(f"{where}: R_world_from_camera is not a 3x3 rotation ({exc})") from exc
-        h = hfov_override if hfov_override is not None else fr.get("hfov_deg", top)
-        if h is None:
-            raise InputError(f"{where}: missing hfov_deg (set it at the top level, per frame, or pass --hfov)")
-        hfovs.append(_valid_hfov(h, where))
+        if hfov_override is not None:
+            h = hfov_override
+        elif "hfov_deg" in fr:
+            h = _valid_hfov(fr["hfov_deg"], f"{where} hfov_deg")
+        elif top is not None:
+            h = top
+        else:
+            raise InputError(f"--poses: {path.name}: missing hfov_deg (set it at the top level, per frame, or "
+                             f"pass --hfov)")
+        hfovs.append(_valid_hfov(h, "--hfov" if hfov_override is not None else where))
         entries.append({"image": fr["image"], "R": R})
     return entries, hfovs, path.parent
 

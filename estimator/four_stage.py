@@ -50,6 +50,14 @@ class SequenceResult:
     sky: dict | None = None  # the Lalonde-Matthews sky block, for methods that estimate it (e2e)
     params_normalised: np.ndarray | None = None
     token_std_deg: float | None = None  # e2e: RMS angular distance of the per-token estimates from the result
+    # filled by estimator.fusion.apply_cues (method "fused"):
+    confidence: float | None = None
+    uncertain: bool | None = None
+    uncertain_reasons: list = field(default_factory=list)
+    cues: list = field(default_factory=list)
+    network_method: str | None = None
+    network_sun_world: np.ndarray | None = None
+    expected_error_deg: float | None = None
 
     def as_json(self) -> dict:
         out = {
@@ -64,6 +72,13 @@ class SequenceResult:
         }
         if self.sky is not None:
             out["sky"] = self.sky
+        if self.confidence is not None:
+            out["confidence"] = float(self.confidence)
+            out["uncertain"] = bool(self.uncertain)
+            out["uncertain_reasons"] = list(self.uncertain_reasons)
+            out["expected_error_deg"] = float(self.expected_error_deg)
+            out["network_method"] = self.network_method
+            out["cues"] = {c.name: c.as_json() for c in self.cues}
         return out
 
 

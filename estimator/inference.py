@@ -25,10 +25,25 @@ def shipped_model(method: str) -> Path | None:
 
 
 def auto_method() -> str:
-    """``--method auto``: the end-to-end model when it ships and its card shows a lower median error than the
-    four-stage card on every kind of held-back footage (``heldout_by_kind``, else the overall
-    ``heldout_median_deg``), so that auto never trades a loss on one kind for a gain on another; otherwise
-    four-stage."""
+    """``--method auto``: ``fused`` when the fusion card (``assets/fusion.json``) records test figures in which
+    the fused estimator's median beats both networks alone; otherwise the network choice below."""
+    card = ASSETS / "fusion.json"
+    if card.is_file():
+        try:
+            figs = json.loads(card.read_text()).get("test_figures") or {}
+        except json.JSONDecodeError as exc:
+            raise ModelError(f"{card}: unreadable fusion card ({exc})") from exc
+        fused = [v["median"] for k, v in figs.items() if k.startswith("fused") and "median" in v]
+        nets = [figs[k]["median"] for k in ("four-stage", "e2e") if "median" in figs.get(k, {})]
+        if fused and nets and min(fused) < min(nets):
+            return "fused"
+    return auto_network()
+
+
+def auto_network() -> str:
+    """The end-to-end model when it ships and its card shows a lower median error than the four-stage card on
+    every kind of held-back footage (``heldout_by_kind``, else the overall ``heldout_median_deg``), so that
+    auto never trades a loss on one kind for a gain on another; otherwise four-stage."""
     fs, e2e = shipped_model("four-stage"), shipped_model("e2e")
     if e2e is None or fs is None:
         return "four-stage" if fs is not None or e2e is None else "e2e"

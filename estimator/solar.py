@@ -31,6 +31,9 @@ class SolarPosition:
         }
 
 
+SPA_YEARS = (-2000, 6000)  # NREL SPA's stated range of validity
+
+
 def parse_time(text: str) -> _dt.datetime:
     """Parse an ISO 8601 time that carries its own UTC offset (``2003-10-17T12:30:30-07:00`` or ``...Z``)."""
     try:
@@ -39,6 +42,9 @@ def parse_time(text: str) -> _dt.datetime:
         raise InputError(f"--time: not an ISO 8601 time: {text!r}") from exc
     if t.tzinfo is None or t.utcoffset() is None:
         raise InputError(f"--time: {text!r} has no UTC offset; write e.g. {text}+00:00 or {text}-07:00")
+    if t.year > SPA_YEARS[1]:  # Python's dates start at year 1, inside SPA's lower bound
+        raise InputError(f"--time: year {t.year} is outside the years {SPA_YEARS[0]} to {SPA_YEARS[1]} for which "
+                         f"the solar position algorithm (SPA) is valid")
     return t
 
 

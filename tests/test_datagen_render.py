@@ -193,3 +193,49 @@ def test_user_meshes_are_scattered_in(tmp_path):
     assert meta["scene"]["roles"]["user"] == 2
     with pytest.raises(Exception, match="scene.user_meshes"):
         _cfg(tmp_path, "scene: {user_meshes: /no/such/folder}\n" + TINY)
+
+
+def test_check_counts_against_dataset_yaml(primitive_ds, tmp_path):
+    """A dataset that lost a sample or holds a half-written one fails --check, naming what is wrong."""
+    _, ds = primitive_ds
+    copy = tmp_path / "ds"
+    shutil.copytree(ds, copy)
+    shutil.rmtree(copy / "triplet_000001")
+    (copy / ".tmp" / "triplet_000002.x1y2").mkdir(parents=True)
+    r = subprocess.run([sys.executable, "-m", "estimator.cli", "render", "--check", str(copy)],
+                       capture_output=True, text=True)
+    assert r.returncode == 1, r.stdout
+    assert "1 of 3 samples missing" in r.stdout and "indices 1" in r.stdout
+    assert "half-written" in r.stdout and "triplet_000002.x1y2" in r.stdout
+    ok = subprocess.run([sys.executable, "-m", "estimator.cli", "render", "--check", str(ds)],
+                        capture_output=True, text=True)
+    assert ok.returncode == 0, ok.stdout
+
+
+def test_ctrl_c_stops_a_render_within_seconds_and_resume_completes_it(tmp_path):
+    import signal
+    import time
+
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("scene: {kind: primitive, objects: [3, 5]}\nimage: {width: 96, height: 96, samples: 16}\n")
+    out = tmp_path / "ds"
+    cmd = [sys.executable, "-m", "estimator.cli", "render", str(cfg), "--out", str(out), "--count", "6", "--seed", "5"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    t_end = time.time() + 180
+    while not (out / "triplet_000000").exists() and time.time() < t_end and p.poll() is None:
+        time.sleep(0.2)
+    assert (out / "triplet_000000").exists(), p.communicate()
+    t0 = time.time()
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130, err
+    assert time.time() - t0 < 10.0
+    assert "Traceback" not in err and "interrupted" in err
+    done = sorted(d.name for d in out.iterdir() if d.name.startswith("triplet_"))
+    assert 1 <= len(done) < 6  # stopped early; every sample outside .tmp/ is whole (checked below)
+    r = subprocess.run(cmd + ["--resume"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    chk = subprocess.run([sys.executable, "-m", "estimator.cli", "render", "--check", str(out)],
+                         capture_output=True, text=True)
+    assert chk.returncode == 0, chk.stdout
+    assert "checked 6 samples: OK" in chk.stdout

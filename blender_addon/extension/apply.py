@@ -64,6 +64,12 @@ def apply_result(scene, props, result, static: bool) -> None:
     props.frames_used = len(result.frames)
     props.static_camera = bool(static)
     props.has_result = True
+    conf = getattr(result, "confidence", None)
+    props.confidence = -1.0 if conf is None else float(conf)
+    props.uncertain = bool(getattr(result, "uncertain", False))
+    props.uncertain_reasons = "; ".join(getattr(result, "uncertain_reasons", []) or [])
+    props.cues_summary = ", ".join(f"{c.name} {c.weight:.2f}" if c.fired else f"{c.name} -"
+                                   for c in getattr(result, "cues", []) or [])
     if getattr(result, "sky", None):  # the end-to-end method estimates the Lalonde-Matthews sky too
         props.turbidity = float(result.sky["turbidity"])
     if props.set_world:
@@ -72,4 +78,6 @@ def apply_result(scene, props, result, static: bool) -> None:
         add_shadow_catcher(scene)
     props.status = (f"elevation {result.elevation_deg:.1f}°, azimuth {result.azimuth_deg:.1f}°, spread "
                     f"{result.spread_deg:.1f}° over {len(result.frames)} frames ({result.method})"
+                    + (f"; confidence {conf:.2f}" if conf is not None else "")
+                    + ("; UNCERTAIN" if props.uncertain else "")
                     + (" (static camera: world = scene camera orientation)" if static else ""))

@@ -12,9 +12,9 @@ from bpy.props import BoolProperty, StringProperty
 
 from . import apply, frames, prefs
 from .estimator.errors import SunlitError
-from .estimator.e2e import estimate_sequence_e2e, load_e2e_model
-from .estimator.four_stage import estimate_sequence
-from .estimator.inference import OnnxSunNet, auto_method, model_method
+from .estimator.e2e import load_e2e_model
+from .estimator.fusion import plan_method, run_estimate
+from .estimator.inference import OnnxSunNet
 
 _RUNNING: list = []  # cancel events of running estimates (unregister stops them)
 
@@ -29,35 +29,28 @@ def cancel_running():
 
 
 def _load_model(context, props):
-    """(method, model): the panel's method, ``auto`` resolved from the model file or the shipped cards."""
+    """(network, fused?, model): the panel's method, ``auto`` resolved from the model file or the shipped cards."""
     p = prefs.get(context)
     path = bpy.path.abspath(p.model_path) if p and p.model_path else None
     threads = p.threads if p else 0
-    method = props.method
-    if method == "auto":
-        method = model_method(path) if path else auto_method()
-    if method == "e2e":
-        return method, load_e2e_model(path, threads)
-    return method, OnnxSunNet(path, threads=threads)
+    network, fused = plan_method(props.method, path)
+    if network == "e2e":
+        return network, fused, load_e2e_model(path, threads)
+    return network, fused, OnnxSunNet(path, threads=threads)
 
 
 def _prepare(context, op):
     props = context.scene.sunlit
     if op.clip:
         props.clip_name = op.clip
-    method, model = _load_model(context, props)
-    footage = frames.gather(context, props, int(model.card.get("work_width", 160)))
-    return props, (method, model), footage
+    plan = _load_model(context, props)
+    footage = frames.gather(context, props, int(plan[2].card.get("work_width", 160)))
+    return props, plan, footage
 
 
-def _estimate(method_model, footage, props, progress=None):
-    method, model = method_model
-    if method == "e2e":
-        result = estimate_sequence_e2e(footage, model, props.seed)
-        if progress:
-            progress(1, 1)
-        return result
-    return estimate_sequence(footage, model, props.crops, props.seed, progress)
+def _estimate(plan, footage, props, progress=None):
+    network, fused, model = plan
+    return run_estimate(footage, network, model, fused, props.seed, props.crops, progress)
 
 
 class SUNLIT_OT_estimate_sun(bpy.types.Operator):

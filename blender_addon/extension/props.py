@@ -11,7 +11,10 @@ class SunlitSceneProps(bpy.types.PropertyGroup):
     frame_start: IntProperty(name="Start", default=0, description="First frame to sample (0: the clip's first)")
     frame_end: IntProperty(name="End", default=0, description="Last frame to sample (0: the clip's last)")
     method: EnumProperty(name="Method", default="auto", items=[
-        ("auto", "Auto", "The bundled model with the lower error on the project's held-back sequences"),
+        ("auto", "Auto", "The fused estimator where its test figures beat the networks alone, else the better "
+                         "network"),
+        ("fused", "Fused", "A network plus the physical cues (the visible sun, the glare, a fit of the sky's "
+                           "gradient), with a confidence and an 'uncertain' warning"),
         ("four-stage", "Four-stage", "Crops, single-image network, spatial and temporal aggregation (Sec. 4.2.1)"),
         ("e2e", "End-to-end", "Transformer over 8 frames x 4 crops; also estimates the sky's turbidity (Sec. 4.2.2)")])
     crops: IntProperty(name="Crops per frame", default=32, min=1, max=256)
@@ -29,6 +32,13 @@ class SunlitSceneProps(bpy.types.PropertyGroup):
     azimuth_deg: FloatProperty(name="Azimuth", default=0.0, precision=1)
     spread_deg: FloatProperty(name="Spread", default=0.0, precision=1,
                               description="Mean angle of the per-crop estimates from the result: lower is surer")
+    confidence: FloatProperty(name="Confidence", default=-1.0, precision=2,
+                              description="Fused: the probability that the sun lies within 15° of the estimate "
+                                          "(-1: the method gives none)")
+    uncertain: BoolProperty(name="Uncertain", default=False,
+                            description="Fused: the cues disagree or none of them is informative")
+    uncertain_reasons: StringProperty(name="Why uncertain", default="")
+    cues_summary: StringProperty(name="Cues", default="", description="Which cues fired, and their weights")
     has_result: BoolProperty(default=False)
     static_camera: BoolProperty(name="Static camera", default=False)
     frames_used: IntProperty(name="Frames used", default=0)

@@ -28,8 +28,19 @@ def draw_panel(layout, context):
     if props.has_result:
         box = layout.box()
         box.label(text=f"Elevation {props.elevation_deg:.1f}°   Azimuth {props.azimuth_deg:.1f}°")
-        conf = "confident" if props.spread_deg < 20 else "uncertain" if props.spread_deg < 40 else "a guess"
-        box.label(text=f"Spread {props.spread_deg:.1f}° ({conf})")
+        if props.confidence >= 0:
+            words = "sure" if props.confidence >= 0.8 else "fairly sure" if props.confidence >= 0.5 else "unsure"
+            box.label(text=f"Confidence {props.confidence:.2f} ({words})",
+                      icon="ERROR" if props.uncertain else "CHECKMARK")
+            if props.uncertain:
+                for reason in props.uncertain_reasons.split("; "):
+                    box.label(text=f"Uncertain: {reason}")
+                box.label(text="Check the shadows against the plate before relying on it")
+            if props.cues_summary:
+                box.label(text=f"Cues (weight): {props.cues_summary}")
+        else:
+            conf = "confident" if props.spread_deg < 20 else "uncertain" if props.spread_deg < 40 else "a guess"
+            box.label(text=f"Spread {props.spread_deg:.1f}° ({conf})")
         if props.static_camera:
             box.label(text="Static camera: world = scene camera orientation", icon="INFO")
     if props.status:

@@ -1,0 +1,444 @@
+"""Physically grounded sun cues, beyond the reference (which has none): the visible sun and the sky gradient.
+
+Both read the 8-bit frames that the estimators see, through the camera poses and fields of view, and work in
+the world frame (+Z up, +Y north, +X east). Each returns a :class:`Cue`: what it said (a unit world sun
+vector), whether it fired, and a log-likelihood over candidate sun directions that :mod:`estimator.fusion`
+adds up.
+
+**Visible sun** (:func:`visible_sun_cue`). In every frame, the fully clipped blobs (all three channels at
+the top of the range) are labelled. A sun disc with its glare is *compact* (it fills most of its enclosing
+circle), *small* (at most a few degrees across, never a large part of the frame), sits *in a bloom* (the
+surroundings at twice its radius are still bright and fall off outward, in every direction), and lies *on
+or just above the horizon* when the pose says where that is. White walls are large or angular and have a
+hard edge; specular glints have no bloom; an overcast sky is clipped over a large area. The blob centre
+through the intrinsics and the pose is a near-exact sun, so the cue's likelihood is sharp (a few degrees).
+
+**Sky** (:func:`sky_cue`). Sky pixels follow a documented rule (:func:`sky_mask`): above the horizon, smooth
+(small gradient of log luminance), not vegetation-green, not dark, and in a region that reaches the top of
+the frame. Their luminance, linearised as sRGB, is fitted by Preetham's distribution (Appendix A, Eq. A.2) in
+the log domain, ``log Y = a log F(theta, gamma; sun, T) + c_frame``: one exposure offset per frame and one
+shared slope ``a`` that absorbs the unknown tone curve's contrast. For every candidate sun and turbidity the
+nuisances have a closed form, so the whole sphere of candidates is scored at once (a coarse grid, then a fine
+one around the best). Clipped pixels are left out of the fit; their direction still counts against suns
+that would make them darker than the unclipped sky. The residual profile becomes the log-likelihood; a sky
+with too little dynamic range or too few pixels (overcast, no sky in view) makes the cue not fire.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .crops import srgb_decode
+from .geometry import camera_pose, pixel_direction_camera
+from .sky import luminance, perez, perez_coefficients
+
+CLIP_LEVEL = 250  # an 8-bit value at or above this is clipped
+SUN_MAX_RADIUS_DEG = 14.0  # a clipped sun blob (disc plus glare) is at most this big at ordinary exposures
+SUN_MIN_COMPACTNESS = 0.45  # blob area / area of its enclosing circle
+SUN_MIN_PIXELS = 4  # at the working width (160 px): single clipped pixels are noise and JPEG ringing
+SUN_SIGMA_DEG = 2.0  # angular uncertainty of a detected sun
+SKY_MIN_SIGMA_DEG = 3.0
+GRID_N = 600  # candidate suns of the sky fit's coarse search and of the fusion (one grid: evaluated once)
+GRID_MIN_ELEVATION_DEG = -5.0
+GLARE_SIGMA_DEG = 15.0
+HORIZON_SCALE_DEG = 12.0  # e-folding elevation of the free horizon-brightening term
+SKY_TURBIDITIES = (2.0, 2.6, 3.4, 4.5, 6.5)
+LOG_CLIP = float(np.log(luminance(srgb_decode(np.full(3, CLIP_LEVEL / 255.0)))))
+
+
+@dataclass
+class Cue:
+    """One cue's vote. ``loglik(dirs (N, 3)) -> (N,)`` is relative (0 at its best); ``sigma_deg`` is the
+    cue's own angular uncertainty (from the width of its likelihood)."""
+
+    name: str
+    fired: bool
+    sun_world: np.ndarray | None = None
+    sigma_deg: float = 180.0
+    detail: dict = field(default_factory=dict)
+    loglik: object = None  # callable or None
+    weight: float = 0.0  # set by the fusion: this cue's share of the fused posterior's precision
+
+    def as_json(self) -> dict:
+        out = {"fired": bool(self.fired), "weight": float(self.weight),
+               "sigma_deg": float(self.sigma_deg) if np.isfinite(self.sigma_deg) else None}
+        if self.sun_world is not None:
+            out["sun_world"] = [float(x) for x in self.sun_world]
+        out.update({k: v for k, v in self.detail.items() if isinstance(v, (int, float, str, bool, list))})
+        return out
+
+
+def vmf_loglik(mu: np.ndarray, sigma_deg: float):
+    """Von Mises-Fisher log-likelihood around ``mu`` with angular standard deviation ``sigma_deg``."""
+    kappa = 1.0 / np.radians(max(sigma_deg, 0.1)) ** 2
+    mu = np.asarray(mu, dtype=np.float64)
+
+    def f(dirs):
+        return kappa * (np.asarray(dirs) @ mu - 1.0)
+
+    return f
+
+
+def level_pose() -> np.ndarray:
+    """The pose assumed for a static camera without poses: level, world = that camera's frame turned so that
+    its up (+Y camera) is world +Z. ``R_static_world_from_level_world`` is this matrix transposed."""
+    return camera_pose(0.0, 0.0, 0.0)
+
+
+def frame_directions(shape: tuple[int, int], hfov_deg: float, R_world_from_camera) -> np.ndarray:
+    """World directions (H, W, 3) of every pixel centre of a frame."""
+    h, w = shape
+    vv, uu = np.mgrid[0:h, 0:w]
+    d = pixel_direction_camera(uu + 0.5, vv + 0.5, w, h, hfov_deg)
+    return d @ np.asarray(R_world_from_camera).T
+
+
+def _linear_luminance(frame_u8: np.ndarray) -> np.ndarray:
+    return luminance(srgb_decode(frame_u8[..., :3].astype(np.float64) / 255.0))
+
+
+# ------------------------------------------------------------------------------------------- visible sun
+
+
+def _ring_mean(lum: np.ndarray, cy: float, cx: float, r0: float, r1: float) -> tuple[float, float]:
+    """(mean, fraction of the ring inside the frame) of ``lum`` in the annulus r0 <= r < r1 around (cy, cx)."""
+    h, w = lum.shape
+    y0, y1 = int(max(0, np.floor(cy - r1))), int(min(h, np.ceil(cy + r1) + 1))
+    x0, x1 = int(max(0, np.floor(cx - r1))), int(min(w, np.ceil(cx + r1) + 1))
+    yy, xx = np.mgrid[y0:y1, x0:x1]
+    r = np.hypot(yy + 0.5 - cy, xx + 0.5 - cx)
+    m = (r >= r0) & (r < r1)
+    full = np.pi * (r1 ** 2 - r0 ** 2)
+    if m.sum() == 0:
+        return 0.0, 0.0
+    return float(lum[yy[m], xx[m]].mean()), float(m.sum() / max(full, 1e-9))
+
+
+def detect_sun_blob(frame_u8: np.ndarray, hfov_deg: float, R_world_from_camera=None) -> dict | None:
+    """The best sun-disc candidate of one frame, or None: ``{"u", "v" (pixel centre), "radius_deg",
+    "compactness", "bloom", "score", "sun_camera"}``. See the module docstring for the rule."""
+    from scipy import ndimage
+
+    img = np.asarray(frame_u8)
+    h, w = img.shape[:2]
+    clipped = np.all(img[..., :3] >= CLIP_LEVEL, axis=-1)
+    n_clip = int(clipped.sum())
+    if n_clip == 0 or n_clip > 0.25 * h * w:  # nothing clipped, or a blown-out frame (overcast, white sky)
+        return None
+    deg_per_px = hfov_deg / w
+    lum = img[..., :3].astype(np.float64).mean(axis=-1) / 255.0
+    labels, n = ndimage.label(clipped)
+    if n == 0:
+        return None
+    idx = np.arange(1, n + 1)
+    areas = ndimage.sum_labels(np.ones_like(clipped, dtype=np.float64), labels, idx)
+    best = None
+    for k in idx[np.argsort(-areas)][:8]:
+        ys, xs = np.nonzero(labels == k)
+        area = len(ys)
+        if ys.min() == 0 or xs.min() == 0 or ys.max() == h - 1 or xs.max() == w - 1:
+            continue  # cut by the frame: part of something bigger outside it (the glare cue reads those)
+        cy, cx = ys.mean() + 0.5, xs.mean() + 0.5
+        r_max = float(np.sqrt(np.max((ys + 0.5 - cy) ** 2 + (xs + 0.5 - cx) ** 2))) + 0.5
+        radius_deg = r_max * deg_per_px
+        if radius_deg > SUN_MAX_RADIUS_DEG:
+            continue
+        compact = min(1.0, area / (np.pi * r_max ** 2))
+        if area < SUN_MIN_PIXELS or compact < SUN_MIN_COMPACTNESS:
+            continue
+        rb = max(r_max, 1.5)
+        m2, cov2 = _ring_mean(lum, cy, cx, rb, 2 * rb + 1)
+        m4, cov4 = _ring_mean(lum, cy, cx, 3 * rb + 1, 5 * rb + 2)
+        if cov2 < 0.6:  # mostly outside the frame: the blob sits on the border, its bloom cannot be read
+            continue
+        bloom = m2 - 0.5 * m4  # bright close by, falling off outward
+        if m2 < 0.72 or m4 > m2:
+            continue
+        sun_camera = pixel_direction_camera(cx, cy, w, h, hfov_deg)
+        if R_world_from_camera is not None:
+            el = float(np.degrees(np.arcsin(np.clip((np.asarray(R_world_from_camera) @ sun_camera)[2], -1, 1))))
+            if el < -3.0:  # below the horizon: a reflection, a lamp, a glint on the ground
+                continue
+        score = float(compact * min(1.0, bloom / 0.5))
+        if best is None or score > best["score"]:
+            best = {"u": float(cx), "v": float(cy), "radius_deg": radius_deg, "compactness": float(compact),
+                    "bloom": float(bloom), "score": score, "sun_camera": sun_camera}
+    return best
+
+
+def visible_sun_cue(frames, poses, hfovs, min_score: float = 0.35) -> Cue:
+    """The visible-sun cue over a sequence: every frame's blob (if any) through its pose, combined as the
+    mean of the detections; fires when at least one frame detects a sun with a score of ``min_score``."""
+    hits, per_frame = [], []
+    for img, R, hf in zip(frames, poses, hfovs):
+        b = detect_sun_blob(img, hf, R)
+        per_frame.append(None if b is None else round(b["score"], 3))
+        if b is not None and b["score"] >= min_score:
+            hits.append((b["score"], np.asarray(R) @ b["sun_camera"]))
+    detail = {"frames_detected": int(len(hits)), "frames": len(per_frame)}
+    if not hits:
+        return Cue("visible_sun", False, None, 180.0, detail)
+    wts = np.array([s for s, _ in hits])
+    v = (wts[:, None] * np.stack([d for _, d in hits])).sum(axis=0)
+    v /= np.linalg.norm(v)
+    # many frames agreeing make it surer; frames that disagree widen it
+    scatter = float(np.degrees(np.sqrt(np.mean([np.arccos(np.clip(d @ v, -1, 1)) ** 2 for _, d in hits]))))
+    sigma = float(np.hypot(SUN_SIGMA_DEG / np.sqrt(len(hits)), scatter))
+    detail["score"] = float(wts.max())
+    return Cue("visible_sun", True, v, sigma, detail, vmf_loglik(v, sigma))
+
+
+# ------------------------------------------------------------------------------------------------- sky
+
+
+def sky_mask(frame_u8: np.ndarray, dirs_world: np.ndarray | None = None) -> np.ndarray:
+    """Boolean sky mask of one frame by rule (module docstring): above the horizon (where the pose says),
+    smooth, not green, not dark, connected to the top rows of the frame."""
+    from scipy import ndimage
+
+    img = np.asarray(frame_u8)[..., :3].astype(np.float64) / 255.0
+    h, w = img.shape[:2]
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    v = img.max(axis=-1)
+    lum = np.log(np.maximum(_linear_luminance(frame_u8), 1e-4))
+    sm = ndimage.uniform_filter(lum, 3)
+    gy, gx = np.gradient(sm)
+    grad = np.hypot(gx, gy) * (w / 160.0)  # per pixel at the estimators' working width
+    clipped = np.all(img >= CLIP_LEVEL / 255.0, axis=-1)
+    ok = (grad < 0.12) | clipped
+    ok &= v > 0.3
+    ok &= ~((g > b * 1.08) & (g > r * 1.02))  # foliage, lawn
+    ok &= ~((r > b * 1.5) & (v < 0.6))  # brown, brick, dark warm surfaces
+    if dirs_world is not None:
+        ok &= dirs_world[..., 2] > np.sin(np.radians(0.5))
+    ok = ndimage.binary_erosion(ok, iterations=1)
+    labels, n = ndimage.label(ok)
+    if n == 0:
+        return ok
+    top = set(np.unique(labels[: max(2, h // 10)])) - {0}
+    if not top:
+        return np.zeros_like(ok)
+    return np.isin(labels, list(top))
+
+
+@dataclass
+class SkySamples:
+    dirs: np.ndarray  # (N, 3) world directions of unclipped sky pixels
+    log_y: np.ndarray  # (N,) log linear luminance
+    frame: np.ndarray  # (N,) frame index
+    clipped_dirs: np.ndarray  # (M, 3) world directions of clipped sky pixels
+    clipped_frame: np.ndarray  # (M,) their frame index
+    fraction: float  # mean sky fraction of the frames
+    glare: list  # per frame: (count of clipped sky pixels, their mean world direction or None, sky pixels)
+
+
+def gather_sky(frames, poses, hfovs, per_frame: int = 90, seed: int = 0) -> SkySamples:
+    rng = np.random.default_rng(seed)
+    dirs, ly, fi, cdirs, cfi, fr, glare = [], [], [], [], [], [], []
+    for i, (img, R, hf) in enumerate(zip(frames, poses, hfovs)):
+        img = np.asarray(img)
+        d = frame_directions(img.shape[:2], hf, R)
+        m = sky_mask(img, d)
+        fr.append(float(m.mean()))
+        clipped = np.all(img[..., :3] >= CLIP_LEVEL, axis=-1)
+        sel = np.flatnonzero(m & ~clipped)
+        if len(sel) > per_frame:
+            sel = rng.choice(sel, per_frame, replace=False)
+        y = _linear_luminance(img).ravel()[sel]
+        dirs.append(d.reshape(-1, 3)[sel])
+        ly.append(np.log(np.maximum(y, 1e-4)))
+        fi.append(np.full(len(sel), i))
+        csel = np.flatnonzero(m & clipped)
+        gl = d.reshape(-1, 3)[csel].sum(axis=0) if len(csel) else None
+        glare.append((int(len(csel)), None if gl is None else gl / max(np.linalg.norm(gl), 1e-12), int(m.sum())))
+        if len(csel) > 20:
+            csel = rng.choice(csel, 20, replace=False)
+        cdirs.append(d.reshape(-1, 3)[csel])
+        cfi.append(np.full(len(csel), i))
+    return SkySamples(np.concatenate(dirs), np.concatenate(ly), np.concatenate(fi), np.concatenate(cdirs),
+                      np.concatenate(cfi), float(np.mean(fr)) if fr else 0.0, glare)
+
+
+def candidate_directions(n: int, min_elevation_deg: float = -2.0) -> np.ndarray:
+    """About ``n`` near-uniform directions (Fibonacci sphere) with elevation above ``min_elevation_deg``."""
+    lo = np.sin(np.radians(min_elevation_deg))
+    m = int(np.ceil(n * 2 / (1 - lo)))
+    k = np.arange(m) + 0.5
+    z = 1 - 2 * k / m
+    phi = np.pi * (1 + 5 ** 0.5) * k
+    rxy = np.sqrt(1 - z ** 2)
+    d = np.stack([rxy * np.cos(phi), rxy * np.sin(phi), z], axis=-1)
+    return d[z >= lo]
+
+
+class SkyFit:
+    """Closed-form nuisance fit of ``log Y = a x + c_f`` for candidate suns; see the module docstring.
+
+    The Perez terms that depend only on a pixel (its zenith angle) are computed once per turbidity, and the
+    angles to the candidate suns once per candidate set, so scoring a candidate costs a few multiply-adds
+    per pixel."""
+
+    A_RANGE = (0.35, 2.5)  # slope bounds: the tone curve's contrast in the log domain
+    H_RANGE = (-1.0, 3.0)  # bounds of the extra horizon brightening (log units at the horizon)
+    horizon = True
+
+    def __init__(self, s: SkySamples, turbidities=SKY_TURBIDITIES):
+        self.s = s
+        self.turbidities = tuple(turbidities)
+        self.n_frames = int(max(s.frame.max() if len(s.frame) else -1,
+                                s.clipped_frame.max() if len(s.clipped_frame) else -1)) + 1
+        nf = max(self.n_frames, 1)
+        self._onehot = np.eye(nf)[s.frame]
+        self._counts = np.maximum(self._onehot.sum(axis=0), 1)
+        self._frame_mean_y = (self._onehot.T @ s.log_y) / self._counts
+        self.y_c = s.log_y - self._frame_mean_y[s.frame]
+        self.var_y = float(np.mean(self.y_c ** 2)) if len(s.log_y) else 0.0
+        self._dirs_all = np.concatenate([s.dirs, s.clipped_dirs])
+        theta = np.minimum(np.arccos(np.clip(self._dirs_all[:, 2], -1, 1)), np.pi / 2 - 1e-3)
+        self._coef = {t: perez_coefficients(t)[0] for t in self.turbidities}
+        self._theta_term = {t: np.log(1 + c[0] * np.exp(c[1] / np.cos(theta))) for t, c in self._coef.items()}
+        self._n = len(s.log_y)
+        # the free horizon-brightening regressor (depends on the pixel only), frame-demeaned
+        el = np.pi / 2 - theta
+        self._b_all = np.exp(-el / np.radians(HORIZON_SCALE_DEG))
+        b = self._b_all[: self._n]
+        self._bm = (b @ self._onehot) / self._counts
+        self._bc = b - self._bm[s.frame]
+        self._bb = float(self._bc @ self._bc)
+        self._by = float(self._bc @ self.y_c)
+
+    def scores(self, suns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(min over the turbidities of the mean squared residual (S,), the turbidity reaching it (S,)) for
+        candidate suns (S, 3)."""
+        suns = np.asarray(suns, dtype=np.float64)
+        cosg = np.clip(suns @ self._dirs_all.T, -1, 1)
+        gamma = np.arccos(cosg)
+        theta_sun = np.minimum(np.arccos(np.clip(suns[:, 2], -1, 1)), np.pi / 2 - 1e-3)
+        out = []
+        for t in self.turbidities:
+            A, B, C, D, E = self._coef[t]
+            x_all = self._theta_term[t][None] + np.log(np.maximum(1 + C * np.exp(D * gamma) + E * cosg ** 2, 1e-6))
+            x_all -= np.log((1 + A * np.exp(B)) * np.maximum(1 + C * np.exp(D * theta_sun) + E * np.cos(theta_sun) ** 2,
+                                                             1e-6))[:, None]
+            out.append(self._residual(x_all))
+        r = np.stack(out)
+        k = np.argmin(r, axis=0)
+        return r[k, np.arange(len(suns))], np.asarray(self.turbidities)[k]
+
+    def _residual(self, x_all: np.ndarray) -> np.ndarray:
+        """``log Y = a x + h b + c_f``: slope ``a`` (bounded), horizon term ``h`` (bounded), offsets ``c_f``,
+        least squares in closed form for every candidate at once."""
+        x, xcl = x_all[:, : self._n], x_all[:, self._n:]
+        xm = (x @ self._onehot) / self._counts
+        xc = x - xm[:, self.s.frame]
+        sxx = np.sum(xc * xc, axis=1)
+        sxy = xc @ self.y_c
+        if self.horizon:
+            sxb = xc @ self._bc
+            det = np.maximum(sxx * self._bb - sxb ** 2, 1e-12)
+            a = (sxy * self._bb - sxb * self._by) / det
+            a = np.clip(a, *self.A_RANGE)
+            h = np.clip((self._by - a * sxb) / max(self._bb, 1e-12), *self.H_RANGE)
+        else:
+            a = np.clip(sxy / np.maximum(sxx, 1e-12), *self.A_RANGE)
+            h = np.zeros_like(a)
+        fit = a[:, None] * xc + h[:, None] * self._bc[None]
+        res = np.mean((self.y_c[None] - fit) ** 2, axis=1)
+        if xcl.shape[1]:  # a clipped sky pixel must be predicted at least as bright as the clip level
+            c = self._frame_mean_y[None] - a[:, None] * xm - h[:, None] * self._bm[None]  # exposure offsets
+            pred = a[:, None] * xcl + h[:, None] * self._b_all[None, self._n:] + c[:, self.s.clipped_frame]
+            res = res + np.mean(np.maximum(LOG_CLIP - pred, 0) ** 2, axis=1) * (xcl.shape[1] / x_all.shape[1])
+        return res
+
+
+def cap_directions(centre: np.ndarray, radius_deg: float, n: int) -> np.ndarray:
+    """``n`` directions in a cap of ``radius_deg`` about ``centre`` (a spiral, centre included)."""
+    c = np.asarray(centre, dtype=np.float64)
+    a = np.array([1.0, 0, 0]) if abs(c[0]) < 0.9 else np.array([0, 1.0, 0])
+    e1 = np.cross(c, a)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(c, e1)
+    k = np.arange(n)
+    r = np.radians(radius_deg) * np.sqrt(k / max(n - 1, 1))
+    phi = k * np.pi * (3 - 5 ** 0.5)
+    d = np.cos(r)[:, None] * c + np.sin(r)[:, None] * (np.cos(phi)[:, None] * e1 + np.sin(phi)[:, None] * e2)
+    return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def glare_cue(s: SkySamples, min_pixels: int = 3, max_fraction: float = 0.5) -> Cue:
+    """The brightest sky lies around the sun: the mean direction of the clipped sky pixels of the frames
+    where some, but not most, of the sky is clipped. Broad (it is pulled toward the frame's edge when the sun
+    is outside it), but it fires on low suns behind trees or clouds, where neither the disc nor a clean sky
+    gradient can be read."""
+    hits = [(n, d) for n, d, sky in s.glare if d is not None and n >= min_pixels and n <= max_fraction * sky]
+    detail = {"frames_with_glare": len(hits)}
+    if not hits:
+        return Cue("glare", False, None, 180.0, detail)
+    v = np.sum([np.sqrt(n) * d for n, d in hits], axis=0)
+    v /= np.linalg.norm(v)
+    scatter = float(np.degrees(np.sqrt(np.mean([np.arccos(np.clip(d @ v, -1, 1)) ** 2 for _, d in hits]))))
+    sigma = float(np.hypot(GLARE_SIGMA_DEG, scatter))
+    return Cue("glare", True, v, sigma, detail, vmf_loglik(v, sigma))
+
+
+def sky_cue(frames, poses, hfovs, seed: int = 0, n_coarse: int = None, min_pixels: int = 60,
+            min_log_std: float = 0.05, temperature: float = 1.0, samples: SkySamples | None = None) -> Cue:
+    """The sky cue over a sequence (module docstring). ``temperature`` widens the likelihood (the pixels are
+    not independent); the fusion's calibration sets it."""
+    s = samples if samples is not None else gather_sky(frames, poses, hfovs, seed=seed)
+    detail = {"pixels": int(len(s.log_y)), "sky_fraction": round(s.fraction, 4)}
+    if len(s.log_y) < min_pixels:
+        detail["reason"] = "too little sky in view"
+        return Cue("sky", False, None, 180.0, detail)
+    fit = SkyFit(s)
+    detail["log_std"] = round(float(np.sqrt(fit.var_y)), 4)
+    if np.sqrt(fit.var_y) < min_log_std:
+        detail["reason"] = "the sky is too uniform (overcast or blown out)"
+        return Cue("sky", False, None, 180.0, detail)
+    n_coarse = n_coarse or GRID_N
+    coarse = candidate_directions(n_coarse, GRID_MIN_ELEVATION_DEG)  # the fusion's grid too (memoised below)
+    memo: dict = {}
+    r, _ = fit.scores(coarse)
+    order = np.argsort(r)
+    fine = np.concatenate([cap_directions(coarse[i], 9.0, 40) for i in order[:3]])
+    rf, tf = fit.scores(fine)
+    k = int(np.argmin(rf))
+    best, r_best, t_best = fine[k], float(rf[k]), float(tf[k])
+    r2 = 1.0 - r_best / max(fit.var_y, 1e-12)
+    # residual -> log-likelihood: Gaussian noise at the best fit's level over an effective number of pixels
+    n_eff = min(len(s.log_y), 40 * max(fit.n_frames, 1)) / temperature
+    sigma2 = max(r_best, 1e-4)
+
+    memo[(coarse.shape, coarse[:1].tobytes(), coarse[-1:].tobytes())] = -0.5 * n_eff * (r - r_best) / sigma2
+    memo[(fine.shape, fine[:1].tobytes(), fine[-1:].tobytes())] = -0.5 * n_eff * (rf - r_best) / sigma2
+
+    def loglik(dirs, _fit=fit, _r=r_best, _s2=sigma2, _n=n_eff):
+        dirs = np.asarray(dirs)
+        key = (dirs.shape, dirs[:1].tobytes(), dirs[-1:].tobytes())
+        if key not in memo:  # the fusion asks for the same grid again when it is re-weighted
+            memo[key] = -0.5 * _n * (_fit.scores(dirs)[0] - _r) / _s2
+        return memo[key]
+
+    support = np.concatenate([coarse, fine])
+    ll = np.concatenate([loglik(coarse), loglik(fine)])
+    p = np.exp(ll - ll.max()) * np.concatenate([np.full(len(coarse), 4 * np.pi / n_coarse / 2),
+                                                np.full(len(fine), 2 * np.pi * (1 - np.cos(np.radians(9.0))) / 40)])
+    p /= p.sum()
+    spread = float(np.degrees(np.sqrt(np.sum(p * np.arccos(np.clip(support @ best, -1, 1)) ** 2))))
+    detail.update({"r2": round(float(r2), 4), "turbidity": t_best, "fit_spread_deg": round(spread, 2)})
+    fired = r2 > 0.2
+    if not fired:
+        detail["reason"] = "Preetham's gradient does not explain the sky"
+        return Cue("sky", False, best, 180.0, detail)
+    # the real sky is not Preetham's: never sharper than SKY_MIN_SIGMA_DEG
+    sigma = max(spread, SKY_MIN_SIGMA_DEG * np.sqrt(temperature))
+    soften = min(1.0, (spread / sigma) ** 2) if spread > 0 else 1.0
+
+    def loglik_soft(dirs, _f=loglik, _k=soften):
+        return _k * _f(dirs)
+
+    return Cue("sky", True, best, sigma, detail, loglik_soft)
+
+

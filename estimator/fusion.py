@@ -1,0 +1,244 @@
+"""Fusion of the sun cues (the network, the visible sun, the sky fit) and a confidence that ranks errors.
+
+Each cue is a log-likelihood over candidate sun directions (:class:`estimator.cues.Cue`). The network's
+estimate (four-stage or end-to-end) counts as a von Mises-Fisher vote whose width is calibrated on the
+validation footage: the networks are confident and wrong on skies unlike their training renders, so their
+vote is broad, and a physical cue that fires dominates. The fused sun is the maximum of the summed
+log-likelihood, on a near-uniform grid of the upper sphere and then on a fine cap around the best cell.
+
+The posterior of that sum gives ``expected_error_deg`` (the root mean square angle of the posterior around the
+fused sun) and ``confidence = exp(-expected_error_deg / CONFIDENCE_SCALE_DEG)`` in [0, 1]. ``uncertain`` is set
+when no physical cue fired, when two fired cues disagree beyond their uncertainties, or when the posterior is
+wide.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .cues import GRID_MIN_ELEVATION_DEG, GRID_N, Cue, cap_directions, candidate_directions, vmf_loglik
+
+NETWORK_SIGMA_DEG = {"four-stage": 40.0, "e2e": 30.0}  # calibrated on validation (docs/results.md)
+OUTLIER = {"network": 0.05, "visible_sun": 0.2, "glare": 0.3, "sky": 0.25}  # chance that a fired cue is wrong
+CONFIDENCE_RADIUS_DEG = 15.0  # confidence: the posterior probability that the sun is within this of the answer
+UNCERTAIN_BELOW = 0.5  # confidence under which the answer is called uncertain
+DISAGREE_SIGMAS = 3.0
+
+
+@dataclass
+class Fused:
+    sun_world: np.ndarray
+    expected_error_deg: float
+    confidence: float
+    uncertain: bool
+    reasons: list[str]
+    cues: list[Cue]
+
+
+def robust_loglik(cue: Cue, dirs: np.ndarray) -> np.ndarray:
+    """A cue's log-likelihood as a mixture with a uniform outlier: with probability ``OUTLIER[cue]`` the cue is
+    wrong and says nothing. The uniform level relative to the cue's peak is ``sigma^2 / 2`` (a von
+    Mises-Fisher peak density against 1 / 4 pi). Two sharp cues that disagree then leave two modes, and the
+    posterior's width (hence the confidence) says so, instead of a sharp answer between or at one of them."""
+    ll = cue.loglik(dirs)
+    eps = OUTLIER.get(cue.name, 0.2)
+    u = max(np.radians(cue.sigma_deg) ** 2 / 2, 1e-8)
+    return np.logaddexp(np.log1p(-eps) + ll, np.log(eps * u))
+
+
+def network_cue(sun_world, method: str, sigma_deg: float | None = None) -> Cue:
+    s = float(sigma_deg if sigma_deg is not None else NETWORK_SIGMA_DEG.get(method, 40.0))
+    v = np.asarray(sun_world, dtype=np.float64)
+    return Cue("network", True, v, s, {"method": method}, vmf_loglik(v, s))
+
+
+def _angle_deg(a, b) -> float:
+    return float(np.degrees(np.arccos(np.clip(np.dot(a, b), -1.0, 1.0))))
+
+
+def _support(active: list[Cue], n_grid: int):
+    """Where the posterior is integrated: the near-uniform grid of the sky (the sky fit's own, so its
+    likelihood there is already computed) plus a fine cap around every sharp cue's sun, since a peak of a few
+    degrees falls between grid points. Returns (grid, its solid angles with the caps' share removed, caps,
+    the caps' solid angles)."""
+    grid = candidate_directions(n_grid, GRID_MIN_ELEVATION_DEG)
+    w_grid = np.full(len(grid), 2 * np.pi * (1 - np.sin(np.radians(GRID_MIN_ELEVATION_DEG))) / len(grid))
+    sharp = [(c.sun_world, max(4.0 * c.sigma_deg, 5.0)) for c in active
+             if c.sun_world is not None and c.sigma_deg <= 12.0]
+    if not sharp:
+        return grid, w_grid, np.zeros((0, 3)), np.zeros(0)
+    caps = np.concatenate([cap_directions(v, r, 100) for v, r in sharp])
+    w_caps = np.concatenate([np.full(100, 2 * np.pi * (1 - np.cos(np.radians(r))) / 100) for _, r in sharp])
+    covered = sum((caps @ v >= np.cos(np.radians(r))).astype(float) for v, r in sharp)
+    w_caps = w_caps / np.maximum(covered, 1)  # overlapping caps share their solid angle
+    inside = np.zeros(len(grid), bool)
+    for v, r in sharp:
+        inside |= grid @ v >= np.cos(np.radians(r))
+    return grid, np.where(inside, 0.0, w_grid), caps, w_caps
+
+
+def fuse(cues: list[Cue], n_grid: int = GRID_N) -> Fused:
+    """Fused sun, confidence and ``uncertain`` from cues (at least one must have fired)."""
+    active = [c for c in cues if c.fired and c.loglik is not None]
+    if not active:
+        raise ValueError("fuse: no cue fired")
+
+    def total(dirs):
+        return sum(robust_loglik(c, dirs) for c in active)
+
+    grid, w_grid, caps, w_caps = _support(active, n_grid)
+    dirs = np.concatenate([grid, caps])
+    area = np.concatenate([w_grid, w_caps])
+    ll = np.concatenate([total(grid), total(caps)]) if len(caps) else total(grid)
+    i = int(np.argmax(np.where(area > 0, ll, -np.inf)))
+    fine = cap_directions(dirs[i], 3.0, 60)
+    llf = total(fine)
+    best = fine[int(np.argmax(llf))]
+    p = np.exp(ll - ll.max()) * area
+    p /= p.sum()
+    ang = np.arccos(np.clip(dirs @ best, -1, 1))
+    rms = float(np.degrees(np.sqrt(np.sum(p * ang ** 2))))
+    conf = float(np.sum(p[ang <= np.radians(CONFIDENCE_RADIUS_DEG)]))
+    # each cue's weight: its share of the precision at the fused sun
+    prec = np.array([1.0 / max(c.sigma_deg, 0.5) ** 2 for c in active])
+    for c, w in zip(active, prec / prec.sum()):
+        c.weight = float(w)
+    reasons = []
+    physical = [c for c in active if c.name != "network"]
+    if not physical:
+        reasons.append("no physical cue fired (no sun in view, no readable sky)")
+    for a_i in range(len(active)):
+        for b_i in range(a_i + 1, len(active)):
+            a, b = active[a_i], active[b_i]
+            lim = DISAGREE_SIGMAS * float(np.hypot(a.sigma_deg, b.sigma_deg))
+            if _angle_deg(a.sun_world, b.sun_world) > max(lim, 15.0) and min(a.sigma_deg, b.sigma_deg) < 30:
+                reasons.append(f"the {a.name} and {b.name} cues disagree by "
+                               f"{_angle_deg(a.sun_world, b.sun_world):.0f} deg")
+    if conf < UNCERTAIN_BELOW:
+        reasons.append(f"the cues leave the sun uncertain (only {100 * conf:.0f} % probability of being within "
+                       f"{CONFIDENCE_RADIUS_DEG:.0f} deg)")
+    return Fused(best, rms, conf, bool(reasons), reasons, list(cues))
+
+
+def cue_poses(footage) -> tuple[list[np.ndarray], np.ndarray]:
+    """(poses the cues read the frames with, R_fusion_from_world). A static camera without poses is taken to
+    be level (its up is world +Z), so that the horizon and the zenith, which the cues need, are known; the
+    fused sun is brought back to the footage's world frame (the first frame's camera frame)."""
+    from .cues import level_pose
+
+    if getattr(footage, "static", False) and all(np.allclose(R, np.eye(3)) for R in footage.poses):
+        L = level_pose()
+        return [L for _ in footage.poses], L
+    return list(footage.poses), np.eye(3)
+
+
+def physical_cues(footage, seed: int = 0, sky_temperature: float | None = None) -> list[Cue]:
+    """The visible-sun and sky cues of a footage, in the fusion frame of :func:`cue_poses`."""
+    from .cues import gather_sky, glare_cue, sky_cue, visible_sun_cue
+
+    if sky_temperature is None:
+        sky_temperature = fusion_settings()["sky_temperature"]
+    poses, _ = cue_poses(footage)
+    samples = gather_sky(footage.frames, poses, footage.hfovs, seed=seed)
+    return [visible_sun_cue(footage.frames, poses, footage.hfovs), glare_cue(samples),
+            sky_cue(footage.frames, poses, footage.hfovs, seed=seed, temperature=sky_temperature, samples=samples)]
+
+
+def apply_cues(result, footage, seed: int = 0, network_sigma_deg: float | None = None, cues=None):
+    """Fuse a network's :class:`estimator.four_stage.SequenceResult` with the physical cues; returns the same
+    result, its sun replaced by the fused one and ``confidence``, ``uncertain`` and ``cues`` filled in."""
+    import time
+
+    from .geometry import elevation_azimuth
+
+    t0 = time.perf_counter()
+    _, R_f = cue_poses(footage)
+    cues = physical_cues(footage, seed) if cues is None else cues
+    t1 = time.perf_counter()
+    net = network_cue(R_f @ np.asarray(result.sun_world), result.method, network_sigma_deg)
+    fused = fuse([net, *cues])
+    sun = R_f.T @ fused.sun_world
+    for c in fused.cues:  # report every cue in the footage's world frame
+        if c.sun_world is not None:
+            c.sun_world = R_f.T @ c.sun_world
+    el, az = elevation_azimuth(sun)
+    result.network_sun_world = np.asarray(result.sun_world)
+    result.sun_world, result.elevation_deg, result.azimuth_deg = sun, float(el), float(az)
+    result.confidence, result.uncertain = fused.confidence, fused.uncertain
+    result.uncertain_reasons, result.cues = fused.reasons, fused.cues
+    result.expected_error_deg = fused.expected_error_deg
+    result.network_method = result.method
+    result.method = "fused"
+    result.timings = {**result.timings, "cues_s": t1 - t0, "fusion_s": time.perf_counter() - t1}
+    return result
+
+
+def fusion_settings() -> dict:
+    """The fusion's calibration from its card (``estimator/assets/fusion.json``), or the built-in defaults."""
+    from .inference import ASSETS
+
+    card = {}
+    p = ASSETS / "fusion.json"
+    if p.is_file():
+        import json
+
+        try:
+            card = json.loads(p.read_text())
+        except ValueError:
+            card = {}
+    sig = {**NETWORK_SIGMA_DEG, **(card.get("network_sigma_deg") or {})}
+    return {"network": card.get("network", "e2e"), "network_sigma_deg": sig,
+            "sky_temperature": float(card.get("sky_temperature", 1.0)), "card": card}
+
+
+def plan_method(method: str, model_path=None, network: str | None = None) -> tuple[str, bool]:
+    """(network method, fused?) for ``--method`` (four-stage, e2e, fused or auto), ``--model`` and
+    ``--network``: ``auto`` reads the model file's kind or the shipped cards; ``fused`` takes its network
+    from ``--network``, else the model file's kind, else the fusion card."""
+    from .errors import InputError
+    from .inference import auto_method, model_method
+
+    if method == "auto":
+        method = model_method(model_path) if model_path else auto_method()
+    if method == "fused":
+        return network or (model_method(model_path) if model_path else fusion_settings()["network"]), True
+    if method not in ("four-stage", "e2e"):
+        raise InputError(f"--method: unknown method {method!r}")
+    if network:
+        raise InputError("--network: only with --method fused (or auto where that picks fused)")
+    return method, False
+
+
+def run_estimate(footage, network: str, model, fused: bool, seed: int = 0, crops: int = 32, progress=None):
+    """The one estimate that the CLI and the add-on run: the network's sequence estimate, then (fused) the
+    physical cues and their fusion. ``progress(done, total)`` is called per frame (four-stage) or once."""
+    from .e2e import estimate_sequence_e2e
+    from .four_stage import estimate_sequence
+
+    if network == "e2e":
+        res = estimate_sequence_e2e(footage, model, seed)
+        if progress:
+            progress(1, 1)
+    else:
+        res = estimate_sequence(footage, model, crops, seed, progress)
+    if fused:
+        apply_cues(res, footage, seed, fusion_settings()["network_sigma_deg"].get(network))
+    return res
+
+
+def describe_cues(res) -> list[str]:
+    """The fused result in words: each cue, the confidence, and why it is uncertain (CLI and add-on)."""
+    lines = []
+    for c in res.cues:
+        if c.fired:
+            lines.append(f"  cue {c.name}: fired, weight {c.weight:.2f}, about {c.sigma_deg:.0f} deg")
+        else:
+            lines.append(f"  cue {c.name}: did not fire" + (f" ({c.detail['reason']})" if c.detail.get("reason")
+                                                          else ""))
+    verdict = "UNCERTAIN: " + "; ".join(res.uncertain_reasons) if res.uncertain else "the cues agree"
+    lines.append(f"confidence {res.confidence:.2f} (expected error about {res.expected_error_deg:.0f} deg); {verdict}")
+    return lines
+
+

@@ -1,0 +1,157 @@
+"""Physical cues and their fusion (tier 1): the visible sun, the sky fit, the glare, the robust fusion and its
+confidence, on skies rendered with the project's own models through random poses and camera pipelines."""
+
+import numpy as np
+import pytest
+
+from datagen.camera_pipeline import apply
+from estimator.crops import perspective_from_equirect, resize_to_width
+from estimator.cues import Cue, detect_sun_blob, sky_cue, sky_mask, visible_sun_cue, vmf_loglik, frame_directions
+from estimator.fusion import fuse, network_cue
+from estimator.geometry import angular_error_deg, camera_pose, pixel_direction_camera, sun_vector
+from estimator.sky import LMParams, equirect_directions, render_lm, render_preetham
+
+
+def _pipeline(rng, k, key=(0.1, 0.25), tone="srgb", bloom=0.01):
+    return {"exposure_key": float(rng.uniform(*key)), "white_balance": list(rng.uniform(0.95, 1.05, 3)),
+            "tone": tone, "blur_sigma_px": 0.3, "shot_noise": 0.003, "read_noise": 0.002, "jpeg_quality": 85,
+            "noise_seed": int(k), "bloom": bloom}
+
+
+def _ground(pano, level=0.02):
+    d = equirect_directions(pano.shape[1])
+    pano[d[..., 2] < 0] = level * pano[d[..., 2] >= 0].mean()
+    return pano
+
+
+def _frames(pano, poses, hfov, rng, tone="srgb", width=160):
+    return [resize_to_width(apply(perspective_from_equirect(pano, R, hfov, 320, 240), _pipeline(rng, k, tone=tone)),
+                            width) for k, R in enumerate(poses)]
+
+
+# ------------------------------------------------------------------------------------------ visible sun
+
+
+def _sun_frame(el, az, yaw, pitch, hfov=60.0, seed=0):
+    """A frame of the project's Lalonde-Matthews sky (sun disc and glare) over dark ground, auto-exposed."""
+    p = LMParams(el, az, 3.0, w_sun=(4e4, 3.8e4, 3.5e4), w_sky=(0.3, 0.4, 0.6), beta=200.0, kappa=0.02)
+    pano = _ground(render_lm(2048, p), 0.05)
+    R = camera_pose(yaw, pitch)
+    rng = np.random.default_rng(seed)
+    img = resize_to_width(apply(perspective_from_equirect(pano, R, hfov, 320, 240), _pipeline(rng, seed)), 160)
+    return img, R, sun_vector(el, az)
+
+
+@pytest.mark.parametrize("el,az,yaw,pitch", [(20.0, 100.0, 110.0, 10.0), (10.0, 250.0, 240.0, 12.0),
+                                             (35.0, 10.0, 355.0, 20.0)])
+def test_visible_sun_recovers_a_rendered_disc_within_a_degree(el, az, yaw, pitch):
+    img, R, truth = _sun_frame(el, az, yaw, pitch)
+    blob = detect_sun_blob(img, 60.0, R)
+    assert blob is not None
+    assert angular_error_deg(R @ blob["sun_camera"], truth) < 1.0
+    cue = visible_sun_cue([img], [R], [60.0])
+    assert cue.fired and angular_error_deg(cue.sun_world, truth) < 1.0
+
+
+def _sky_frame(value=0.55):
+    img = np.zeros((120, 160, 3), np.uint8)
+    img[:60] = (np.array([0.55, 0.7, 0.95]) * 255 * value / 0.55).astype(np.uint8)
+    img[60:] = (60, 70, 50)
+    return img
+
+
+def test_visible_sun_ignores_a_white_wall_a_glint_and_an_overcast_sky():
+    R = camera_pose(0.0, 5.0)
+    wall = _sky_frame()
+    wall[30:100, 40:110] = 255  # a sunlit white facade: large, angular, hard-edged
+    glint = _sky_frame()
+    glint[90:93, 70:73] = 255  # a specular glint on the ground: no bloom, below the horizon
+    overcast = np.full((120, 160, 3), 255, np.uint8)
+    overcast[70:] = (80, 85, 80)  # a blown-out overcast sky
+    for img in (wall, glint, overcast):
+        assert detect_sun_blob(img, 60.0, R) is None
+        assert not visible_sun_cue([img], [R], [60.0]).fired
+
+
+# ------------------------------------------------------------------------------------------------ sky
+
+
+def test_sky_mask_follows_the_rule_on_a_frame_with_sky_and_ground():
+    img = _sky_frame()
+    img[40:60, 100:120] = (40, 110, 30)  # a tree on the horizon
+    R = camera_pose(0.0, 0.0)
+    m = sky_mask(img, frame_directions(img.shape[:2], 60.0, R))
+    assert m[:35].mean() > 0.9  # the open sky
+    assert m[65:].mean() == 0  # the ground
+    assert m[45:58, 103:117].mean() == 0  # the tree
+
+
+def test_sky_fit_recovers_the_sun_of_the_analytic_sky_through_random_poses():
+    """Six skies (sun 10 to 50 deg up), each seen by 8 random cameras with their own exposure, white balance,
+    noise, lens glare and JPEG: the fit finds the sun to a few degrees; a low sun in a hazy sky is harder."""
+    errors = []
+    for seed in range(1, 7):
+        rng = np.random.default_rng(seed)
+        el, az, T = float(rng.uniform(10, 50)), float(rng.uniform(0, 360)), float(rng.uniform(2.2, 5))
+        truth = sun_vector(el, az)
+        pano = _ground(render_preetham(1024, truth, T))
+        poses = [camera_pose(float(rng.uniform(0, 360)), float(rng.uniform(0, 15)), float(rng.uniform(-2, 2)))
+                 for _ in range(8)]
+        cue = sky_cue(_frames(pano, poses, 60.0, rng), poses, [60.0] * 8)
+        assert cue.fired and cue.detail["r2"] > 0.8
+        errors.append(float(angular_error_deg(cue.sun_world, truth)))
+    assert np.median(errors) < 3.0, errors
+    assert max(errors) < 30.0, errors
+
+
+def test_sky_fit_does_not_fire_on_an_overcast_or_missing_sky():
+    R = camera_pose(30.0, 0.0)
+    flat = _sky_frame(0.8)  # uniform sky: no gradient to read
+    assert not sky_cue([flat] * 4, [R] * 4, [60.0] * 4).fired
+    ground = np.full((120, 160, 3), (70, 80, 60), np.uint8)  # looking down at the ground
+    cue = sky_cue([ground] * 4, [camera_pose(30.0, -40.0)] * 4, [60.0] * 4)
+    assert not cue.fired and "sky" in cue.detail["reason"]
+
+
+# ---------------------------------------------------------------------------------------------- fusion
+
+
+def _cue(name, v, sigma):
+    v = np.asarray(v, float) / np.linalg.norm(v)
+    return Cue(name, True, v, sigma, {}, vmf_loglik(v, sigma))
+
+
+def test_a_confident_cue_dominates_the_fusion():
+    truth = sun_vector(12.0, 250.0)
+    net = network_cue(sun_vector(60.0, 200.0), "e2e", 30.0)  # the network's usual "sun overhead"
+    sun = _cue("visible_sun", truth, 1.5)
+    f = fuse([net, sun])
+    assert angular_error_deg(f.sun_world, truth) < 1.0
+    assert sun.weight > 0.99 and not f.uncertain and f.confidence > 0.8
+    alone = fuse([network_cue(sun_vector(60.0, 200.0), "e2e", 30.0)])
+    assert alone.uncertain and alone.confidence < f.confidence  # no physical cue: uncertain, in words
+    assert any("no physical cue" in r for r in alone.reasons)
+
+
+def test_conflicting_cues_raise_uncertain_and_lower_the_confidence():
+    a, b = sun_vector(15.0, 90.0), sun_vector(40.0, 200.0)
+    net = network_cue(sun_vector(45.0, 150.0), "e2e", 30.0)
+    agree = fuse([net, _cue("visible_sun", a, 2.0), _cue("sky", a, 4.0)])
+    clash = fuse([net, _cue("visible_sun", a, 2.0), _cue("sky", b, 4.0)])
+    assert not agree.uncertain
+    assert clash.uncertain and any("disagree" in r for r in clash.reasons)
+    assert clash.confidence < agree.confidence - 0.3
+
+
+def test_fusion_keeps_a_sharp_peak_between_grid_points():
+    """A 1-degree cue must be integrated on its own fine cap, not lost between coarse grid points."""
+    v = sun_vector(33.3, 123.4)
+    f = fuse([network_cue(sun_vector(50.0, 100.0), "e2e", 30.0), _cue("visible_sun", v, 1.0)])
+    assert angular_error_deg(f.sun_world, v) < 0.5
+    assert f.confidence > 0.9
+
+
+def test_pixel_rays_of_the_blob_rule_match_the_pinhole_model():
+    # detect_sun_blob reports pixel centres; pixel_direction_camera is the estimators' one pinhole model
+    d = pixel_direction_camera(80.0, 60.0, 160, 120, 60.0)
+    assert np.allclose(d, [0, 0, -1])
