@@ -57,8 +57,12 @@ def run(args) -> int:
         raise InputError("give either a CONFIG.yaml or --preset NAME")
     if not args.out and not args.develop:
         raise InputError("--out: the dataset folder is required")
+    from estimator.outputs import check_output_dir
+
     from .config import load_config
     from .render import parse_shard, render_dataset
+
+    check_output_dir(args.develop or args.out, "--develop" if args.develop else "--out")
 
     cfg = load_config(args.config, args.preset)
     if args.develop:

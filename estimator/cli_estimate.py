@@ -23,7 +23,7 @@ def register(sub) -> None:
                     "temporal aggregation (four-stage method, Sec. 4.2.1). Without --poses the camera is taken "
                     "as static and the world frame is the first frame's camera frame.")
     e.add_argument("path", help="folder of frames, one image, or a video file")
-    e.add_argument("--poses", help="poses.json with R_world_from_camera per frame (see shared/contracts.md)")
+    e.add_argument("--poses", help="poses.json with R_world_from_camera per frame (docs/formats.md); PATH must hold the same frames")
     e.add_argument("--hfov", type=float, help="horizontal field of view in degrees (overrides poses.json)")
     e.add_argument("--method", choices=["four-stage", "e2e", "fused", "auto"], default="auto",
                    help="four-stage (Sec. 4.2.1), e2e (the Transformer of Sec. 4.2.2, which also estimates the "
@@ -174,7 +174,10 @@ def cmd_estimate(args) -> int:
 
 
 def cmd_train_single(args) -> int:
+    from .outputs import check_output_dir
     from .train_single import load_train_config, train
+
+    check_output_dir(args.out, "--out")
 
     cfg = load_train_config(args.config, args.preset)
     train(cfg, args.data, args.out, args.resume, log=lambda m: print(m, file=sys.stderr))
@@ -182,7 +185,10 @@ def cmd_train_single(args) -> int:
 
 
 def cmd_train_e2e(args) -> int:
+    from .outputs import check_output_dir
     from .train_e2e import load_train_config, train
+
+    check_output_dir(args.out, "--out")
 
     cfg = load_train_config(args.config, args.preset)
     train(cfg, args.data, args.out, args.resume, log=lambda m: print(m, file=sys.stderr))
@@ -191,6 +197,9 @@ def cmd_train_e2e(args) -> int:
 
 def cmd_eval_estimator(args) -> int:
     from .evaluate import evaluate_sequences
+    from .outputs import check_output_dir
+
+    check_output_dir(args.out, "--out")
 
     if args.method == "fused":
         from .eval_fused import evaluate_fused

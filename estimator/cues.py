@@ -36,7 +36,8 @@ from .sky import luminance, perez, perez_coefficients
 
 CLIP_LEVEL = 250  # an 8-bit value at or above this is clipped
 SUN_MAX_RADIUS_DEG = 14.0  # a clipped sun blob (disc plus glare) is at most this big at ordinary exposures
-SUN_MIN_COMPACTNESS = 0.45  # blob area / area of its enclosing circle
+SUN_MIN_COMPACTNESS = 0.6  # blob area / area of its enclosing circle
+SUN_MIN_RADIUS_DEG = 0.75  # a sun's clipped core with its glare is never smaller at ordinary exposures
 SUN_MIN_PIXELS = 4  # at the working width (160 px): single clipped pixels are noise and JPEG ringing
 SUN_SIGMA_DEG = 2.0  # angular uncertainty of a detected sun
 SKY_MIN_SIGMA_DEG = 3.0
@@ -143,7 +144,7 @@ def detect_sun_blob(frame_u8: np.ndarray, hfov_deg: float, R_world_from_camera=N
         cy, cx = ys.mean() + 0.5, xs.mean() + 0.5
         r_max = float(np.sqrt(np.max((ys + 0.5 - cy) ** 2 + (xs + 0.5 - cx) ** 2))) + 0.5
         radius_deg = r_max * deg_per_px
-        if radius_deg > SUN_MAX_RADIUS_DEG:
+        if not SUN_MIN_RADIUS_DEG <= radius_deg <= SUN_MAX_RADIUS_DEG:
             continue
         compact = min(1.0, area / (np.pi * r_max ** 2))
         if area < SUN_MIN_PIXELS or compact < SUN_MIN_COMPACTNESS:
@@ -231,7 +232,7 @@ class SkySamples:
     clipped_dirs: np.ndarray  # (M, 3) world directions of clipped sky pixels
     clipped_frame: np.ndarray  # (M,) their frame index
     fraction: float  # mean sky fraction of the frames
-    glare: list  # per frame: (count of clipped sky pixels, their mean world direction or None, sky pixels)
+    glare: list  # per frame: (clipped sky pixels, their mean direction or None, sky pixels, RMS radius deg, span)
 
 
 def gather_sky(frames, poses, hfovs, per_frame: int = 90, seed: int = 0) -> SkySamples:
@@ -251,8 +252,15 @@ def gather_sky(frames, poses, hfovs, per_frame: int = 90, seed: int = 0) -> SkyS
         ly.append(np.log(np.maximum(y, 1e-4)))
         fi.append(np.full(len(sel), i))
         csel = np.flatnonzero(m & clipped)
-        gl = d.reshape(-1, 3)[csel].sum(axis=0) if len(csel) else None
-        glare.append((int(len(csel)), None if gl is None else gl / max(np.linalg.norm(gl), 1e-12), int(m.sum())))
+        if len(csel):
+            cd = d.reshape(-1, 3)[csel]
+            gl = cd.sum(axis=0)
+            gl /= max(np.linalg.norm(gl), 1e-12)
+            size = float(np.degrees(np.sqrt(np.mean(np.arccos(np.clip(cd @ gl, -1, 1)) ** 2))))
+            span = float((m & clipped).any(axis=0).mean())  # share of the frame's width the clipped sky covers
+            glare.append((int(len(csel)), gl, int(m.sum()), size, span))
+        else:
+            glare.append((0, None, int(m.sum()), 0.0, 0.0))
         if len(csel) > 20:
             csel = rng.choice(csel, 20, replace=False)
         cdirs.append(d.reshape(-1, 3)[csel])
@@ -367,20 +375,35 @@ def cap_directions(centre: np.ndarray, radius_deg: float, n: int) -> np.ndarray:
     return d / np.linalg.norm(d, axis=1, keepdims=True)
 
 
-def glare_cue(s: SkySamples, min_pixels: int = 3, max_fraction: float = 0.5) -> Cue:
-    """The brightest sky lies around the sun: the mean direction of the clipped sky pixels of the frames
-    where some, but not most, of the sky is clipped. Broad (it is pulled toward the frame's edge when the sun
-    is outside it), but it fires on low suns behind trees or clouds, where neither the disc nor a clean sky
-    gradient can be read."""
-    hits = [(n, d) for n, d, sky in s.glare if d is not None and n >= min_pixels and n <= max_fraction * sky]
+def glare_cue(s: SkySamples, min_pixels: int = 3, max_span: float = 0.9) -> Cue:
+    """The brightest sky lies around the sun: the mean direction of the clipped sky pixels, in the frames
+    where the clipped sky does not run from edge to edge (an overcast sky blown out across the frame says
+    nothing of the sun). Broad, and broader the larger the clipped region, but it fires on low suns behind
+    trees or clouds and on glare too large for a disc, where neither the disc nor a clean gradient can be
+    read."""
+    hits = [(n, d, size) for n, d, sky, size, span in s.glare
+            if d is not None and n >= min_pixels and span <= max_span]
     detail = {"frames_with_glare": len(hits)}
     if not hits:
         return Cue("glare", False, None, 180.0, detail)
-    v = np.sum([np.sqrt(n) * d for n, d in hits], axis=0)
+    v = np.sum([np.sqrt(n) * d for n, d, _ in hits], axis=0)
     v /= np.linalg.norm(v)
-    scatter = float(np.degrees(np.sqrt(np.mean([np.arccos(np.clip(d @ v, -1, 1)) ** 2 for _, d in hits]))))
-    sigma = float(np.hypot(GLARE_SIGMA_DEG, scatter))
+    scatter = float(np.degrees(np.sqrt(np.mean([np.arccos(np.clip(d @ v, -1, 1)) ** 2 for _, d, _ in hits]))))
+    size = float(np.median([z for _, _, z in hits]))
+    sigma = float(np.sqrt(GLARE_SIGMA_DEG ** 2 + scatter ** 2 + (0.5 * size) ** 2))
+    detail["size_deg"] = round(size, 2)
     return Cue("glare", True, v, sigma, detail, vmf_loglik(v, sigma))
+
+
+def distinct_views(poses, min_angle_deg: float = 3.0) -> int:
+    """How many of the camera orientations differ from every earlier one by at least ``min_angle_deg``: a
+    static camera's eight frames are one view of the sky, a pan's eight are eight."""
+    kept: list[np.ndarray] = []
+    for R in poses:
+        R = np.asarray(R)
+        if all(np.degrees(np.arccos(np.clip((np.trace(K.T @ R) - 1) / 2, -1, 1))) >= min_angle_deg for K in kept):
+            kept.append(R)
+    return max(len(kept), 1)
 
 
 def sky_cue(frames, poses, hfovs, seed: int = 0, n_coarse: int = None, min_pixels: int = 60,
@@ -408,7 +431,7 @@ def sky_cue(frames, poses, hfovs, seed: int = 0, n_coarse: int = None, min_pixel
     best, r_best, t_best = fine[k], float(rf[k]), float(tf[k])
     r2 = 1.0 - r_best / max(fit.var_y, 1e-12)
     # residual -> log-likelihood: Gaussian noise at the best fit's level over an effective number of pixels
-    n_eff = min(len(s.log_y), 40 * max(fit.n_frames, 1)) / temperature
+    n_eff = min(len(s.log_y), 40 * distinct_views(poses)) / temperature  # a repeated view adds no information
     sigma2 = max(r_best, 1e-4)
 
     memo[(coarse.shape, coarse[:1].tobytes(), coarse[-1:].tobytes())] = -0.5 * n_eff * (r - r_best) / sigma2

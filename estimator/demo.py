@@ -1,7 +1,8 @@
 """``sunlit demo``: the main job on built-in defaults.
 
 1. render a short synthetic sequence with a known sun (datagen, Blender);
-2. estimate the sun from its frames and poses with the shipped model (four-stage, ONNX Runtime);
+2. estimate the sun from its frames and poses with the default method (``--method auto``: the shipped
+   network, ONNX Runtime, fused with the physical cues where the fusion card's test figures say so);
 3. print the estimate, the truth and the error;
 4. write a picture of the per-frame estimates and the result on the sky dome, next to the frames.
 """
@@ -34,8 +35,9 @@ def run(args) -> int:
     from datagen.config import load_config
     from datagen.render import render_dataset
 
+    from .e2e import load_e2e_model
     from .footage import load_footage
-    from .four_stage import estimate_sequence
+    from .fusion import describe_cues, plan_method, run_estimate
     from .geometry import angular_error_deg, elevation_azimuth
     from .inference import load_model
 
@@ -49,10 +51,12 @@ def run(args) -> int:
     seq = data / "seq_000000"
     poses = json.loads((seq / "poses.json").read_text())
     truth = np.asarray(poses["sun_world"])
-    print("2/3 estimating the sun from the frames and camera poses (shipped model, ONNX Runtime)...")
-    model = load_model()
+    network, fused = plan_method("auto")
+    print(f"2/3 estimating the sun from the frames and camera poses ({'fused: ' if fused else ''}{network} "
+          f"network, ONNX Runtime{', physical cues' if fused else ''})...")
+    model = load_e2e_model(None) if network == "e2e" else load_model()
     fo = load_footage(seq, seq / "poses.json", work_width=int(model.card.get("work_width", 160)), warn=lambda m: None)
-    res = estimate_sequence(fo, model, 32, seed=0)
+    res = run_estimate(fo, network, model, fused, seed=0)
     el_t, az_t = elevation_azimuth(truth)
     err = float(angular_error_deg(res.sun_world, truth))
     print(f"3/3 result over {len(res.frames)} frames ({poses['path']} path):")
@@ -60,6 +64,9 @@ def run(args) -> int:
           f"(spread {res.spread_deg:.1f} deg)")
     print(f"    truth     elevation {float(el_t):6.1f} deg  azimuth {float(az_t):6.1f} deg")
     print(f"    error     {err:.1f} deg")
+    if fused:
+        for line in describe_cues(res):
+            print("    " + line.strip())
     js = res.as_json()
     js["truth_sun_world"] = truth.tolist()
     js["error_deg"] = err

@@ -20,8 +20,8 @@ from .geometry import angular_error_deg, camera_to_world, elevation_azimuth, sun
 
 FUSION_CARD = Path(__file__).with_name("assets") / "fusion.json"
 BANDS = ((0.0, 15.0, "el < 15"), (15.0, 35.0, "15 <= el < 35"), (35.0, 91.0, "el >= 35"))
-SIGMA_GRID = {"four-stage": (25.0, 40.0, 60.0), "e2e": (20.0, 30.0, 45.0)}
-TEMPERATURE_GRID = (1.0, 3.0, 10.0)
+SIGMA_GRID = {"four-stage": (25.0, 40.0, 60.0, 90.0), "e2e": (20.0, 30.0, 45.0, 60.0, 90.0)}
+TEMPERATURE_GRID = (1.0, 3.0, 10.0, 30.0)
 
 
 def naive_rule(frames, poses, hfovs) -> np.ndarray:
@@ -174,15 +174,20 @@ def evaluate_fused(data_dirs, out_dir="eval-fused", seed: int = 0, progress: boo
                     calibration.append({"network": net, "network_sigma_deg": sigma, "sky_temperature": temp,
                                         "median_deg": float(np.median(e)), "mean_deg": float(np.mean(e)),
                                         "spearman_error_vs_uncertainty": _spearman(e, 1 - c)})
-        # the fused median first; among settings within 1 deg of the best median, the best-ranking confidence
-        best_med = min(c["median_deg"] for c in calibration)
-        near = [c for c in calibration if c["median_deg"] <= best_med + 1.0]
+        # accuracy first (the mean of the median and the mean error: a median of 48 sequences alone jumps by
+        # degrees between neighbouring settings); among settings within 0.5 deg of the best, the best-ranking
+        # confidence, then the e2e network (it keeps the default estimate under 1.5 s)
+        for c in calibration:
+            c["score_deg"] = 0.5 * (c["median_deg"] + c["mean_deg"])
+        best = min(c["score_deg"] for c in calibration)
+        near = [c for c in calibration if c["score_deg"] <= best + 0.5]
         choice = max(near, key=lambda c: (np.nan_to_num(c["spearman_error_vs_uncertainty"], nan=-1),
-                                          -c["median_deg"]))
+                                          c["network"] == "e2e", -c["score_deg"]))
         card.update({"network": choice["network"],
                      "network_sigma_deg": {n: (choice["network_sigma_deg"] if n == choice["network"] else
-                                               min((c for c in calibration if c["network"] == n),
-                                                   key=lambda c: c["median_deg"])["network_sigma_deg"])
+                                               min((c for c in calibration if c["network"] == n and
+                                                    c["sky_temperature"] == choice["sky_temperature"]),
+                                                   key=lambda c: c["score_deg"])["network_sigma_deg"])
                                            for n in ("four-stage", "e2e")},
                      "sky_temperature": choice["sky_temperature"]})
     net_default = card.get("network", "e2e")

@@ -1,15 +1,17 @@
-"""Fusion of the sun cues (the network, the visible sun, the sky fit) and a confidence that ranks errors.
+"""Fusion of the sun cues (the network, the visible sun, the glare, the sky fit) and a confidence that ranks
+errors (docs/cues.md).
 
-Each cue is a log-likelihood over candidate sun directions (:class:`estimator.cues.Cue`). The network's
-estimate (four-stage or end-to-end) counts as a von Mises-Fisher vote whose width is calibrated on the
-validation footage: the networks are confident and wrong on skies unlike their training renders, so their
-vote is broad, and a physical cue that fires dominates. The fused sun is the maximum of the summed
-log-likelihood, on a near-uniform grid of the upper sphere and then on a fine cap around the best cell.
+Each cue is a log-likelihood over candidate sun directions (:class:`estimator.cues.Cue`), mixed with a
+uniform outlier. The network's estimate (four-stage or end-to-end) counts as a von Mises-Fisher vote whose
+width is calibrated on validation footage (the fusion card, ``assets/fusion.json``): the networks are
+confident and wrong on skies unlike their training renders, so their vote is broad and a physical cue that
+fires dominates. The fused sun is the maximum of the summed log-likelihood, integrated on the sky fit's
+near-uniform grid plus a fine cap around every sharp cue.
 
-The posterior of that sum gives ``expected_error_deg`` (the root mean square angle of the posterior around the
-fused sun) and ``confidence = exp(-expected_error_deg / CONFIDENCE_SCALE_DEG)`` in [0, 1]. ``uncertain`` is set
-when no physical cue fired, when two fired cues disagree beyond their uncertainties, or when the posterior is
-wide.
+``confidence`` is the posterior probability that the sun lies within ``CONFIDENCE_RADIUS_DEG`` of the fused
+sun; ``expected_error_deg`` is the posterior's root mean square angle about it. ``uncertain`` is set when no
+physical cue fired, when two fired cues disagree beyond their widths, or when the confidence is under
+``UNCERTAIN_BELOW``.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import numpy as np
 
 from .cues import GRID_MIN_ELEVATION_DEG, GRID_N, Cue, cap_directions, candidate_directions, vmf_loglik
 
-NETWORK_SIGMA_DEG = {"four-stage": 40.0, "e2e": 30.0}  # calibrated on validation (docs/results.md)
+NETWORK_SIGMA_DEG = {"four-stage": 40.0, "e2e": 30.0}  # defaults; the fusion card's calibrated widths win
 OUTLIER = {"network": 0.05, "visible_sun": 0.2, "glare": 0.3, "sky": 0.25}  # chance that a fired cue is wrong
 CONFIDENCE_RADIUS_DEG = 15.0  # confidence: the posterior probability that the sun is within this of the answer
 UNCERTAIN_BELOW = 0.5  # confidence under which the answer is called uncertain

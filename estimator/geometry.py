@@ -1,4 +1,4 @@
-"""Sun geometry in the project's frames (see shared/contracts.md).
+"""Sun geometry in the project's frames (docs/formats.md).
 
 World frame: Blender's, +Z up, +Y north, +X east. Camera frame: Blender's, +X right, +Y up, looking down -Z.
 Sun direction: unit vector from the scene towards the sun. Elevation above the horizon, azimuth clockwise

@@ -59,6 +59,7 @@ def run(**kw):
 
 if scenario == "static":
     scene.active_clip = clip
+    scene.sunlit.method = "four-stage"  # the frame convention; the fused cues read the scene camera's horizon
     cam.matrix_world = matrix(R0)
     scene.sunlit.frame_count = clip.frame_duration
     out["run"] = run()
@@ -87,6 +88,31 @@ elif scenario == "e2e":
     out["status"] = scene.sunlit.status
     sky = [n for n in scene.world.node_tree.nodes if n.bl_idname == "ShaderNodeTexSky"] if scene.world else []
     out["sky_turbidity"] = sky[0].turbidity if sky else None
+elif scenario == "fused":
+    animate_camera_along_poses()
+    scene.sunlit.method = "fused"
+    out["run"] = run()
+    out["lamp"] = lamp_dir()
+    out["props"] = {k: getattr(scene.sunlit, k) for k in ("confidence", "uncertain", "uncertain_reasons",
+                                                          "cues_summary", "status")}
+    area = bpy.context.window_manager.windows[0].screen.areas[0]  # the panel draws its words without error
+    area.type = "VIEW_3D"
+    from bl_ext.user_default.sunlit import ui  # noqa: E402
+
+    class _Layout:  # records what the panel would show
+        def __init__(self):
+            self.texts = []
+
+        def __getattr__(self, name):
+            def f(*a, **k):
+                if "text" in k:
+                    self.texts.append(k["text"])
+                return self
+            return f
+
+    lay = _Layout()
+    ui.draw_panel(lay, bpy.context)
+    out["panel"] = lay.texts
 elif scenario == "errors":
     before = sorted(o.name for o in scene.objects)
     out["no_clip"] = run()

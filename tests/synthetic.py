@@ -1,5 +1,5 @@
 """Small real data for tests without Blender: panoramas of the project's Lalonde-Matthews sky over a
-textured ground, and perspective sequences cut from them with their poses (shared/contracts.md layout)."""
+textured ground, and perspective sequences cut from them with their poses (docs/formats.md layout)."""
 
 from __future__ import annotations
 

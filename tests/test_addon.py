@@ -58,7 +58,7 @@ def test_static_camera_matches_cli(built, tmp_path):
     r = drive(built, "static", tmp_path)
     assert r["installed"] and r["run"] == {"result": ["FINISHED"]}
     assert r["props"]["static_camera"] is True
-    cli = cli_estimate(built[1], tmp_path, "--hfov", "60")  # static: world = first camera frame
+    cli = cli_estimate(built[1], tmp_path, "--hfov", "60", "--method", "four-stage")  # static: world = 1st camera
     expected = np.asarray(r["R0"]) @ np.asarray(cli["sun_world"])  # the add-on's world = scene camera orientation
     assert angular_error_deg(r["lamp"], expected) < 0.5
     assert angular_error_deg(r["sun_world"], r["lamp"]) < 1e-4
@@ -87,6 +87,22 @@ def test_e2e_method_sets_lamp_and_sky_turbidity(built, tmp_path):
     assert angular_error_deg(r["lamp"], cli["sun_world"]) < 0.5
     assert abs(r["turbidity"] - cli["sky"]["turbidity"]) < 1e-3 and r["turbidity"] != 9.5
     assert abs(r["sky_turbidity"] - r["turbidity"]) < 1e-3
+
+
+def test_fused_method_matches_cli_and_says_how_sure_it_is(built, tmp_path):
+    r = drive(built, "fused", tmp_path)
+    assert r["run"] == {"result": ["FINISHED"]}, r["run"]
+    seq_dir = built[1]
+    cli = cli_estimate(seq_dir, tmp_path, "--poses", str(seq_dir / "poses.json"), "--method", "fused")
+    assert angular_error_deg(r["lamp"], cli["sun_world"]) < 0.5
+    p = r["props"]
+    assert abs(p["confidence"] - cli["confidence"]) < 1e-4 and p["uncertain"] == cli["uncertain"]
+    assert "confidence" in p["status"] and ("UNCERTAIN" in p["status"]) == cli["uncertain"]
+    assert any(t.startswith("Confidence") for t in r["panel"])
+    if cli["uncertain"]:
+        assert any(t.startswith("Uncertain:") for t in r["panel"])
+    fired = [k for k, v in cli["cues"].items() if v["fired"]]
+    assert all(k in p["cues_summary"] for k in fired)
 
 
 def test_error_paths_report_and_change_nothing(built, tmp_path):

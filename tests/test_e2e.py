@@ -263,27 +263,45 @@ def test_panning_sequences_stay_within_their_arc(tmp_path):
         load_train_config(bad)
 
 
-def test_auto_picks_the_shipped_model_with_the_lower_heldout_error(tmp_path, monkeypatch):
+def test_auto_picks_the_shipped_network_with_the_lower_heldout_error(tmp_path, monkeypatch):
     from estimator import inference
     from estimator.evaluate import record_heldout
 
     fs, e2e = tmp_path / "fs.onnx", tmp_path / "e2e.onnx"
     monkeypatch.setattr(inference, "SHIPPED", {"four-stage": fs, "e2e": e2e})
-    assert inference.auto_method() == "four-stage"  # nothing shipped
+    assert inference.auto_network() == "four-stage"  # nothing shipped
     fs.write_bytes(b"x")
-    assert inference.auto_method() == "four-stage"
+    assert inference.auto_network() == "four-stage"
     e2e.write_bytes(b"x")
     e2e.with_suffix(".json").write_text(json.dumps({"kind": "e2e"}))
-    assert inference.auto_method() == "four-stage"  # no held-out figures: keep four-stage
+    assert inference.auto_network() == "four-stage"  # no held-out figures: keep four-stage
     rows = [{"path": "pan", "error_deg": 20.0, "four_stage_error_deg": 30.0},
             {"path": "panorama", "error_deg": 10.0, "four_stage_error_deg": 35.0}]
     report = {"stats": {"e2e sequence": {"median": 15.0, "mean": 15.0, "count": 2},
                         "four-stage sequence": {"median": 32.5, "mean": 32.5, "count": 2}}, "sequences": rows}
     record_heldout(report, e2e.with_suffix(".json"), fs.with_suffix(".json"))
-    assert inference.auto_method() == "e2e"  # better on both kinds of held-back footage
+    assert inference.auto_network() == "e2e"  # better on both kinds of held-back footage
     card = json.loads(e2e.with_suffix(".json").read_text())
     assert card["kind"] == "e2e" and card["heldout_by_kind"]["panorama cuts"]["median_deg"] == 10.0
     rows[0]["error_deg"] = 40.0  # better overall, worse on rendered sequences: auto keeps four-stage
     report["stats"]["e2e sequence"]["median"] = 25.0
     record_heldout(report, e2e.with_suffix(".json"), fs.with_suffix(".json"))
-    assert inference.auto_method() == "four-stage"
+    assert inference.auto_network() == "four-stage"
+
+
+def test_auto_picks_fused_only_where_its_test_figures_beat_both_networks(tmp_path, monkeypatch):
+    from estimator import inference
+
+    monkeypatch.setattr(inference, "ASSETS", tmp_path)
+    monkeypatch.setattr(inference, "SHIPPED", {"four-stage": tmp_path / "fs.onnx", "e2e": tmp_path / "e2e.onnx"})
+    (tmp_path / "fs.onnx").write_bytes(b"x")
+    assert inference.auto_method() == "four-stage"  # no fusion card
+    card = tmp_path / "fusion.json"
+    figs = {"four-stage": {"median": 50.0}, "e2e": {"median": 40.0}, "fused (e2e)": {"median": 45.0}}
+    card.write_text(json.dumps({"validation_figures": {**figs, "fused (e2e)": {"median": 10.0}}}))
+    assert inference.auto_method() == "four-stage"  # validation figures alone never decide
+    card.write_text(json.dumps({"test_figures": figs}))
+    assert inference.auto_method() == "four-stage"  # fused worse than the e2e network on the test split
+    figs["fused (e2e)"]["median"] = 20.0
+    card.write_text(json.dumps({"test_figures": figs}))
+    assert inference.auto_method() == "fused"

@@ -1,4 +1,4 @@
-"""Scene settings and results of the add-on (``scene.sunlit``, see shared/contracts.md)."""
+"""Scene settings and results of the add-on (``scene.sunlit``; formats in docs/formats.md)."""
 
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, FloatVectorProperty, IntProperty, StringProperty
