@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test install model model-e2e intrinsic clean
+.PHONY: demo test install model model-e2e intrinsic fusion clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -53,3 +53,16 @@ intrinsic: $(STAMP)
 	$(BIN)/sunlit render intrinsic/recipes/realistic-128.yaml --out $(DATA)/tri-real --count 500 --seed 400 --resume
 	$(BIN)/sunlit train intrinsic intrinsic/recipes/train-compact.yaml --data $(DATA)/tri-prim $(DATA)/tri-real --out $(INTRINSIC_RUN)
 	$(BIN)/sunlit eval intrinsic --checkpoint $(INTRINSIC_RUN)/best.pt --data $(DATA)/tri-prim $(DATA)/tri-real --out $(INTRINSIC_RUN)/eval
+
+# The fusion's calibration (docs/cues.md): render the validation and test footage (a scene family, sky and
+# camera responses that no training recipe uses; about 25 + 20 minutes here), calibrate on validation, report
+# the test split once; both land in estimator/assets/fusion.json, which --method auto reads. The linear renders
+# do not depend on the camera pipeline, and --develop draws each camera from (seed, index), so render plus
+# develop gives the committed reports' footage exactly.
+fusion: $(STAMP)
+	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --out $(DATA)/val-seq --count 48 --seed 70000 --resume
+	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --develop $(DATA)/val-seq
+	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --out $(DATA)/test-seq --count 40 --seed 80000 --resume
+	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --develop $(DATA)/test-seq
+	$(BIN)/sunlit eval estimator --method fused --data $(DATA)/val-seq --out docs/eval/fused-validation --calibrate --record-fusion-card validation
+	$(BIN)/sunlit eval estimator --method fused --data $(DATA)/test-seq --out docs/eval/fused-test --record-fusion-card test

@@ -18,10 +18,13 @@ def register(sub) -> None:
     global TRAIN_SUB, EVAL_SUB
     e = sub.add_parser(
         "estimate", help="estimate the sun direction from footage (folder of frames, image or video)",
-        description="Estimate one robust sun direction for a sequence: random crops of every frame, the "
-                    "single-image network, spatial aggregation per frame, calibration with the camera poses, "
-                    "temporal aggregation (four-stage method, Sec. 4.2.1). Without --poses the camera is taken "
-                    "as static and the world frame is the first frame's camera frame.")
+        description="Estimate one sun direction for a sequence, with how sure it is. The default (auto) "
+                    "fuses a shipped network (the four-stage method of Sec. 4.2.1 or the end-to-end model of "
+                    "Sec. 4.2.2) with physical cues read from the frames: the sun disc, its glare and a fit of "
+                    "the sky's brightness gradient (docs/cues.md); it prints each cue, a confidence and, when "
+                    "the cues disagree or none is informative, why the answer is uncertain. Without --poses the "
+                    "camera is taken as static and the world frame is the first frame's camera frame. Formats: "
+                    "docs/formats.md.")
     e.add_argument("path", help="folder of frames, one image, or a video file")
     e.add_argument("--poses", help="poses.json with R_world_from_camera per frame (docs/formats.md); PATH must hold the same frames")
     e.add_argument("--hfov", type=float, help="horizontal field of view in degrees (overrides poses.json)")

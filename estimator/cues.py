@@ -1,27 +1,34 @@
-"""Physically grounded sun cues, beyond the reference (which has none): the visible sun and the sky gradient.
+"""Physically grounded sun cues, beyond the reference (which has none): the visible sun, its glare and the sky
+gradient (docs/cues.md).
 
-Both read the 8-bit frames that the estimators see, through the camera poses and fields of view, and work in
+All read the 8-bit frames that the estimators see, through the camera poses and fields of view, and work in
 the world frame (+Z up, +Y north, +X east). Each returns a :class:`Cue`: what it said (a unit world sun
-vector), whether it fired, and a log-likelihood over candidate sun directions that :mod:`estimator.fusion`
-adds up.
+vector), whether it fired, its angular width and a log-likelihood over candidate sun directions that
+:mod:`estimator.fusion` adds up.
 
 **Visible sun** (:func:`visible_sun_cue`). In every frame, the fully clipped blobs (all three channels at
 the top of the range) are labelled. A sun disc with its glare is *compact* (it fills most of its enclosing
-circle), *small* (at most a few degrees across, never a large part of the frame), sits *in a bloom* (the
-surroundings at twice its radius are still bright and fall off outward, in every direction), and lies *on
-or just above the horizon* when the pose says where that is. White walls are large or angular and have a
-hard edge; specular glints have no bloom; an overcast sky is clipped over a large area. The blob centre
-through the intrinsics and the pose is a near-exact sun, so the cue's likelihood is sharp (a few degrees).
+circle), *a degree or a few across* (never a large part of the frame), *whole* (not cut by the frame's
+edge), sits *in a bloom* (its surroundings stay bright and do not brighten outward) and lies *on or above
+the horizon* when the pose says where that is. White walls are large or angular, specular glints are tiny
+and below the horizon, an overcast sky is clipped over a large area. The blob centre through the intrinsics
+and the pose is a near-exact sun.
+
+**Glare** (:func:`glare_cue`). The mean direction of the clipped sky pixels, in frames where the clipped sky
+does not run from edge to edge: broad, but it reads low suns behind trees or cloud and glare too large for a
+disc.
 
 **Sky** (:func:`sky_cue`). Sky pixels follow a documented rule (:func:`sky_mask`): above the horizon, smooth
 (small gradient of log luminance), not vegetation-green, not dark, and in a region that reaches the top of
 the frame. Their luminance, linearised as sRGB, is fitted by Preetham's distribution (Appendix A, Eq. A.2) in
-the log domain, ``log Y = a log F(theta, gamma; sun, T) + c_frame``: one exposure offset per frame and one
-shared slope ``a`` that absorbs the unknown tone curve's contrast. For every candidate sun and turbidity the
-nuisances have a closed form, so the whole sphere of candidates is scored at once (a coarse grid, then a fine
-one around the best). Clipped pixels are left out of the fit; their direction still counts against suns
-that would make them darker than the unclipped sky. The residual profile becomes the log-likelihood; a sky
-with too little dynamic range or too few pixels (overcast, no sky in view) makes the cue not fire.
+the log domain, ``log Y = a log F(theta, gamma; sun, T) + h b(theta) + c_frame``: one exposure offset per
+frame, one shared slope ``a`` that absorbs the unknown tone curve's contrast, and a free horizon-brightening
+term ``h b`` (real and physically based skies brighten toward the horizon more than Preetham's). For every
+candidate sun and turbidity the nuisances have a closed form, so the whole sphere of candidates is scored at
+once (a coarse grid, then a fine one around the best). Clipped pixels must be predicted at least as bright as
+the clip level. The residual profile becomes the log-likelihood, counting one independent view per distinct
+camera orientation (a static camera's frames repeat one view); a sky with too little dynamic range or too few
+pixels (overcast, no sky in view) makes the cue not fire.
 """
 
 from __future__ import annotations
@@ -177,16 +184,16 @@ def visible_sun_cue(frames, poses, hfovs, min_score: float = 0.35) -> Cue:
         b = detect_sun_blob(img, hf, R)
         per_frame.append(None if b is None else round(b["score"], 3))
         if b is not None and b["score"] >= min_score:
-            hits.append((b["score"], np.asarray(R) @ b["sun_camera"]))
+            hits.append((b["score"], np.asarray(R) @ b["sun_camera"], R))
     detail = {"frames_detected": int(len(hits)), "frames": len(per_frame)}
     if not hits:
         return Cue("visible_sun", False, None, 180.0, detail)
-    wts = np.array([s for s, _ in hits])
-    v = (wts[:, None] * np.stack([d for _, d in hits])).sum(axis=0)
+    wts = np.array([s for s, _, _ in hits])
+    v = (wts[:, None] * np.stack([d for _, d, _ in hits])).sum(axis=0)
     v /= np.linalg.norm(v)
-    # many frames agreeing make it surer; frames that disagree widen it
-    scatter = float(np.degrees(np.sqrt(np.mean([np.arccos(np.clip(d @ v, -1, 1)) ** 2 for _, d in hits]))))
-    sigma = float(np.hypot(SUN_SIGMA_DEG / np.sqrt(len(hits)), scatter))
+    # many distinct views agreeing make it surer (a static camera's frames are one view); disagreement widens it
+    scatter = float(np.degrees(np.sqrt(np.mean([np.arccos(np.clip(d @ v, -1, 1)) ** 2 for _, d, _ in hits]))))
+    sigma = float(np.hypot(SUN_SIGMA_DEG / np.sqrt(distinct_views([R for _, _, R in hits])), scatter))
     detail["score"] = float(wts.max())
     return Cue("visible_sun", True, v, sigma, detail, vmf_loglik(v, sigma))
 

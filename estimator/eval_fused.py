@@ -210,7 +210,7 @@ def evaluate_fused(data_dirs, out_dir="eval-fused", seed: int = 0, progress: boo
     }
     per = {k: _breakdown(rows, v) for k, v in errs.items() if len(v) == len(rows)}
     summary_cues = {k: _summary(v) for k, v in errs.items() if len(v) != len(rows)}
-    split = split_name or ("validation" if calibrate else "evaluation")
+    split = split_name or ("validation" if calibrate else "test" if record == "test" else "evaluation")
     lines = [f"fused estimator on {len(rows)} sequences ({split}; {int(sum(r['static'] for r in rows))} static, "
              f"{int(sum(r['sun_in_view'] for r in rows))} with the sun in view, "
              f"{int(sum(r['elevation'] < 15 for r in rows))} with the sun below 15 deg)",

@@ -33,6 +33,9 @@ def register(sub) -> None:
 
 
 def cmd_train(args) -> int:
+    from estimator.outputs import check_output_dir
+
+    check_output_dir(args.out, "--out")
     from .train import load_config, train
 
     train(load_config(args.config, args.preset), args.data, args.out, args.resume, log=lambda m: print(m, file=sys.stderr))
@@ -40,6 +43,9 @@ def cmd_train(args) -> int:
 
 
 def cmd_eval(args) -> int:
+    from estimator.outputs import check_output_dir
+
+    check_output_dir(args.out, "--out")
     from .evaluate import evaluate
 
     print(evaluate(args.checkpoint, args.data, args.out)["text"])
@@ -47,6 +53,9 @@ def cmd_eval(args) -> int:
 
 
 def cmd_decompose(args) -> int:
+    from estimator.outputs import check_output_dir
+
+    check_output_dir(args.out, "--out")
     from .evaluate import decompose
 
     for r in decompose(args.images, args.checkpoint, args.out):

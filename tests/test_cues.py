@@ -38,7 +38,8 @@ def _sun_frame(el, az, yaw, pitch, hfov=60.0, seed=0):
     pano = _ground(render_lm(2048, p), 0.05)
     R = camera_pose(yaw, pitch)
     rng = np.random.default_rng(seed)
-    img = resize_to_width(apply(perspective_from_equirect(pano, R, hfov, 320, 240), _pipeline(rng, seed)), 160)
+    img = resize_to_width(apply(perspective_from_equirect(pano, R, hfov, 320, 240),
+                                _pipeline(rng, seed, bloom=0.02)), 160)  # glare of a real lens, strong end
     return img, R, sun_vector(el, az)
 
 

@@ -120,3 +120,48 @@ def test_camera_pipeline_deterministic_and_clips():
     assert a[:3, :3].min() >= 235  # highlights clip to white (up to JPEG ringing)
     other = camera_pipeline.apply(img, {**params, "noise_seed": params["noise_seed"] + 1})
     assert not np.array_equal(a, other)
+
+
+def test_develop_reapplies_a_camera_pipeline_deterministically(tmp_path):
+    """--develop: every view's image.png comes again from its image.exr through the new pipeline; twice gives
+    the same bytes; a config that differs outside 'pipeline' is refused by name."""
+    import json
+
+    import numpy as np
+    import yaml
+
+    from datagen.config import load_config
+    from datagen.develop import develop_dataset
+    from datagen.render import prepare_dataset
+    from estimator.errors import InputError
+    from estimator.exr import write_exr
+
+    base = tmp_path / "base.yaml"
+    base.write_text("output: {kind: sequence, frames: 2}\n")
+    ds = tmp_path / "ds"
+    prepare_dataset(load_config(base), ds, 2, 5, False, None)
+    rng = np.random.default_rng(0)
+    for s in range(2):
+        for f in range(2):
+            view = ds / f"seq_{s:06d}" / f"frame_{f:02d}"
+            view.mkdir(parents=True)
+            write_exr(view / "image.exr", (rng.random((24, 32, 3)) * 2).astype(np.float32))
+            (view / "meta.json").write_text(json.dumps({"seed": 5, "camera_pipeline": None}))
+    new = tmp_path / "new.yaml"
+    new.write_text("output: {kind: sequence, frames: 2}\n"
+                   "pipeline: {per_sequence: true, tone: [log], bloom: [0.01, 0.02], vignette: [0.1, 0.2]}\n")
+    assert develop_dataset(load_config(new), ds, progress=False) == 4
+    m0 = json.loads((ds / "seq_000000/frame_00/meta.json").read_text())["camera_pipeline"]
+    m1 = json.loads((ds / "seq_000000/frame_01/meta.json").read_text())["camera_pipeline"]
+    assert m0["tone"] == "log" and 0.01 <= m0["bloom"] <= 0.02
+    assert {k: v for k, v in m0.items() if k != "noise_seed"} == {k: v for k, v in m1.items() if k != "noise_seed"}
+    assert m0["noise_seed"] != m1["noise_seed"]  # one camera per shot, each frame its own noise
+    first = (ds / "seq_000001/frame_01/image.png").read_bytes()
+    develop_dataset(load_config(new), ds, progress=False)
+    assert (ds / "seq_000001/frame_01/image.png").read_bytes() == first
+    rec = yaml.safe_load((ds / "dataset.yaml").read_text())
+    assert rec["developed"] is True and rec["config"]["pipeline"]["tone"] == ["log"]
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("output: {kind: sequence, frames: 3}\n")
+    with pytest.raises(InputError, match="output"):
+        develop_dataset(load_config(bad), ds, progress=False)

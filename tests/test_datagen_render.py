@@ -239,3 +239,43 @@ def test_ctrl_c_stops_a_render_within_seconds_and_resume_completes_it(tmp_path):
                          capture_output=True, text=True)
     assert chk.returncode == 0, chk.stdout
     assert "checked 6 samples: OK" in chk.stdout
+
+
+def test_scattering_sky_bake_puts_the_bright_sky_under_the_sun():
+    """Blender's MULTIPLE_SCATTERING sky baked to an equirectangular image: the brightest sky lies at the sun's
+    azimuth (sun_rotation = atan2(dx, dy)), in the layout of estimator.sky.equirect_directions."""
+    from datagen import blender_scene as bs
+    from estimator.geometry import elevation_azimuth, sun_vector
+    from estimator.sky import equirect_directions, luminance
+
+    d = equirect_directions(128)
+    for el, az in ((20.0, 100.0), (8.0, 250.0), (45.0, 10.0)):
+        img = bs.bake_scattering_sky("MULTIPLE_SCATTERING", sun_vector(el, az), 128)
+        assert img.shape == (64, 128, 3) and np.isfinite(img).all()
+        y = np.where(d[..., 2] > 0, luminance(img), 0)
+        _, az_peak = elevation_azimuth(d[np.unravel_index(np.argmax(y), y.shape)])
+        assert abs((float(az_peak) - az + 180) % 360 - 180) < 8.0, (el, az, az_peak)
+
+
+def test_park_sequence_under_a_scattering_sky_with_the_sun_in_view(tmp_path):
+    cfg = _cfg(tmp_path, "scene: {kind: park}\n"
+                         "sky: {model: multiple_scattering, cloud_probability: 1.0}\n"
+                         "sun: {elevation_deg: [5, 10]}\n"
+                         "camera: {sun_in_view_probability: 1.0}\n"
+                         "output: {kind: sequence, frames: 2, path: static}\n"
+                         "pipeline: {per_sequence: true, bloom: [0.01, 0.01], tone: [aces]}\n"
+                         "image: {width: 64, height: 48, samples: 4, normal: false, depth: false}\n")
+    rep = render_dataset(cfg, tmp_path / "ds", count=1, seed=21, progress=False)
+    assert not rep.failed, rep.failed
+    seq = tmp_path / "ds" / "seq_000000"
+    poses = json.loads((seq / "poses.json").read_text())
+    assert poses["path"] == "static" and poses["sun_in_view"] is True
+    m0 = json.loads((seq / "frame_00/meta.json").read_text())
+    m1 = json.loads((seq / "frame_01/meta.json").read_text())
+    assert m0["sky"]["model"] == "multiple_scattering" and m0["sky"]["sun_strength"] > 0
+    assert m0["scene"]["kind"] == "park" and m0["sky"]["clouds"] is not None
+    assert m0["camera_pipeline"]["tone"] == m1["camera_pipeline"]["tone"] == "aces"  # one camera per shot
+    assert m0["R_world_from_camera"] == m1["R_world_from_camera"]
+    c = np.asarray(m0["sun_camera"])  # the sun is in front of the camera, inside the field of view
+    assert c[2] < 0 and abs(np.degrees(np.arctan2(c[0], -c[2]))) < m0["hfov_deg"] / 2
+    assert check_dataset(tmp_path / "ds").ok

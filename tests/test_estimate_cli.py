@@ -77,7 +77,15 @@ def test_shipped_model_is_the_default_and_plots(seq, tmp_path):
     r = run([folder, "--poses", folder / "poses.json", "--json", tmp_path / "d.json", "--plot", tmp_path / "d.png"])
     assert r.returncode == 0, r.stderr
     js = json.loads((tmp_path / "d.json").read_text())
-    assert js["model"].startswith("sunnet")
+    from estimator.fusion import plan_method
+
+    network, fused = plan_method("auto")  # what the shipped cards make the default
+    assert js["method"] == ("fused" if fused else network)
+    assert js["model"].startswith("e2e" if network == "e2e" else "sunnet")
+    if fused:
+        assert 0 <= js["confidence"] <= 1 and isinstance(js["uncertain"], bool)
+        assert set(js["cues"]) == {"network", "visible_sun", "glare", "sky"}
+        assert js["network_method"] == network and "confidence" in r.stdout
     assert (tmp_path / "d.png").read_bytes()[:4] == b"\x89PNG"
 
 
@@ -89,7 +97,8 @@ def test_demo_runs_on_defaults(tmp_path):
     for word in ("estimate", "truth", "error", "estimate.png"):
         assert word in r.stdout
     js = json.loads((tmp_path / "demo/estimate.json").read_text())
-    assert 0 <= js["error_deg"] <= 180 and len(js["frames"]) == 8
+    truth, est = np.asarray(js["truth_sun_world"]), np.asarray(js["sun_world"])
+    assert abs(js["error_deg"] - float(angular_error_deg(est, truth))) < 1e-6 and len(js["frames"]) == 8
     assert (tmp_path / "demo/estimate.png").stat().st_size > 10_000
 
 

@@ -1,0 +1,44 @@
+"""Accuracy regression of the shipped models on committed footage (tier 3): four rendered 8-frame sequences
+of the validation recipe (seeds 90000 to 90003, outside both the validation and the test split), read as a
+user's footage. A model or fusion change that loses accuracy fails here; the thresholds are the figures
+measured when the models shipped plus a stated margin (the test only runs the estimators, which are
+deterministic for a given seed)."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from estimator.e2e import load_e2e_model
+from estimator.footage import load_footage
+from estimator.fusion import plan_method, run_estimate
+from estimator.geometry import angular_error_deg
+from estimator.inference import load_model
+
+FOOTAGE = Path(__file__).with_name("data") / "footage"
+MARGIN_DEG = 10.0
+# measured at the commit that shipped the fusion card (median, max over the four sequences), degrees
+MEASURED = {"four-stage": (63.8, 81.9), "e2e": (42.3, 49.2), "fused": (30.2, 49.4)}
+
+
+def _errors(network: str, fused: bool) -> list[float]:
+    model = load_e2e_model(None) if network == "e2e" else load_model(None)
+    out = []
+    for seq in sorted(FOOTAGE.glob("seq_*")):
+        fo = load_footage(seq, seq / "poses.json", work_width=int(model.card.get("work_width", 160)),
+                          warn=lambda m: None)
+        truth = np.asarray(json.loads((seq / "poses.json").read_text())["sun_world"])
+        res = run_estimate(fo, network, model, fused, seed=0)
+        out.append(float(angular_error_deg(res.sun_world, truth)))
+    return out
+
+
+@pytest.mark.parametrize("method", ["four-stage", "e2e", "fused"])
+def test_shipped_models_keep_their_accuracy(method):
+    assert len(list(FOOTAGE.glob("seq_*"))) == 4
+    network, fused = (plan_method("fused")) if method == "fused" else (method, False)
+    err = _errors(network, fused)
+    med, worst = MEASURED[method]
+    assert np.median(err) <= med + MARGIN_DEG, err
+    assert max(err) <= worst + MARGIN_DEG, err
