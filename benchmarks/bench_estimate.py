@@ -25,8 +25,21 @@ def wall(seq: Path, method: str, reps: int = 3) -> float:
     times = []
     for _ in range(reps):
         t = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "estimator.cli", "estimate", str(seq), "--poses", str(seq / "poses.json"),
-                        "--method", method], check=True, capture_output=True)
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "estimator.cli",
+                "estimate",
+                str(seq),
+                "--poses",
+                str(seq / "poses.json"),
+                "--method",
+                method,
+            ],
+            check=True,
+            capture_output=True,
+        )
         times.append(time.perf_counter() - t)
     return statistics.median(times)
 
@@ -42,14 +55,22 @@ def split(seq: Path) -> dict:
     network, fused = plan_method("auto")
     model = load_e2e_model(None) if network == "e2e" else load_model(None)
     t1 = time.perf_counter()
-    fo = load_footage(seq, seq / "poses.json", work_width=int(model.card.get("work_width", 160)), warn=lambda m: None)
+    fo = load_footage(
+        seq, seq / "poses.json", work_width=int(model.card.get("work_width", 160)), warn=lambda m: None
+    )
     t2 = time.perf_counter()
     res = run_estimate(fo, network, model, fused)
     t3 = time.perf_counter()
     tm = res.timings
-    out = {"method": f"{res.method} ({network})", "load model": t1 - t0, "decode": t2 - t1,
-           "network": tm.get("network_s", 0.0) + tm.get("crops_s", 0.0), "cues": tm.get("cues_s", 0.0),
-           "aggregation + fusion": tm.get("aggregation_s", 0.0) + tm.get("fusion_s", 0.0), "estimate": t3 - t2}
+    out = {
+        "method": f"{res.method} ({network})",
+        "load model": t1 - t0,
+        "decode": t2 - t1,
+        "network": tm.get("network_s", 0.0) + tm.get("crops_s", 0.0),
+        "cues": tm.get("cues_s", 0.0),
+        "aggregation + fusion": tm.get("aggregation_s", 0.0) + tm.get("fusion_s", 0.0),
+        "estimate": t3 - t2,
+    }
     return out
 
 
@@ -61,7 +82,10 @@ def main():
     print(f"`sunlit estimate` on {seq.name} ({n} frames), this machine:")
     for method in ("auto", "four-stage", "e2e", "fused"):
         w = wall(seq, method)
-        print(f"  --method {method:<11} {w:6.2f} s wall (target for the default {TARGET_S} s: ratio {w / TARGET_S:.2f})")
+        print(
+            f"  --method {method:<11} {w:6.2f} s wall "
+            f"(target for the default {TARGET_S} s: ratio {w / TARGET_S:.2f})"
+        )
     s = split(seq)
     print(f"split of the default ({s.pop('method')}), in process, model already imported:")
     for k, v in s.items():

@@ -45,15 +45,41 @@ def clip(minutes: float) -> Path:
     p = CACHE / f"testsrc-1080p-{minutes:g}min.mp4"
     if not p.is_file():
         print(f"  making {p.name} ...", flush=True)
-        subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-v", "error", "-y", "-f", "lavfi", "-i",
-                        "testsrc2=size=1920x1080:rate=24", "-t", str(60 * minutes), "-c:v", "libx264", "-preset",
-                        "ultrafast", "-g", "48", "-pix_fmt", "yuv420p", str(p)], check=True)
+        subprocess.run(
+            [
+                imageio_ffmpeg.get_ffmpeg_exe(),
+                "-v",
+                "error",
+                "-y",
+                "-f",
+                "lavfi",
+                "-i",
+                "testsrc2=size=1920x1080:rate=24",
+                "-t",
+                str(60 * minutes),
+                "-c:v",
+                "libx264",
+                "-preset",
+                "ultrafast",
+                "-g",
+                "48",
+                "-pix_fmt",
+                "yuv420p",
+                str(p),
+            ],
+            check=True,
+        )
     return p
 
 
 def measure(mode: str, path: Path, frames: int) -> dict:
-    r = subprocess.run([sys.executable, "-c", CHILD, mode, str(path), str(frames)], capture_output=True, text=True,
-                       cwd=ROOT, check=True)
+    r = subprocess.run(
+        [sys.executable, "-c", CHILD, mode, str(path), str(frames)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        check=True,
+    )
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 
@@ -61,20 +87,29 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--minutes", type=float, default=10.0)
     ap.add_argument("--frames", type=int, default=64)
-    ap.add_argument("--before-minutes", type=float, default=1.0,
-                    help="length of the clip on which the old whole-decode reader is timed (it takes minutes)")
+    ap.add_argument(
+        "--before-minutes",
+        type=float,
+        default=1.0,
+        help="length of the clip on which the old whole-decode reader is timed (it takes minutes)",
+    )
     a = ap.parse_args()
     print(f"1080p H.264 clips, {a.frames} sampled frames, this machine:")
     short = clip(a.before_minutes)
     for mode in ("decode-all", "seek"):
         m = measure(mode, short, a.frames)
-        print(f"  {a.before_minutes:g}-min clip, {mode:<10}: {m['s']:7.1f} s, peak {m['peak_mb']:6.0f} MB "
-              f"({m['frames']} frames)")
+        print(
+            f"  {a.before_minutes:g}-min clip, {mode:<10}: {m['s']:7.1f} s, peak {m['peak_mb']:6.0f} MB "
+            f"({m['frames']} frames)"
+        )
     long = clip(a.minutes)
     t = time.perf_counter()
     m = measure("seek", long, a.frames)
-    print(f"  {a.minutes:g}-min clip, seek      : {m['s']:7.1f} s, peak {m['peak_mb']:6.0f} MB ({m['frames']} frames; "
-          f"{time.perf_counter() - t:.1f} s with the process start)")
+    print(
+        f"  {a.minutes:g}-min clip, seek      : {m['s']:7.1f} s, peak {m['peak_mb']:6.0f} MB "
+        f"({m['frames']} frames; "
+        f"{time.perf_counter() - t:.1f} s with the process start)"
+    )
 
 
 if __name__ == "__main__":

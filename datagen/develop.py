@@ -47,7 +47,9 @@ def develop_dataset(cfg, out_dir: str | Path, progress: bool = True) -> int:
     old = dict(record.get("config") or {})
     for key in sorted(set(old) | set(new)):
         if key != "pipeline" and old.get(key) != new.get(key):
-            raise InputError(f"--develop: config section '{key}' differs from {meta_path}; only 'pipeline' may")
+            raise InputError(
+                f"--develop: config section '{key}' differs from {meta_path}; only 'pipeline' may"
+            )
     prefix = SAMPLE_PREFIX[record.get("kind", cfg.output.kind)]
     samples = sorted(p for p in out_dir.iterdir() if p.is_dir() and p.name.startswith(prefix))
     seed = int(record.get("seed", 0))

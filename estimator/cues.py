@@ -39,7 +39,7 @@ import numpy as np
 
 from .crops import srgb_decode
 from .geometry import camera_pose, pixel_direction_camera
-from .sky import luminance, perez, perez_coefficients
+from .sky import luminance, perez_coefficients
 
 CLIP_LEVEL = 250  # an 8-bit value at or above this is clipped
 SUN_MAX_RADIUS_DEG = 14.0  # a clipped sun blob (disc plus glare) is at most this big at ordinary exposures
@@ -70,8 +70,11 @@ class Cue:
     weight: float = 0.0  # set by the fusion: this cue's share of the fused posterior's precision
 
     def as_json(self) -> dict:
-        out = {"fired": bool(self.fired), "weight": float(self.weight),
-               "sigma_deg": float(self.sigma_deg) if np.isfinite(self.sigma_deg) else None}
+        out = {
+            "fired": bool(self.fired),
+            "weight": float(self.weight),
+            "sigma_deg": float(self.sigma_deg) if np.isfinite(self.sigma_deg) else None,
+        }
         if self.sun_world is not None:
             out["sun_world"] = [float(x) for x in self.sun_world]
         out.update({k: v for k, v in self.detail.items() if isinstance(v, (int, float, str, bool, list))})
@@ -111,14 +114,14 @@ def _linear_luminance(frame_u8: np.ndarray) -> np.ndarray:
 
 
 def _ring_mean(lum: np.ndarray, cy: float, cx: float, r0: float, r1: float) -> tuple[float, float]:
-    """(mean, fraction of the ring inside the frame) of ``lum`` in the annulus r0 <= r < r1 around (cy, cx)."""
+    """(mean, fraction of the ring inside the frame) of ``lum`` in the annulus r0 <= r < r1 about (cy, cx)."""
     h, w = lum.shape
     y0, y1 = int(max(0, np.floor(cy - r1))), int(min(h, np.ceil(cy + r1) + 1))
     x0, x1 = int(max(0, np.floor(cx - r1))), int(min(w, np.ceil(cx + r1) + 1))
     yy, xx = np.mgrid[y0:y1, x0:x1]
     r = np.hypot(yy + 0.5 - cy, xx + 0.5 - cx)
     m = (r >= r0) & (r < r1)
-    full = np.pi * (r1 ** 2 - r0 ** 2)
+    full = np.pi * (r1**2 - r0**2)
     if m.sum() == 0:
         return 0.0, 0.0
     return float(lum[yy[m], xx[m]].mean()), float(m.sum() / max(full, 1e-9))
@@ -153,7 +156,7 @@ def detect_sun_blob(frame_u8: np.ndarray, hfov_deg: float, R_world_from_camera=N
         radius_deg = r_max * deg_per_px
         if not SUN_MIN_RADIUS_DEG <= radius_deg <= SUN_MAX_RADIUS_DEG:
             continue
-        compact = min(1.0, area / (np.pi * r_max ** 2))
+        compact = min(1.0, area / (np.pi * r_max**2))
         if area < SUN_MIN_PIXELS or compact < SUN_MIN_COMPACTNESS:
             continue
         rb = max(r_max, 1.5)
@@ -166,13 +169,22 @@ def detect_sun_blob(frame_u8: np.ndarray, hfov_deg: float, R_world_from_camera=N
             continue
         sun_camera = pixel_direction_camera(cx, cy, w, h, hfov_deg)
         if R_world_from_camera is not None:
-            el = float(np.degrees(np.arcsin(np.clip((np.asarray(R_world_from_camera) @ sun_camera)[2], -1, 1))))
+            el = float(
+                np.degrees(np.arcsin(np.clip((np.asarray(R_world_from_camera) @ sun_camera)[2], -1, 1)))
+            )
             if el < -3.0:  # below the horizon: a reflection, a lamp, a glint on the ground
                 continue
         score = float(compact * min(1.0, bloom / 0.5))
         if best is None or score > best["score"]:
-            best = {"u": float(cx), "v": float(cy), "radius_deg": radius_deg, "compactness": float(compact),
-                    "bloom": float(bloom), "score": score, "sun_camera": sun_camera}
+            best = {
+                "u": float(cx),
+                "v": float(cy),
+                "radius_deg": radius_deg,
+                "compactness": float(compact),
+                "bloom": float(bloom),
+                "score": score,
+                "sun_camera": sun_camera,
+            }
     return best
 
 
@@ -191,7 +203,7 @@ def visible_sun_cue(frames, poses, hfovs, min_score: float = 0.35) -> Cue:
     wts = np.array([s for s, _, _ in hits])
     v = (wts[:, None] * np.stack([d for _, d, _ in hits])).sum(axis=0)
     v /= np.linalg.norm(v)
-    # many distinct views agreeing make it surer (a static camera's frames are one view); disagreement widens it
+    # distinct views that agree make it surer (a static camera's frames are one view); disagreement widens it
     scatter = float(np.degrees(np.sqrt(np.mean([np.arccos(np.clip(d @ v, -1, 1)) ** 2 for _, d, _ in hits]))))
     sigma = float(np.hypot(SUN_SIGMA_DEG / np.sqrt(distinct_views([R for _, _, R in hits])), scatter))
     detail["score"] = float(wts.max())
@@ -239,7 +251,7 @@ class SkySamples:
     clipped_dirs: np.ndarray  # (M, 3) world directions of clipped sky pixels
     clipped_frame: np.ndarray  # (M,) their frame index
     fraction: float  # mean sky fraction of the frames
-    glare: list  # per frame: (clipped sky pixels, their mean direction or None, sky pixels, RMS radius deg, span)
+    glare: list  # per frame: (clipped sky pixels, mean direction or None, sky pixels, RMS radius deg, span)
 
 
 def gather_sky(frames, poses, hfovs, per_frame: int = 90, seed: int = 0) -> SkySamples:
@@ -264,7 +276,9 @@ def gather_sky(frames, poses, hfovs, per_frame: int = 90, seed: int = 0) -> SkyS
             gl = cd.sum(axis=0)
             gl /= max(np.linalg.norm(gl), 1e-12)
             size = float(np.degrees(np.sqrt(np.mean(np.arccos(np.clip(cd @ gl, -1, 1)) ** 2))))
-            span = float((m & clipped).any(axis=0).mean())  # share of the frame's width the clipped sky covers
+            span = float(
+                (m & clipped).any(axis=0).mean()
+            )  # share of the frame's width the clipped sky covers
             glare.append((int(len(csel)), gl, int(m.sum()), size, span))
         else:
             glare.append((0, None, int(m.sum()), 0.0, 0.0))
@@ -272,8 +286,15 @@ def gather_sky(frames, poses, hfovs, per_frame: int = 90, seed: int = 0) -> SkyS
             csel = rng.choice(csel, 20, replace=False)
         cdirs.append(d.reshape(-1, 3)[csel])
         cfi.append(np.full(len(csel), i))
-    return SkySamples(np.concatenate(dirs), np.concatenate(ly), np.concatenate(fi), np.concatenate(cdirs),
-                      np.concatenate(cfi), float(np.mean(fr)) if fr else 0.0, glare)
+    return SkySamples(
+        np.concatenate(dirs),
+        np.concatenate(ly),
+        np.concatenate(fi),
+        np.concatenate(cdirs),
+        np.concatenate(cfi),
+        float(np.mean(fr)) if fr else 0.0,
+        glare,
+    )
 
 
 def candidate_directions(n: int, min_elevation_deg: float = -2.0) -> np.ndarray:
@@ -282,8 +303,8 @@ def candidate_directions(n: int, min_elevation_deg: float = -2.0) -> np.ndarray:
     m = int(np.ceil(n * 2 / (1 - lo)))
     k = np.arange(m) + 0.5
     z = 1 - 2 * k / m
-    phi = np.pi * (1 + 5 ** 0.5) * k
-    rxy = np.sqrt(1 - z ** 2)
+    phi = np.pi * (1 + 5**0.5) * k
+    rxy = np.sqrt(1 - z**2)
     d = np.stack([rxy * np.cos(phi), rxy * np.sin(phi), z], axis=-1)
     return d[z >= lo]
 
@@ -302,14 +323,21 @@ class SkyFit:
     def __init__(self, s: SkySamples, turbidities=SKY_TURBIDITIES):
         self.s = s
         self.turbidities = tuple(turbidities)
-        self.n_frames = int(max(s.frame.max() if len(s.frame) else -1,
-                                s.clipped_frame.max() if len(s.clipped_frame) else -1)) + 1
+        self.n_frames = (
+            int(
+                max(
+                    s.frame.max() if len(s.frame) else -1,
+                    s.clipped_frame.max() if len(s.clipped_frame) else -1,
+                )
+            )
+            + 1
+        )
         nf = max(self.n_frames, 1)
         self._onehot = np.eye(nf)[s.frame]
         self._counts = np.maximum(self._onehot.sum(axis=0), 1)
         self._frame_mean_y = (self._onehot.T @ s.log_y) / self._counts
         self.y_c = s.log_y - self._frame_mean_y[s.frame]
-        self.var_y = float(np.mean(self.y_c ** 2)) if len(s.log_y) else 0.0
+        self.var_y = float(np.mean(self.y_c**2)) if len(s.log_y) else 0.0
         self._dirs_all = np.concatenate([s.dirs, s.clipped_dirs])
         theta = np.minimum(np.arccos(np.clip(self._dirs_all[:, 2], -1, 1)), np.pi / 2 - 1e-3)
         self._coef = {t: perez_coefficients(t)[0] for t in self.turbidities}
@@ -334,9 +362,13 @@ class SkyFit:
         out = []
         for t in self.turbidities:
             A, B, C, D, E = self._coef[t]
-            x_all = self._theta_term[t][None] + np.log(np.maximum(1 + C * np.exp(D * gamma) + E * cosg ** 2, 1e-6))
-            x_all -= np.log((1 + A * np.exp(B)) * np.maximum(1 + C * np.exp(D * theta_sun) + E * np.cos(theta_sun) ** 2,
-                                                             1e-6))[:, None]
+            x_all = self._theta_term[t][None] + np.log(
+                np.maximum(1 + C * np.exp(D * gamma) + E * cosg**2, 1e-6)
+            )
+            x_all -= np.log(
+                (1 + A * np.exp(B))
+                * np.maximum(1 + C * np.exp(D * theta_sun) + E * np.cos(theta_sun) ** 2, 1e-6)
+            )[:, None]
             out.append(self._residual(x_all))
         r = np.stack(out)
         k = np.argmin(r, axis=0)
@@ -345,14 +377,14 @@ class SkyFit:
     def _residual(self, x_all: np.ndarray) -> np.ndarray:
         """``log Y = a x + h b + c_f``: slope ``a`` (bounded), horizon term ``h`` (bounded), offsets ``c_f``,
         least squares in closed form for every candidate at once."""
-        x, xcl = x_all[:, : self._n], x_all[:, self._n:]
+        x, xcl = x_all[:, : self._n], x_all[:, self._n :]
         xm = (x @ self._onehot) / self._counts
         xc = x - xm[:, self.s.frame]
         sxx = np.sum(xc * xc, axis=1)
         sxy = xc @ self.y_c
         if self.horizon:
             sxb = xc @ self._bc
-            det = np.maximum(sxx * self._bb - sxb ** 2, 1e-12)
+            det = np.maximum(sxx * self._bb - sxb**2, 1e-12)
             a = (sxy * self._bb - sxb * self._by) / det
             a = np.clip(a, *self.A_RANGE)
             h = np.clip((self._by - a * sxb) / max(self._bb, 1e-12), *self.H_RANGE)
@@ -363,7 +395,7 @@ class SkyFit:
         res = np.mean((self.y_c[None] - fit) ** 2, axis=1)
         if xcl.shape[1]:  # a clipped sky pixel must be predicted at least as bright as the clip level
             c = self._frame_mean_y[None] - a[:, None] * xm - h[:, None] * self._bm[None]  # exposure offsets
-            pred = a[:, None] * xcl + h[:, None] * self._b_all[None, self._n:] + c[:, self.s.clipped_frame]
+            pred = a[:, None] * xcl + h[:, None] * self._b_all[None, self._n :] + c[:, self.s.clipped_frame]
             res = res + np.mean(np.maximum(LOG_CLIP - pred, 0) ** 2, axis=1) * (xcl.shape[1] / x_all.shape[1])
         return res
 
@@ -377,7 +409,7 @@ def cap_directions(centre: np.ndarray, radius_deg: float, n: int) -> np.ndarray:
     e2 = np.cross(c, e1)
     k = np.arange(n)
     r = np.radians(radius_deg) * np.sqrt(k / max(n - 1, 1))
-    phi = k * np.pi * (3 - 5 ** 0.5)
+    phi = k * np.pi * (3 - 5**0.5)
     d = np.cos(r)[:, None] * c + np.sin(r)[:, None] * (np.cos(phi)[:, None] * e1 + np.sin(phi)[:, None] * e2)
     return d / np.linalg.norm(d, axis=1, keepdims=True)
 
@@ -388,8 +420,11 @@ def glare_cue(s: SkySamples, min_pixels: int = 3, max_span: float = 0.9) -> Cue:
     nothing of the sun). Broad, and broader the larger the clipped region, but it fires on low suns behind
     trees or clouds and on glare too large for a disc, where neither the disc nor a clean gradient can be
     read."""
-    hits = [(n, d, size) for n, d, sky, size, span in s.glare
-            if d is not None and n >= min_pixels and span <= max_span]
+    hits = [
+        (n, d, size)
+        for n, d, sky, size, span in s.glare
+        if d is not None and n >= min_pixels and span <= max_span
+    ]
     detail = {"frames_with_glare": len(hits)}
     if not hits:
         return Cue("glare", False, None, 180.0, detail)
@@ -397,7 +432,7 @@ def glare_cue(s: SkySamples, min_pixels: int = 3, max_span: float = 0.9) -> Cue:
     v /= np.linalg.norm(v)
     scatter = float(np.degrees(np.sqrt(np.mean([np.arccos(np.clip(d @ v, -1, 1)) ** 2 for _, d, _ in hits]))))
     size = float(np.median([z for _, _, z in hits]))
-    sigma = float(np.sqrt(GLARE_SIGMA_DEG ** 2 + scatter ** 2 + (0.5 * size) ** 2))
+    sigma = float(np.sqrt(GLARE_SIGMA_DEG**2 + scatter**2 + (0.5 * size) ** 2))
     detail["size_deg"] = round(size, 2)
     return Cue("glare", True, v, sigma, detail, vmf_loglik(v, sigma))
 
@@ -408,13 +443,24 @@ def distinct_views(poses, min_angle_deg: float = 3.0) -> int:
     kept: list[np.ndarray] = []
     for R in poses:
         R = np.asarray(R)
-        if all(np.degrees(np.arccos(np.clip((np.trace(K.T @ R) - 1) / 2, -1, 1))) >= min_angle_deg for K in kept):
+        if all(
+            np.degrees(np.arccos(np.clip((np.trace(K.T @ R) - 1) / 2, -1, 1))) >= min_angle_deg for K in kept
+        ):
             kept.append(R)
     return max(len(kept), 1)
 
 
-def sky_cue(frames, poses, hfovs, seed: int = 0, n_coarse: int = None, min_pixels: int = 60,
-            min_log_std: float = 0.05, temperature: float = 1.0, samples: SkySamples | None = None) -> Cue:
+def sky_cue(
+    frames,
+    poses,
+    hfovs,
+    seed: int = 0,
+    n_coarse: int = None,
+    min_pixels: int = 60,
+    min_log_std: float = 0.05,
+    temperature: float = 1.0,
+    samples: SkySamples | None = None,
+) -> Cue:
     """The sky cue over a sequence (module docstring). ``temperature`` widens the likelihood (the pixels are
     not independent); the fusion's calibration sets it."""
     s = samples if samples is not None else gather_sky(frames, poses, hfovs, seed=seed)
@@ -453,8 +499,12 @@ def sky_cue(frames, poses, hfovs, seed: int = 0, n_coarse: int = None, min_pixel
 
     support = np.concatenate([coarse, fine])
     ll = np.concatenate([loglik(coarse), loglik(fine)])
-    p = np.exp(ll - ll.max()) * np.concatenate([np.full(len(coarse), 4 * np.pi / n_coarse / 2),
-                                                np.full(len(fine), 2 * np.pi * (1 - np.cos(np.radians(9.0))) / 40)])
+    p = np.exp(ll - ll.max()) * np.concatenate(
+        [
+            np.full(len(coarse), 4 * np.pi / n_coarse / 2),
+            np.full(len(fine), 2 * np.pi * (1 - np.cos(np.radians(9.0))) / 40),
+        ]
+    )
     p /= p.sum()
     spread = float(np.degrees(np.sqrt(np.sum(p * np.arccos(np.clip(support @ best, -1, 1)) ** 2))))
     detail.update({"r2": round(float(r2), 4), "turbidity": t_best, "fit_spread_deg": round(spread, 2)})
@@ -470,5 +520,3 @@ def sky_cue(frames, poses, hfovs, seed: int = 0, n_coarse: int = None, min_pixel
         return _k * _f(dirs)
 
     return Cue("sky", True, best, sigma, detail, loglik_soft)
-
-

@@ -1,4 +1,4 @@
-"""``sunlit eval estimator --method fused``: every cue and every fusion on the same footage, by elevation band,
+"""``sunlit eval estimator --method fused``: every cue and every fusion on the same footage, by elevation,
 static against moving camera and sun in view or not, with the confidence's rank correlation with the error.
 
 On the validation split it can also choose the fusion's calibration (``--calibrate``: the network votes'
@@ -67,11 +67,19 @@ def _one(s: Path, fs_model, e2e_model, seed: int) -> dict:
     poses_path = s / "poses.json"
     meta = json.loads(poses_path.read_text()) if poses_path.is_file() else {}
     static = path_kind == "static" or all(np.allclose(R, fo.poses[0]) for R in fo.poses)
-    return {"name": s.name, "truth": truth, "elevation": float(elevation_azimuth(truth)[0]), "static": static,
-            "sun_in_view": bool(meta.get("sun_in_view", False)), "path": path_kind, "footage": fo,
-            "nets": {"four-stage": fs, "e2e": e2}, "cues": cues,
-            "naive": naive_rule(fo.frames, fo.poses, fo.hfovs),
-            "time": {"four-stage_s": t1 - t0, "e2e_s": t2 - t1, "cues_s": t3 - t2}}
+    return {
+        "name": s.name,
+        "truth": truth,
+        "elevation": float(elevation_azimuth(truth)[0]),
+        "static": static,
+        "sun_in_view": bool(meta.get("sun_in_view", False)),
+        "path": path_kind,
+        "footage": fo,
+        "nets": {"four-stage": fs, "e2e": e2},
+        "cues": cues,
+        "naive": naive_rule(fo.frames, fo.poses, fo.hfovs),
+        "time": {"four-stage_s": t1 - t0, "e2e_s": t2 - t1, "cues_s": t3 - t2},
+    }
 
 
 def _fuse_one(r: dict, net: str, sigma: float, temperature: float):
@@ -85,7 +93,7 @@ def _fuse_one(r: dict, net: str, sigma: float, temperature: float):
         c2 = copy.copy(c)
         if c.name == "sky" and c.loglik is not None:
             base = c.loglik
-            c2.loglik = (lambda d, _b=base, _t=temperature: _b(d) / _t)
+            c2.loglik = lambda d, _b=base, _t=temperature: _b(d) / _t
             c2.sigma_deg = c.sigma_deg * np.sqrt(temperature)
         cues.append(c2)
     return apply_cues(res, r["footage"], network_sigma_deg=sigma, cues=cues)
@@ -95,8 +103,13 @@ def _summary(err: np.ndarray) -> dict:
     err = np.asarray(err, dtype=np.float64)
     if err.size == 0:
         return {"n": 0}
-    return {"n": int(err.size), "median": float(np.median(err)), "mean": float(np.mean(err)),
-            "within_15": float(np.mean(err <= 15) * 100), "within_30": float(np.mean(err <= 30) * 100)}
+    return {
+        "n": int(err.size),
+        "median": float(np.median(err)),
+        "mean": float(np.mean(err)),
+        "within_15": float(np.mean(err <= 15) * 100),
+        "within_30": float(np.mean(err <= 30) * 100),
+    }
 
 
 def _spearman(a, b) -> float:
@@ -126,8 +139,15 @@ def _fused_errors(rows, net, sigma, temperature):
     return fused, err, conf
 
 
-def evaluate_fused(data_dirs, out_dir="eval-fused", seed: int = 0, progress: bool = True, calibrate: bool = False,
-                   record: str | None = None, split_name: str | None = None) -> dict:
+def evaluate_fused(
+    data_dirs,
+    out_dir="eval-fused",
+    seed: int = 0,
+    progress: bool = True,
+    calibrate: bool = False,
+    record: str | None = None,
+    split_name: str | None = None,
+) -> dict:
     """The report (see the module docstring). ``record``: ``validation`` (with ``calibrate``) or ``test``."""
     from tqdm import tqdm
 
@@ -147,12 +167,16 @@ def evaluate_fused(data_dirs, out_dir="eval-fused", seed: int = 0, progress: boo
     seqs = find_sequences(data_dirs)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    rows = [_one(s, fs_model, e2e_model, seed) for s in tqdm(seqs, desc="eval fused", unit="seq",
-                                                            disable=not progress)]
+    rows = [
+        _one(s, fs_model, e2e_model, seed)
+        for s in tqdm(seqs, desc="eval fused", unit="seq", disable=not progress)
+    ]
     truth = [r["truth"] for r in rows]
     errs: dict[str, np.ndarray] = {}
     for net in ("four-stage", "e2e"):
-        errs[net] = np.array([float(angular_error_deg(r["nets"][net].sun_world, t)) for r, t in zip(rows, truth)])
+        errs[net] = np.array(
+            [float(angular_error_deg(r["nets"][net].sun_world, t)) for r, t in zip(rows, truth)]
+        )
     errs["naive rule"] = np.array([float(angular_error_deg(r["naive"], t)) for r, t in zip(rows, truth)])
     fired = {}
     for name in ("visible_sun", "glare", "sky"):
@@ -171,9 +195,16 @@ def evaluate_fused(data_dirs, out_dir="eval-fused", seed: int = 0, progress: boo
             for sigma in SIGMA_GRID[net]:
                 for temp in TEMPERATURE_GRID:
                     _, e, c = _fused_errors(rows, net, sigma, temp)
-                    calibration.append({"network": net, "network_sigma_deg": sigma, "sky_temperature": temp,
-                                        "median_deg": float(np.median(e)), "mean_deg": float(np.mean(e)),
-                                        "spearman_error_vs_uncertainty": _spearman(e, 1 - c)})
+                    calibration.append(
+                        {
+                            "network": net,
+                            "network_sigma_deg": sigma,
+                            "sky_temperature": temp,
+                            "median_deg": float(np.median(e)),
+                            "mean_deg": float(np.mean(e)),
+                            "spearman_error_vs_uncertainty": _spearman(e, 1 - c),
+                        }
+                    )
         # accuracy first (the mean of the median and the mean error: a median of 48 sequences alone jumps by
         # degrees between neighbouring settings); among settings within 0.5 deg of the best, the best-ranking
         # confidence, then the e2e network (it keeps the default estimate under 1.5 s)
@@ -181,15 +212,35 @@ def evaluate_fused(data_dirs, out_dir="eval-fused", seed: int = 0, progress: boo
             c["score_deg"] = 0.5 * (c["median_deg"] + c["mean_deg"])
         best = min(c["score_deg"] for c in calibration)
         near = [c for c in calibration if c["score_deg"] <= best + 0.5]
-        choice = max(near, key=lambda c: (np.nan_to_num(c["spearman_error_vs_uncertainty"], nan=-1),
-                                          c["network"] == "e2e", -c["score_deg"]))
-        card.update({"network": choice["network"],
-                     "network_sigma_deg": {n: (choice["network_sigma_deg"] if n == choice["network"] else
-                                               min((c for c in calibration if c["network"] == n and
-                                                    c["sky_temperature"] == choice["sky_temperature"]),
-                                                   key=lambda c: c["score_deg"])["network_sigma_deg"])
-                                           for n in ("four-stage", "e2e")},
-                     "sky_temperature": choice["sky_temperature"]})
+        choice = max(
+            near,
+            key=lambda c: (
+                np.nan_to_num(c["spearman_error_vs_uncertainty"], nan=-1),
+                c["network"] == "e2e",
+                -c["score_deg"],
+            ),
+        )
+        card.update(
+            {
+                "network": choice["network"],
+                "network_sigma_deg": {
+                    n: (
+                        choice["network_sigma_deg"]
+                        if n == choice["network"]
+                        else min(
+                            (
+                                c
+                                for c in calibration
+                                if c["network"] == n and c["sky_temperature"] == choice["sky_temperature"]
+                            ),
+                            key=lambda c: c["score_deg"],
+                        )["network_sigma_deg"]
+                    )
+                    for n in ("four-stage", "e2e")
+                },
+                "sky_temperature": choice["sky_temperature"],
+            }
+        )
     net_default = card.get("network", "e2e")
     sigmas = card.get("network_sigma_deg", {})
     temp = float(card.get("sky_temperature", 1.0))
@@ -204,61 +255,107 @@ def evaluate_fused(data_dirs, out_dir="eval-fused", seed: int = 0, progress: boo
     uncertain = np.array([f.uncertain for f in fused_res[net_default]])
     rank = {
         f"{key}: error vs 1 - confidence": _spearman(errs[key], 1 - conf[net_default]),
-        "four-stage: error vs spread_deg": _spearman(errs["four-stage"], [r["nets"]["four-stage"].spread_deg
-                                                                          for r in rows]),
+        "four-stage: error vs spread_deg": _spearman(
+            errs["four-stage"], [r["nets"]["four-stage"].spread_deg for r in rows]
+        ),
         "e2e: error vs spread_deg": _spearman(errs["e2e"], [r["nets"]["e2e"].spread_deg for r in rows]),
     }
     per = {k: _breakdown(rows, v) for k, v in errs.items() if len(v) == len(rows)}
     summary_cues = {k: _summary(v) for k, v in errs.items() if len(v) != len(rows)}
     split = split_name or ("validation" if calibrate else "test" if record == "test" else "evaluation")
-    lines = [f"fused estimator on {len(rows)} sequences ({split}; {int(sum(r['static'] for r in rows))} static, "
-             f"{int(sum(r['sun_in_view'] for r in rows))} with the sun in view, "
-             f"{int(sum(r['elevation'] < 15 for r in rows))} with the sun below 15 deg)",
-             f"fusion: network {net_default}, network sigma {sigmas}, sky temperature {temp}", "",
-             "sequence error, degrees: median / mean / % within 15 / % within 30"]
-    groups = ["all", *[b[2] for b in BANDS], "static camera", "moving camera", "sun in view", "sun not in view"]
+    lines = [
+        f"fused estimator on {len(rows)} sequences ({split}; {int(sum(r['static'] for r in rows))} static, "
+        f"{int(sum(r['sun_in_view'] for r in rows))} with the sun in view, "
+        f"{int(sum(r['elevation'] < 15 for r in rows))} with the sun below 15 deg)",
+        f"fusion: network {net_default}, network sigma {sigmas}, sky temperature {temp}",
+        "",
+        "sequence error, degrees: median / mean / % within 15 / % within 30",
+    ]
+    groups = [
+        "all",
+        *[b[2] for b in BANDS],
+        "static camera",
+        "moving camera",
+        "sun in view",
+        "sun not in view",
+    ]
     for k, br in per.items():
-        lines.append(f"  {k:<20} " + " | ".join(
-            f"{g} {br[g]['median']:.1f}/{br[g]['mean']:.1f}/{br[g]['within_15']:.0f}/{br[g]['within_30']:.0f}"
-            if br[g]["n"] else f"{g} -" for g in groups[:1]))
+        a = br["all"]
+        lines.append(
+            f"  {k:<20} all {a['median']:.1f}/{a['mean']:.1f}/{a['within_15']:.0f}/{a['within_30']:.0f}"
+        )
     lines += ["", "by group (median, degrees; n):"]
     header = f"  {'':<20} " + " ".join(f"{g[:15]:>16}" for g in groups)
     lines.append(header)
     for k, br in per.items():
-        lines.append(f"  {k:<20} " + " ".join(f"{br[g]['median']:>10.1f} ({br[g]['n']:>2d})" if br[g]["n"]
-                                              else f"{'-':>16}" for g in groups))
+        lines.append(
+            f"  {k:<20} "
+            + " ".join(
+                f"{br[g]['median']:>10.1f} ({br[g]['n']:>2d})" if br[g]["n"] else f"{'-':>16}" for g in groups
+            )
+        )
     lines += ["", "cues where they fired:"]
     for name in ("visible_sun", "glare", "sky"):
         s_ = summary_cues.get(f"{name} (where fired)", {"n": 0})
-        lines.append(f"  {name:<12} fired on {int(fired[name].sum())} of {len(rows)}"
-                     + (f": median {s_['median']:.1f}, mean {s_['mean']:.1f}, {s_['within_15']:.0f} % within 15, "
-                        f"{s_['within_30']:.0f} % within 30" if s_["n"] else ""))
+        lines.append(
+            f"  {name:<12} fired on {int(fired[name].sum())} of {len(rows)}"
+            + (
+                f": median {s_['median']:.1f}, mean {s_['mean']:.1f}, {s_['within_15']:.0f} % within 15, "
+                f"{s_['within_30']:.0f} % within 30"
+                if s_["n"]
+                else ""
+            )
+        )
     lines += ["", "rank correlation (Spearman) with the error:"]
     lines += [f"  {k}: {v:.2f}" for k, v in rank.items()]
-    lines.append(f"  uncertain: {int(uncertain.sum())} of {len(rows)}; median error "
-                 f"{np.median(errs[key][uncertain]) if uncertain.any() else float('nan'):.1f} where uncertain, "
-                 f"{np.median(errs[key][~uncertain]) if (~uncertain).any() else float('nan'):.1f} where not")
+    lines.append(
+        f"  uncertain: {int(uncertain.sum())} of {len(rows)}; median error "
+        f"{np.median(errs[key][uncertain]) if uncertain.any() else float('nan'):.1f} where uncertain, "
+        f"{np.median(errs[key][~uncertain]) if (~uncertain).any() else float('nan'):.1f} where not"
+    )
     t = {k: float(np.mean([r["time"][k] for r in rows])) for k in rows[0]["time"]}
     lines.append("time per sequence: " + ", ".join(f"{k[:-2]} {1000 * v:.0f} ms" for k, v in t.items()))
-    plot_cumulative({k: v for k, v in errs.items() if len(v) == len(rows)}, out / "cumulative_error.png",
-                    f"Cues and fusion on {split} footage: cumulative angular error")
+    plot_cumulative(
+        {k: v for k, v in errs.items() if len(v) == len(rows)},
+        out / "cumulative_error.png",
+        f"Cues and fusion on {split} footage: cumulative angular error",
+    )
     _plot_confidence(errs[key], conf[net_default], uncertain, out / "confidence.png", key, save_figure)
-    lines.append(f"plots: {out / 'cumulative_error.png'}, {out / 'confidence.png'}; report: {out / 'report.json'}")
+    lines.append(
+        f"plots: {out / 'cumulative_error.png'}, {out / 'confidence.png'}; report: {out / 'report.json'}"
+    )
     seq_rows = []
     for i, r in enumerate(rows):
         f = fused_res[net_default][i]
-        seq_rows.append({"sequence": r["name"], "elevation_deg": r["elevation"], "static": r["static"],
-                         "sun_in_view": r["sun_in_view"], "path": r["path"],
-                         **{f"{k}_deg": float(v[i]) for k, v in errs.items() if len(v) == len(rows)},
-                         "confidence": float(f.confidence), "uncertain": bool(f.uncertain),
-                         "cues": {c.name: {"fired": bool(c.fired), "sigma_deg": float(c.sigma_deg)}
-                                  for c in r["cues"]}})
-    report = {"split": split, "data": [str(d) for d in data_dirs], "by_group": per, "cues": summary_cues,
-              "fired": {k: int(v.sum()) for k, v in fired.items()}, "rank_correlation": rank,
-              "uncertain": int(uncertain.sum()), "calibration": calibration,
-              "fusion": {"network": net_default, "network_sigma_deg": sigmas, "sky_temperature": temp},
-              "timing_ms": {k: 1000 * v for k, v in t.items()}, "sequences": seq_rows,
-              "evaluated": time.strftime("%Y-%m-%d %H:%M")}
+        seq_rows.append(
+            {
+                "sequence": r["name"],
+                "elevation_deg": r["elevation"],
+                "static": r["static"],
+                "sun_in_view": r["sun_in_view"],
+                "path": r["path"],
+                **{f"{k}_deg": float(v[i]) for k, v in errs.items() if len(v) == len(rows)},
+                "confidence": float(f.confidence),
+                "uncertain": bool(f.uncertain),
+                "cues": {
+                    c.name: {"fired": bool(c.fired), "sigma_deg": float(c.sigma_deg)} for c in r["cues"]
+                },
+            }
+        )
+    report = {
+        "split": split,
+        "data": [str(d) for d in data_dirs],
+        "by_group": per,
+        "cues": summary_cues,
+        "fired": {k: int(v.sum()) for k, v in fired.items()},
+        "rank_correlation": rank,
+        "uncertain": int(uncertain.sum()),
+        "calibration": calibration,
+        "fusion": {"network": net_default, "network_sigma_deg": sigmas, "sky_temperature": temp},
+        "timing_ms": {k: 1000 * v for k, v in t.items()},
+        "sequences": seq_rows,
+        "evaluated": time.strftime("%Y-%m-%d %H:%M"),
+    }
     (out / "report.json").write_text(json.dumps(report, indent=2))
     report["text"] = "\n".join(lines)
     (out / "report.txt").write_text(report["text"] + "\n")

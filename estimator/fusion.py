@@ -20,11 +20,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .cues import GRID_MIN_ELEVATION_DEG, GRID_N, Cue, cap_directions, candidate_directions, vmf_loglik
+from .cues import GRID_MIN_ELEVATION_DEG, GRID_N, Cue, candidate_directions, cap_directions, vmf_loglik
 
 NETWORK_SIGMA_DEG = {"four-stage": 40.0, "e2e": 30.0}  # defaults; the fusion card's calibrated widths win
 OUTLIER = {"network": 0.05, "visible_sun": 0.2, "glare": 0.3, "sky": 0.25}  # chance that a fired cue is wrong
-CONFIDENCE_RADIUS_DEG = 15.0  # confidence: the posterior probability that the sun is within this of the answer
+CONFIDENCE_RADIUS_DEG = (
+    15.0  # confidence: the posterior probability that the sun is within this of the answer
+)
 UNCERTAIN_BELOW = 0.5  # confidence under which the answer is called uncertain
 DISAGREE_SIGMAS = 3.0
 
@@ -40,7 +42,7 @@ class Fused:
 
 
 def robust_loglik(cue: Cue, dirs: np.ndarray) -> np.ndarray:
-    """A cue's log-likelihood as a mixture with a uniform outlier: with probability ``OUTLIER[cue]`` the cue is
+    """A cue's log-likelihood as a mixture with a uniform outlier: with probability ``OUTLIER[cue]`` a cue is
     wrong and says nothing. The uniform level relative to the cue's peak is ``sigma^2 / 2`` (a von
     Mises-Fisher peak density against 1 / 4 pi). Two sharp cues that disagree then leave two modes, and the
     posterior's width (hence the confidence) says so, instead of a sharp answer between or at one of them."""
@@ -67,8 +69,11 @@ def _support(active: list[Cue], n_grid: int):
     the caps' solid angles)."""
     grid = candidate_directions(n_grid, GRID_MIN_ELEVATION_DEG)
     w_grid = np.full(len(grid), 2 * np.pi * (1 - np.sin(np.radians(GRID_MIN_ELEVATION_DEG))) / len(grid))
-    sharp = [(c.sun_world, max(4.0 * c.sigma_deg, 5.0)) for c in active
-             if c.sun_world is not None and c.sigma_deg <= 12.0]
+    sharp = [
+        (c.sun_world, max(4.0 * c.sigma_deg, 5.0))
+        for c in active
+        if c.sun_world is not None and c.sigma_deg <= 12.0
+    ]
     if not sharp:
         return grid, w_grid, np.zeros((0, 3)), np.zeros(0)
     caps = np.concatenate([cap_directions(v, r, 100) for v, r in sharp])
@@ -101,7 +106,7 @@ def fuse(cues: list[Cue], n_grid: int = GRID_N) -> Fused:
     p = np.exp(ll - ll.max()) * area
     p /= p.sum()
     ang = np.arccos(np.clip(dirs @ best, -1, 1))
-    rms = float(np.degrees(np.sqrt(np.sum(p * ang ** 2))))
+    rms = float(np.degrees(np.sqrt(np.sum(p * ang**2))))
     conf = float(np.sum(p[ang <= np.radians(CONFIDENCE_RADIUS_DEG)]))
     # each cue's weight: its share of the precision at the fused sun
     prec = np.array([1.0 / max(c.sigma_deg, 0.5) ** 2 for c in active])
@@ -116,11 +121,15 @@ def fuse(cues: list[Cue], n_grid: int = GRID_N) -> Fused:
             a, b = active[a_i], active[b_i]
             lim = DISAGREE_SIGMAS * float(np.hypot(a.sigma_deg, b.sigma_deg))
             if _angle_deg(a.sun_world, b.sun_world) > max(lim, 15.0) and min(a.sigma_deg, b.sigma_deg) < 30:
-                reasons.append(f"the {a.name} and {b.name} cues disagree by "
-                               f"{_angle_deg(a.sun_world, b.sun_world):.0f} deg")
+                reasons.append(
+                    f"the {a.name} and {b.name} cues disagree by "
+                    f"{_angle_deg(a.sun_world, b.sun_world):.0f} deg"
+                )
     if conf < UNCERTAIN_BELOW:
-        reasons.append(f"the cues leave the sun uncertain (only {100 * conf:.0f} % probability of being within "
-                       f"{CONFIDENCE_RADIUS_DEG:.0f} deg)")
+        reasons.append(
+            f"the cues leave the sun uncertain (only {100 * conf:.0f} % probability of being within "
+            f"{CONFIDENCE_RADIUS_DEG:.0f} deg)"
+        )
     return Fused(best, rms, conf, bool(reasons), reasons, list(cues))
 
 
@@ -144,8 +153,13 @@ def physical_cues(footage, seed: int = 0, sky_temperature: float | None = None) 
         sky_temperature = fusion_settings()["sky_temperature"]
     poses, _ = cue_poses(footage)
     samples = gather_sky(footage.frames, poses, footage.hfovs, seed=seed)
-    return [visible_sun_cue(footage.frames, poses, footage.hfovs), glare_cue(samples),
-            sky_cue(footage.frames, poses, footage.hfovs, seed=seed, temperature=sky_temperature, samples=samples)]
+    return [
+        visible_sun_cue(footage.frames, poses, footage.hfovs),
+        glare_cue(samples),
+        sky_cue(
+            footage.frames, poses, footage.hfovs, seed=seed, temperature=sky_temperature, samples=samples
+        ),
+    ]
 
 
 def apply_cues(result, footage, seed: int = 0, network_sigma_deg: float | None = None, cues=None):
@@ -191,8 +205,12 @@ def fusion_settings() -> dict:
         except ValueError:
             card = {}
     sig = {**NETWORK_SIGMA_DEG, **(card.get("network_sigma_deg") or {})}
-    return {"network": card.get("network", "e2e"), "network_sigma_deg": sig,
-            "sky_temperature": float(card.get("sky_temperature", 1.0)), "card": card}
+    return {
+        "network": card.get("network", "e2e"),
+        "network_sigma_deg": sig,
+        "sky_temperature": float(card.get("sky_temperature", 1.0)),
+        "card": card,
+    }
 
 
 def plan_method(method: str, model_path=None, network: str | None = None) -> tuple[str, bool]:
@@ -237,10 +255,12 @@ def describe_cues(res) -> list[str]:
         if c.fired:
             lines.append(f"  cue {c.name}: fired, weight {c.weight:.2f}, about {c.sigma_deg:.0f} deg")
         else:
-            lines.append(f"  cue {c.name}: did not fire" + (f" ({c.detail['reason']})" if c.detail.get("reason")
-                                                          else ""))
+            lines.append(
+                f"  cue {c.name}: did not fire"
+                + (f" ({c.detail['reason']})" if c.detail.get("reason") else "")
+            )
     verdict = "UNCERTAIN: " + "; ".join(res.uncertain_reasons) if res.uncertain else "the cues agree"
-    lines.append(f"confidence {res.confidence:.2f} (expected error about {res.expected_error_deg:.0f} deg); {verdict}")
+    lines.append(
+        f"confidence {res.confidence:.2f} (expected error about {res.expected_error_deg:.0f} deg); {verdict}"
+    )
     return lines
-
-

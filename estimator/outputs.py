@@ -24,19 +24,25 @@ def _existing_ancestor(p: Path) -> Path:
     return p
 
 
-def check_output_file(path, flag: str) -> Path:
-    """``path`` as it will be written (symbolic links followed); InputError naming ``flag`` if it cannot be."""
-    p = Path(path)
-    real = Path(os.path.realpath(p))
+def _check_creatable(p: Path, real: Path, start: Path, flag: str) -> None:
+    """Refuse a pseudo file system, or a path whose first existing ancestor (from ``start`` up) is a file or
+    cannot be written."""
     if any(str(real) == fs or str(real).startswith(fs + "/") for fs in PSEUDO_FS):
         raise InputError(f"{flag}: {p} is on a pseudo file system ({real.parts[1]}); write to a real folder")
-    if real.is_dir():
-        raise InputError(f"{flag}: {p} is a folder; give a file name")
-    anc = _existing_ancestor(real.parent)
+    anc = _existing_ancestor(start)
     if not anc.is_dir():
         raise InputError(f"{flag}: cannot create {p}: {anc} is a file, not a folder")
     if not os.access(anc, os.W_OK | os.X_OK):
         raise InputError(f"{flag}: cannot write {p}: {anc} is not writable")
+
+
+def check_output_file(path, flag: str) -> Path:
+    """``path`` as it will be written (symbolic links followed); InputError naming ``flag`` when it can't."""
+    p = Path(path)
+    real = Path(os.path.realpath(p))
+    if real.is_dir():
+        raise InputError(f"{flag}: {p} is a folder; give a file name")
+    _check_creatable(p, real, real.parent, flag)
     if real.exists() and not os.access(real, os.W_OK):
         raise InputError(f"{flag}: cannot write {p}: the file is read-only")
     return real
@@ -46,15 +52,9 @@ def check_output_dir(path, flag: str) -> Path:
     """A folder that a command will create or fill; InputError naming ``flag`` if it cannot be."""
     p = Path(path)
     real = Path(os.path.realpath(p))
-    if any(str(real) == fs or str(real).startswith(fs + "/") for fs in PSEUDO_FS):
-        raise InputError(f"{flag}: {p} is on a pseudo file system; write to a real folder")
     if real.exists() and not real.is_dir():
         raise InputError(f"{flag}: {p} is a file, not a folder")
-    anc = _existing_ancestor(real)
-    if not anc.is_dir():
-        raise InputError(f"{flag}: cannot create {p}: {anc} is a file, not a folder")
-    if not os.access(anc, os.W_OK | os.X_OK):
-        raise InputError(f"{flag}: cannot write into {p}: {anc} is not writable")
+    _check_creatable(p, real, real, flag)
     return real
 
 

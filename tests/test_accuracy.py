@@ -26,8 +26,9 @@ def _errors(network: str, fused: bool) -> list[float]:
     model = load_e2e_model(None) if network == "e2e" else load_model(None)
     out = []
     for seq in sorted(FOOTAGE.glob("seq_*")):
-        fo = load_footage(seq, seq / "poses.json", work_width=int(model.card.get("work_width", 160)),
-                          warn=lambda m: None)
+        fo = load_footage(
+            seq, seq / "poses.json", work_width=int(model.card.get("work_width", 160)), warn=lambda m: None
+        )
         truth = np.asarray(json.loads((seq / "poses.json").read_text())["sun_world"])
         res = run_estimate(fo, network, model, fused, seed=0)
         out.append(float(angular_error_deg(res.sun_world, truth)))

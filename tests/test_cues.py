@@ -6,16 +6,32 @@ import pytest
 
 from datagen.camera_pipeline import apply
 from estimator.crops import perspective_from_equirect, resize_to_width
-from estimator.cues import Cue, detect_sun_blob, sky_cue, sky_mask, visible_sun_cue, vmf_loglik, frame_directions
+from estimator.cues import (
+    Cue,
+    detect_sun_blob,
+    frame_directions,
+    sky_cue,
+    sky_mask,
+    visible_sun_cue,
+    vmf_loglik,
+)
 from estimator.fusion import fuse, network_cue
 from estimator.geometry import angular_error_deg, camera_pose, pixel_direction_camera, sun_vector
 from estimator.sky import LMParams, equirect_directions, render_lm, render_preetham
 
 
 def _pipeline(rng, k, key=(0.1, 0.25), tone="srgb", bloom=0.01):
-    return {"exposure_key": float(rng.uniform(*key)), "white_balance": list(rng.uniform(0.95, 1.05, 3)),
-            "tone": tone, "blur_sigma_px": 0.3, "shot_noise": 0.003, "read_noise": 0.002, "jpeg_quality": 85,
-            "noise_seed": int(k), "bloom": bloom}
+    return {
+        "exposure_key": float(rng.uniform(*key)),
+        "white_balance": list(rng.uniform(0.95, 1.05, 3)),
+        "tone": tone,
+        "blur_sigma_px": 0.3,
+        "shot_noise": 0.003,
+        "read_noise": 0.002,
+        "jpeg_quality": 85,
+        "noise_seed": int(k),
+        "bloom": bloom,
+    }
 
 
 def _ground(pano, level=0.02):
@@ -25,8 +41,12 @@ def _ground(pano, level=0.02):
 
 
 def _frames(pano, poses, hfov, rng, tone="srgb", width=160):
-    return [resize_to_width(apply(perspective_from_equirect(pano, R, hfov, 320, 240), _pipeline(rng, k, tone=tone)),
-                            width) for k, R in enumerate(poses)]
+    return [
+        resize_to_width(
+            apply(perspective_from_equirect(pano, R, hfov, 320, 240), _pipeline(rng, k, tone=tone)), width
+        )
+        for k, R in enumerate(poses)
+    ]
 
 
 # ------------------------------------------------------------------------------------------ visible sun
@@ -38,13 +58,15 @@ def _sun_frame(el, az, yaw, pitch, hfov=60.0, seed=0):
     pano = _ground(render_lm(2048, p), 0.05)
     R = camera_pose(yaw, pitch)
     rng = np.random.default_rng(seed)
-    img = resize_to_width(apply(perspective_from_equirect(pano, R, hfov, 320, 240),
-                                _pipeline(rng, seed, bloom=0.02)), 160)  # glare of a real lens, strong end
+    img = resize_to_width(
+        apply(perspective_from_equirect(pano, R, hfov, 320, 240), _pipeline(rng, seed, bloom=0.02)), 160
+    )  # glare of a real lens, strong end
     return img, R, sun_vector(el, az)
 
 
-@pytest.mark.parametrize("el,az,yaw,pitch", [(20.0, 100.0, 110.0, 10.0), (10.0, 250.0, 240.0, 12.0),
-                                             (35.0, 10.0, 355.0, 20.0)])
+@pytest.mark.parametrize(
+    "el,az,yaw,pitch", [(20.0, 100.0, 110.0, 10.0), (10.0, 250.0, 240.0, 12.0), (35.0, 10.0, 355.0, 20.0)]
+)
 def test_visible_sun_recovers_a_rendered_disc_within_a_degree(el, az, yaw, pitch):
     img, R, truth = _sun_frame(el, az, yaw, pitch)
     blob = detect_sun_blob(img, 60.0, R)
@@ -96,8 +118,10 @@ def test_sky_fit_recovers_the_sun_of_the_analytic_sky_through_random_poses():
         el, az, T = float(rng.uniform(10, 50)), float(rng.uniform(0, 360)), float(rng.uniform(2.2, 5))
         truth = sun_vector(el, az)
         pano = _ground(render_preetham(1024, truth, T))
-        poses = [camera_pose(float(rng.uniform(0, 360)), float(rng.uniform(0, 15)), float(rng.uniform(-2, 2)))
-                 for _ in range(8)]
+        poses = [
+            camera_pose(float(rng.uniform(0, 360)), float(rng.uniform(0, 15)), float(rng.uniform(-2, 2)))
+            for _ in range(8)
+        ]
         cue = sky_cue(_frames(pano, poses, 60.0, rng), poses, [60.0] * 8)
         assert cue.fired and cue.detail["r2"] > 0.8
         errors.append(float(angular_error_deg(cue.sun_world, truth)))

@@ -16,8 +16,9 @@ CLI = [sys.executable, "-m", "estimator.cli", "estimate"]
 
 
 def run(args, env=None):
-    return subprocess.run(CLI + [str(a) for a in args], capture_output=True, text=True,
-                          env={**os.environ, **(env or {})})
+    return subprocess.run(
+        CLI + [str(a) for a in args], capture_output=True, text=True, env={**os.environ, **(env or {})}
+    )
 
 
 @pytest.fixture(scope="module")
@@ -56,8 +57,21 @@ def test_a_poses_file_that_misses_frames_is_refused_unless_allowed(shots, tmp_pa
     poses = json.loads((shot / "poses.json").read_text())
     poses["frames"] = poses["frames"][:3]  # 3 poses for 4 frames
     (shot / "poses.json").write_text(json.dumps(poses))
-    _one_line_error(run([shot, "--poses", shot / "poses.json", "--method", "e2e"]), "1 frame", "--allow-unposed")
-    r = run([shot, "--poses", shot / "poses.json", "--method", "e2e", "--allow-unposed", "--json", tmp_path / "o.json"])
+    _one_line_error(
+        run([shot, "--poses", shot / "poses.json", "--method", "e2e"]), "1 frame", "--allow-unposed"
+    )
+    r = run(
+        [
+            shot,
+            "--poses",
+            shot / "poses.json",
+            "--method",
+            "e2e",
+            "--allow-unposed",
+            "--json",
+            tmp_path / "o.json",
+        ]
+    )
     assert r.returncode == 0, r.stderr
     assert "dropping 1 frame" in r.stderr
     assert len(json.loads((tmp_path / "o.json").read_text())["frames"]) == 3
@@ -171,6 +185,20 @@ def test_top_level_hfov_errors_are_not_blamed_on_a_frame(shots, tmp_path):
 
 
 def test_years_outside_spa_are_refused():
-    r = subprocess.run([sys.executable, "-m", "estimator.cli", "sun-position", "--lat", "40", "--lon", "-105",
-                        "--time", "7000-06-01T12:00:00+00:00"], capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "estimator.cli",
+            "sun-position",
+            "--lat",
+            "40",
+            "--lon",
+            "-105",
+            "--time",
+            "7000-06-01T12:00:00+00:00",
+        ],
+        capture_output=True,
+        text=True,
+    )
     _one_line_error(r, "6000")
