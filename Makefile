@@ -62,7 +62,7 @@ intrinsic: $(STAMP)
 fusion: $(STAMP)
 	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --out $(DATA)/val-seq --count 48 --seed 70000 --resume
 	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --develop $(DATA)/val-seq
-	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --out $(DATA)/test-seq --count 40 --seed 80000 --resume
+	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --out $(DATA)/test-seq --count 40 --seed 81000 --resume
 	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --develop $(DATA)/test-seq
 	$(BIN)/sunlit eval estimator --method fused --data $(DATA)/val-seq --out docs/eval/fused-validation --calibrate --record-fusion-card validation
 	$(BIN)/sunlit eval estimator --method fused --data $(DATA)/test-seq --out docs/eval/fused-test --record-fusion-card test

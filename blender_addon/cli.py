@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 
-def register(sub) -> None:
+def register(sub, groups: dict) -> None:
     p = sub.add_parser("addon", help="the Blender add-on", description="Build the Blender extension.")
     s = p.add_subparsers(dest="addon_cmd", metavar="ACTION", required=True)
     b = s.add_parser("build", help="write the extension zip",

@@ -10,7 +10,7 @@ from estimator.errors import InputError
 from .config import preset_names
 
 
-def register(sub) -> None:
+def register(sub, groups: dict) -> None:
     p = sub.add_parser(
         "render", help="render a synthetic dataset with Blender (triplets, sequences, panoramas)",
         description="Render a dataset headless with Blender's Cycles. Give a YAML configuration (read over the "

@@ -204,11 +204,12 @@ class Renderer:
             "camera": cam.as_dict(),
             "sky": light.meta(),
             "camera_pipeline": params,
-            "render": {**passes.get("__timing__", {}), "denoised": bool(c.image.denoise),
-                       "samples": int(c.image.samples)},
+            "render": {"denoised": bool(c.image.denoise), "samples": int(c.image.samples)},
             **meta_extra,
         }
-        _write_json(folder / "meta.json", meta)
+        _write_json(folder / "meta.json", meta)  # the same seed gives the same bytes
+        if passes.get("__timing__"):  # how long it took differs from run to run: kept apart
+            _write_json(folder / "timings.json", passes["__timing__"])
 
     # -- samples ---------------------------------------------------------------------------------------
     def render_sample(self, out_dir: Path, seed: int, index: int) -> dict:

@@ -103,30 +103,34 @@ def build_parser() -> argparse.ArgumentParser:
     sk.add_argument("--out", required=True, help="output .exr file")
     sk.set_defaults(func=_cmd_sky)
 
-    for register in _EXTRA_COMMANDS:
-        register(sub)
+    groups: dict = {}  # subcommand groups that later modules add to (``train``, ``eval``)
+    for register in _optional_commands():
+        register(sub, groups)
     return p
 
 
-_EXTRA_COMMANDS: list = []
+_OPTIONAL = ("estimator.demo", "datagen.cli", "estimator.cli_estimate", "intrinsic.cli", "blender_addon.cli")
 
 
-def _register_optional():
-    """Subcommands that live in other packages register themselves here."""
+def _optional_commands() -> list:
+    """The ``register(sub, groups)`` of the subcommands that live in other packages, in this order (later
+    ones add to the groups of earlier ones); a package that is not installed is left out. Nothing is kept
+    between calls, so :func:`main` can run twice in one process."""
     import importlib
 
-    for mod in ("estimator.demo", "datagen.cli", "estimator.cli_estimate", "intrinsic.cli", "blender_addon.cli"):
+    out = []
+    for mod in _OPTIONAL:
         try:
             m = importlib.import_module(mod)
         except ModuleNotFoundError as exc:
             if exc.name and exc.name.startswith(mod.split(".")[0]):
                 continue
             raise
-        _EXTRA_COMMANDS.append(m.register)
+        out.append(m.register)
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
-    _register_optional()
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

@@ -10,12 +10,9 @@ import numpy as np
 
 from .errors import InputError
 
-TRAIN_SUB = None  # other packages add `sunlit train <model>` subcommands here
-EVAL_SUB = None
-
-
-def register(sub) -> None:
-    global TRAIN_SUB, EVAL_SUB
+def register(sub, groups: dict) -> None:
+    """``estimate``, ``train`` and ``eval``; ``groups["train"]`` and ``groups["eval"]`` take the other packages'
+    ``sunlit train <model>`` and ``sunlit eval <model>`` subcommands."""
     e = sub.add_parser(
         "estimate", help="estimate the sun direction from footage (folder of frames, image or video)",
         description="Estimate one sun direction for a sequence, with how sure it is. The default (auto) "
@@ -51,8 +48,8 @@ def register(sub) -> None:
     e.set_defaults(func=cmd_estimate)
 
     t = sub.add_parser("train", help="train a model", description="Train one of the project's models.")
-    TRAIN_SUB = t.add_subparsers(dest="model_kind", metavar="MODEL", required=True)
-    ts = TRAIN_SUB.add_parser(
+    train_sub = groups["train"] = t.add_subparsers(dest="model_kind", metavar="MODEL", required=True)
+    ts = train_sub.add_parser(
         "single", help="the single-image sun network of the four-stage method",
         description="Train the single-image network on crops cut from datagen panoramas and sequences. "
                     "Writes config.yaml, log.csv, last.pt, best.pt, model.onnx and model.json into --out.")
@@ -62,7 +59,7 @@ def register(sub) -> None:
     ts.add_argument("--out", required=True, help="run folder")
     ts.add_argument("--resume", action="store_true", help="continue the run in --out from last.pt")
     ts.set_defaults(func=cmd_train_single)
-    te = TRAIN_SUB.add_parser(
+    te = train_sub.add_parser(
         "e2e", help="the end-to-end spatio-temporal Transformer (Sec. 4.2.2)",
         description="Train the end-to-end model on sequences cut from datagen panoramas and on datagen sequences: "
                     "k frames x n crops as tokens, cyclic positional encoding, Transformer, Lalonde-Matthews "
@@ -76,8 +73,8 @@ def register(sub) -> None:
     te.set_defaults(func=cmd_train_e2e)
 
     v = sub.add_parser("eval", help="evaluate a model", description="Evaluate one of the project's models.")
-    EVAL_SUB = v.add_subparsers(dest="eval_kind", metavar="MODEL", required=True)
-    ve = EVAL_SUB.add_parser(
+    eval_sub = groups["eval"] = v.add_subparsers(dest="eval_kind", metavar="MODEL", required=True)
+    ve = eval_sub.add_parser(
         "estimator", help="sun estimation on datagen sequences (Table 4.3, Fig. 4.11 analogues)",
         description="Run the estimator on datagen sequences and report single-image, spatial and "
                     "spatio-temporal errors, the aggregation ablation, a naive baseline, and cumulative plots.")

@@ -39,7 +39,7 @@ import numpy as np
 
 from .crops import srgb_decode
 from .geometry import camera_pose, pixel_direction_camera
-from .sky import luminance, perez_coefficients
+from .sky import XYZ_TO_SRGB, ZENITH_x, ZENITH_y, luminance, perez_coefficients
 
 CLIP_LEVEL = 250  # an 8-bit value at or above this is clipped
 SUN_MAX_RADIUS_DEG = 14.0  # a clipped sun blob (disc plus glare) is at most this big at ordinary exposures
@@ -51,7 +51,8 @@ SKY_MIN_SIGMA_DEG = 3.0
 GRID_N = 600  # candidate suns of the sky fit's coarse search and of the fusion (one grid: evaluated once)
 GRID_MIN_ELEVATION_DEG = -5.0
 GLARE_SIGMA_DEG = 15.0
-HORIZON_SCALE_DEG = 12.0  # e-folding elevation of the free horizon-brightening term
+HORIZON_SCALE_DEG = 12.0
+CHROMA_WEIGHT = 1.0  # weight of the chromaticity terms of the sky fit (0: luminance only)  # e-folding elevation of the free horizon-brightening term
 SKY_TURBIDITIES = (2.0, 2.6, 3.4, 4.5, 6.5)
 LOG_CLIP = float(np.log(luminance(srgb_decode(np.full(3, CLIP_LEVEL / 255.0)))))
 
@@ -252,11 +253,12 @@ class SkySamples:
     clipped_frame: np.ndarray  # (M,) their frame index
     fraction: float  # mean sky fraction of the frames
     glare: list  # per frame: (clipped sky pixels, mean direction or None, sky pixels, RMS radius deg, span)
+    log_chroma: np.ndarray | None = None  # (N, 2) log(B / G), log(R / G) of the unclipped sky pixels, linear
 
 
 def gather_sky(frames, poses, hfovs, per_frame: int = 90, seed: int = 0) -> SkySamples:
     rng = np.random.default_rng(seed)
-    dirs, ly, fi, cdirs, cfi, fr, glare = [], [], [], [], [], [], []
+    dirs, ly, fi, cdirs, cfi, fr, glare, lc = [], [], [], [], [], [], [], []
     for i, (img, R, hf) in enumerate(zip(frames, poses, hfovs)):
         img = np.asarray(img)
         d = frame_directions(img.shape[:2], hf, R)
@@ -266,9 +268,12 @@ def gather_sky(frames, poses, hfovs, per_frame: int = 90, seed: int = 0) -> SkyS
         sel = np.flatnonzero(m & ~clipped)
         if len(sel) > per_frame:
             sel = rng.choice(sel, per_frame, replace=False)
-        y = _linear_luminance(img).ravel()[sel]
+        lin = srgb_decode(img[..., :3].astype(np.float64) / 255.0).reshape(-1, 3)[sel]
+        y = luminance(lin)
         dirs.append(d.reshape(-1, 3)[sel])
         ly.append(np.log(np.maximum(y, 1e-4)))
+        lg = np.log(np.maximum(lin, 1e-4))
+        lc.append(np.stack([lg[:, 2] - lg[:, 1], lg[:, 0] - lg[:, 1]], axis=-1))
         fi.append(np.full(len(sel), i))
         csel = np.flatnonzero(m & clipped)
         if len(csel):
@@ -294,6 +299,7 @@ def gather_sky(frames, poses, hfovs, per_frame: int = 90, seed: int = 0) -> SkyS
         np.concatenate(cfi),
         float(np.mean(fr)) if fr else 0.0,
         glare,
+        np.concatenate(lc) if lc else np.zeros((0, 2)),
     )
 
 
@@ -317,6 +323,8 @@ class SkyFit:
     per pixel."""
 
     A_RANGE = (0.35, 2.5)  # slope bounds: the tone curve's contrast in the log domain
+    C_RANGE = (0.3, 3.0)  # slope bounds of the chromaticity terms (tone curves change saturation)
+    chroma_weight = CHROMA_WEIGHT
     H_RANGE = (-1.0, 3.0)  # bounds of the extra horizon brightening (log units at the horizon)
     horizon = True
 
@@ -351,6 +359,17 @@ class SkyFit:
         self._bc = b - self._bm[s.frame]
         self._bb = float(self._bc @ self._bc)
         self._by = float(self._bc @ self.y_c)
+        # chromaticity: observed log(B/G), log(R/G), demeaned per frame (a white balance per frame)
+        self._chroma = self.chroma_weight > 0 and s.log_chroma is not None and len(s.log_chroma) == self._n
+        if self._chroma:
+            cm = (self._onehot.T @ s.log_chroma) / self._counts[:, None]
+            self._oc = s.log_chroma - cm[s.frame]
+            self._var_c = np.maximum(np.mean(self._oc**2, axis=0), 1e-6)
+            th = theta[: self._n]
+            self._cxy = {t: perez_coefficients(t)[1:] for t in self.turbidities}
+            self._theta_xy = {
+                t: tuple(np.log(1 + c[0] * np.exp(c[1] / np.cos(th))) for c in cc) for t, cc in self._cxy.items()
+            }
 
     def scores(self, suns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(min over the turbidities of the mean squared residual (S,), the turbidity reaching it (S,)) for
@@ -369,10 +388,38 @@ class SkyFit:
                 (1 + A * np.exp(B))
                 * np.maximum(1 + C * np.exp(D * theta_sun) + E * np.cos(theta_sun) ** 2, 1e-6)
             )[:, None]
-            out.append(self._residual(x_all))
+            r_t = self._residual(x_all)
+            if self._chroma:
+                r_t = r_t + self.chroma_weight * self.var_y * self._chroma_residual(t, gamma, cosg, theta_sun)
+            out.append(r_t)
         r = np.stack(out)
         k = np.argmin(r, axis=0)
         return r[k, np.arange(len(suns))], np.asarray(self.turbidities)[k]
+
+    def _chroma_residual(self, t: float, gamma, cosg, theta_sun) -> np.ndarray:
+        """Mean over log(B/G) and log(R/G) of the fraction of their (per-frame demeaned) variance that
+        Preetham's chromaticity (Eq. A.2, A.4) leaves unexplained, with a bounded slope each."""
+        n = self._n
+        g, cg = gamma[:, :n], cosg[:, :n]
+        xyz = []
+        for (A, B, C, D, E), th_term, zen in zip(self._cxy[t], self._theta_xy[t], (ZENITH_x, ZENITH_y)):
+            f = th_term[None] + np.log(np.maximum(1 + C * np.exp(D * g) + E * cg**2, 1e-6))
+            f0 = np.log((1 + A * np.exp(B)) * np.maximum(1 + C * np.exp(D * theta_sun) + E * np.cos(theta_sun) ** 2,
+                                                          1e-6))
+            tv = np.array([t * t, t, 1.0])
+            z = (tv @ zen) @ np.stack([theta_sun**3, theta_sun**2, theta_sun, np.ones_like(theta_sun)])
+            xyz.append(z[:, None] * np.exp(f - f0[:, None]))
+        x, y = xyz
+        y = np.maximum(y, 1e-6)
+        rgb = np.einsum("ij,jsn->isn", XYZ_TO_SRGB, np.stack([x / y, np.ones_like(x), (1 - x - y) / y]))
+        lg = np.log(np.maximum(rgb, 1e-6))
+        res = 0.0
+        for k, m in enumerate((lg[2] - lg[1], lg[0] - lg[1])):
+            mm = (m @ self._onehot) / self._counts
+            mc = m - mm[:, self.s.frame]
+            b = np.clip((mc @ self._oc[:, k]) / np.maximum(np.sum(mc * mc, axis=1), 1e-12), *self.C_RANGE)
+            res = res + np.mean((self._oc[None, :, k] - b[:, None] * mc) ** 2, axis=1) / self._var_c[k]
+        return 0.5 * res
 
     def _residual(self, x_all: np.ndarray) -> np.ndarray:
         """``log Y = a x + h b + c_f``: slope ``a`` (bounded), horizon term ``h`` (bounded), offsets ``c_f``,
@@ -482,7 +529,7 @@ def sky_cue(
     rf, tf = fit.scores(fine)
     k = int(np.argmin(rf))
     best, r_best, t_best = fine[k], float(rf[k]), float(tf[k])
-    r2 = 1.0 - r_best / max(fit.var_y, 1e-12)
+    r2 = 1.0 - r_best / max(fit.var_y * (1 + (fit.chroma_weight if fit._chroma else 0.0)), 1e-12)
     # residual -> log-likelihood: Gaussian noise at the best fit's level over an effective number of pixels
     n_eff = min(len(s.log_y), 40 * distinct_views(poses)) / temperature  # a repeated view adds no information
     sigma2 = max(r_best, 1e-4)

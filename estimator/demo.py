@@ -19,7 +19,7 @@ image: {width: 320, height: 240, samples: 16, denoise: true, normal: false, dept
 """
 
 
-def register(sub) -> None:
+def register(sub, groups: dict) -> None:
     p = sub.add_parser("demo", help="render a synthetic sequence, estimate its sun, compare with the truth",
                        description="Render an 8-frame synthetic street sequence with a known sun, estimate the "
                                    "sun from it with the shipped model, print estimate, truth and error, and "

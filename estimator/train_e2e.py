@@ -12,8 +12,6 @@ run continues as if never killed. Ablation switches: ``loss``, ``posenc`` (cycli
 from __future__ import annotations
 
 import json
-import queue
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,8 +23,8 @@ from . import config as _cfg
 from .e2e import MAX_FRAMES, PARAM_GROUPS, ParamCodec, lm_vector, tokens_for_frames
 from .errors import InputError
 from .posenc import ENCODINGS
-from .training import (CsvLog, EarlyStopping, close_epoch, load_checkpoint, resume_run, save_checkpoint,
-                       split_by_index, start_run)
+from .training import (BatchProducer, CsvLog, EarlyStopping, close_epoch, load_checkpoint, resume_run,
+                       save_checkpoint, split_by_index, start_run)
 
 
 @dataclass(frozen=True)
@@ -305,15 +303,8 @@ def train(cfg: TrainE2EConfig, data_dirs, run_dir: str | Path, resume: bool = Fa
             frozen = epoch < cfg.freeze_backbone_epochs
             for p in bb:
                 p.requires_grad_(not frozen)
-            q: queue.Queue = queue.Queue(maxsize=4)
-
-            def producer():
-                for step in range(cfg.steps_per_epoch):
-                    q.put(make_batch(train_src, cfg, codec, np.random.SeedSequence([cfg.seed, epoch, step]), width,
-                                     size))
-
-            th = threading.Thread(target=producer, daemon=True)
-            th.start()
+            q = BatchProducer(lambda step, e=epoch: make_batch(train_src, cfg, codec, np.random.SeedSequence(
+                [cfg.seed, e, step]), width, size), cfg.steps_per_epoch, 4)
             sums = {"total": 0.0, "sun": 0.0, "param": 0.0}
             errs = []
             t0 = time.perf_counter()
@@ -331,7 +322,6 @@ def train(cfg: TrainE2EConfig, data_dirs, run_dir: str | Path, resume: bool = Fa
                     sums[k] += float(terms[k].detach())
                 errs.append(angular_error_deg_t(s_mean.detach(), sun).numpy())
                 bar.set_postfix(loss=f"{sums['total'] / (step + 1):.3f}", med=f"{np.median(np.concatenate(errs)):.1f}°")
-            th.join()
             dt = time.perf_counter() - t0
             state["train_seconds"] += dt
             state["sequences_seen"] += cfg.steps_per_epoch * cfg.batch_size

@@ -9,8 +9,6 @@ Batches depend only on (seed, epoch, step): a resumed run continues as if never 
 from __future__ import annotations
 
 import json
-import queue
-import threading
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -22,8 +20,8 @@ from . import config as _cfg
 from .crops import cut_crops, perspective_from_equirect, sample_crops, sample_view
 from .errors import InputError
 from .exr import read_exr
-from .training import (CsvLog, EarlyStopping, close_epoch, load_checkpoint, resume_run, save_checkpoint,
-                       split_by_index, start_run)
+from .training import (BatchProducer, CsvLog, EarlyStopping, close_epoch, load_checkpoint, resume_run,
+                       save_checkpoint, split_by_index, start_run)
 
 
 @dataclass(frozen=True)
@@ -220,14 +218,8 @@ def train(cfg: TrainSingleConfig, data_dirs, run_dir: str | Path, resume: bool =
     try:
         while state["epoch"] < cfg.epochs:
             epoch = state["epoch"]
-            q: queue.Queue = queue.Queue(maxsize=6)
-
-            def producer():
-                for step in range(cfg.steps_per_epoch):
-                    q.put(make_batch(train_src, cfg, np.random.SeedSequence([cfg.seed, epoch, step]), size))
-
-            th = threading.Thread(target=producer, daemon=True)
-            th.start()
+            q = BatchProducer(lambda step, e=epoch: make_batch(train_src, cfg, np.random.SeedSequence(
+                [cfg.seed, e, step]), size), cfg.steps_per_epoch, 6)
             sums = {"total": 0.0, "cosine": 0.0, "norm": 0.0, "hemi": 0.0}
             errs = []
             t0 = time.perf_counter()
@@ -248,7 +240,6 @@ def train(cfg: TrainSingleConfig, data_dirs, run_dir: str | Path, resume: bool =
                 if step % 10 == 0:
                     bar.set_postfix(loss=f"{sums['total'] / (step + 1):.3f}",
                                     med=f"{np.median(np.concatenate(errs)):.1f}°")
-            th.join()
             dt = time.perf_counter() - t0
             state["train_seconds"] += dt
             state["crops_seen"] += cfg.steps_per_epoch * cfg.batch_size

@@ -139,3 +139,32 @@ def close_epoch(stopper: EarlyStopping, score: float, save, run_dir: Path, train
     if max_minutes and train_seconds > max_minutes * 60:
         return f"time budget of {max_minutes} min reached"
     return None
+
+
+class BatchProducer:
+    """``steps`` batches made by ``make(step)`` in a background thread, ``queue_size`` ahead of the training
+    loop. ``get()`` returns them in order; an exception in ``make`` reaches the loop there, instead of leaving
+    it waiting on an empty queue forever."""
+
+    _ERROR = object()
+
+    def __init__(self, make, steps: int, queue_size: int = 4):
+        import queue
+        import threading
+
+        self._q: queue.Queue = queue.Queue(maxsize=queue_size)
+
+        def run():
+            try:
+                for step in range(steps):
+                    self._q.put(make(step))
+            except BaseException as exc:  # noqa: BLE001  (handed to the consumer)
+                self._q.put((self._ERROR, exc))
+
+        threading.Thread(target=run, daemon=True).start()
+
+    def get(self):
+        item = self._q.get()
+        if isinstance(item, tuple) and len(item) == 2 and item[0] is self._ERROR:
+            raise RuntimeError(f"making a training batch failed: {type(item[1]).__name__}: {item[1]}") from item[1]
+        return item

@@ -5,10 +5,10 @@ from __future__ import annotations
 import sys
 
 
-def register(sub) -> None:
-    from estimator import cli_estimate
-
-    t = cli_estimate.TRAIN_SUB.add_parser(
+def register(sub, groups: dict) -> None:
+    """``sunlit train intrinsic``, ``sunlit eval intrinsic`` (into the groups ``estimator.cli_estimate``
+    made) and ``sunlit decompose``."""
+    t = groups["train"].add_parser(
         "intrinsic", help="the Chapter 3 U-Net Siamese intrinsic decomposition",
         description="Siamese triplet training (Eq. 3.1 + Eq. 3.2) on datagen triplets. Writes config.yaml, "
                     "log.csv (every loss term), last.pt, best.pt, summary.json and model.onnx (of best.pt) into --out.")
@@ -18,7 +18,7 @@ def register(sub) -> None:
     t.add_argument("--out", required=True, help="run folder")
     t.add_argument("--resume", action="store_true")
     t.set_defaults(func=cmd_train)
-    e = cli_estimate.EVAL_SUB.add_parser("intrinsic", help="Table 3.1 statistics and decomposition errors",
+    e = groups["eval"].add_parser("intrinsic", help="Table 3.1 statistics and decomposition errors",
                                          description="Evaluate an intrinsic checkpoint per dataset and split.")
     e.add_argument("--checkpoint", required=True)
     e.add_argument("--data", nargs="+", required=True)

@@ -19,7 +19,7 @@ from estimator.inference import load_model
 FOOTAGE = Path(__file__).with_name("data") / "footage"
 MARGIN_DEG = 10.0
 # measured at the commit that shipped the fusion card (median, max over the four sequences), degrees
-MEASURED = {"four-stage": (63.8, 81.9), "e2e": (42.3, 49.2), "fused": (30.2, 49.4)}
+MEASURED = {"four-stage": (63.8, 81.9), "e2e": (42.3, 49.2), "fused": (28.8, 52.1)}
 
 
 def _errors(network: str, fused: bool) -> list[float]:

@@ -279,3 +279,14 @@ def test_park_sequence_under_a_scattering_sky_with_the_sun_in_view(tmp_path):
     c = np.asarray(m0["sun_camera"])  # the sun is in front of the camera, inside the field of view
     assert c[2] < 0 and abs(np.degrees(np.arctan2(c[0], -c[2]))) < m0["hfov_deg"] / 2
     assert check_dataset(tmp_path / "ds").ok
+
+
+def test_the_same_seed_gives_byte_identical_metadata(tmp_path):
+    cfg = _cfg(tmp_path, "scene: {kind: primitive, objects: [2, 3]}\n" + TINY)
+    for name in ("a", "b"):
+        assert not render_dataset(cfg, tmp_path / name, count=1, seed=4, progress=False).failed
+    for view in ("ref", "same_albedo", "same_shading"):
+        ma = (tmp_path / "a/triplet_000000" / view / "meta.json").read_bytes()
+        assert ma == (tmp_path / "b/triplet_000000" / view / "meta.json").read_bytes()
+        t = json.loads((tmp_path / "a/triplet_000000" / view / "timings.json").read_text())
+        assert t["cycles_total_s"] > 0

@@ -202,3 +202,11 @@ def test_years_outside_spa_are_refused():
         text=True,
     )
     _one_line_error(r, "6000")
+
+
+def test_the_cli_entry_point_runs_twice_in_one_process(capsys):
+    from estimator import cli
+
+    args = ["sun-position", "--lat", "40", "--lon", "-105", "--time", "2020-06-01T12:00:00+00:00", "--json"]
+    assert cli.main(args) == 0 and cli.main(args) == 0  # no "conflicting subparser" on the second build
+    assert capsys.readouterr().out.count("zenith_deg") == 2

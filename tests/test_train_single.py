@@ -75,3 +75,31 @@ def test_train_cli_refuses_existing_run_and_bad_data(panos, tmp_path):
     cfg.write_text("learning_rate: 0.1\n")
     r = subprocess.run(base + [str(cfg), "--data", str(panos), "--out", str(tmp_path / "r3")], capture_output=True, text=True)
     assert r.returncode == 2 and "learning_rate" in r.stderr
+
+
+def test_a_failing_batch_maker_stops_training_with_its_error():
+    """The producer thread's exception reaches the training loop instead of leaving it waiting forever."""
+    import threading
+
+    from estimator.training import BatchProducer
+
+    def make(step):
+        if step == 2:
+            raise ValueError("bad crop")
+        return step
+
+    q = BatchProducer(make, 5)
+    assert [q.get(), q.get()] == [0, 1]
+    done = threading.Event()
+    err = []
+
+    def consume():
+        try:
+            q.get()
+        except RuntimeError as exc:
+            err.append(str(exc))
+        done.set()
+
+    threading.Thread(target=consume, daemon=True).start()
+    assert done.wait(10), "the loop would hang"
+    assert "bad crop" in err[0] and "ValueError" in err[0]
