@@ -368,7 +368,8 @@ class SkyFit:
             th = theta[: self._n]
             self._cxy = {t: perez_coefficients(t)[1:] for t in self.turbidities}
             self._theta_xy = {
-                t: tuple(np.log(1 + c[0] * np.exp(c[1] / np.cos(th))) for c in cc) for t, cc in self._cxy.items()
+                t: tuple(np.log(1 + c[0] * np.exp(c[1] / np.cos(th))) for c in cc)
+                for t, cc in self._cxy.items()
             }
 
     def scores(self, suns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -404,8 +405,10 @@ class SkyFit:
         xyz = []
         for (A, B, C, D, E), th_term, zen in zip(self._cxy[t], self._theta_xy[t], (ZENITH_x, ZENITH_y)):
             f = th_term[None] + np.log(np.maximum(1 + C * np.exp(D * g) + E * cg**2, 1e-6))
-            f0 = np.log((1 + A * np.exp(B)) * np.maximum(1 + C * np.exp(D * theta_sun) + E * np.cos(theta_sun) ** 2,
-                                                          1e-6))
+            f0 = np.log(
+                (1 + A * np.exp(B))
+                * np.maximum(1 + C * np.exp(D * theta_sun) + E * np.cos(theta_sun) ** 2, 1e-6)
+            )
             tv = np.array([t * t, t, 1.0])
             z = (tv @ zen) @ np.stack([theta_sun**3, theta_sun**2, theta_sun, np.ones_like(theta_sun)])
             xyz.append(z[:, None] * np.exp(f - f0[:, None]))

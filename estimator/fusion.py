@@ -261,6 +261,7 @@ def describe_cues(res) -> list[str]:
             )
     verdict = "UNCERTAIN: " + "; ".join(res.uncertain_reasons) if res.uncertain else "the cues agree"
     lines.append(
-        f"confidence {res.confidence:.2f} (expected error about {res.expected_error_deg:.0f} deg); {verdict}"
+        f"confidence {res.confidence:.2f} (the probability that the sun is within {CONFIDENCE_RADIUS_DEG:.0f} deg "
+        f"of this answer); {verdict}"
     )
     return lines
