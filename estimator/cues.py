@@ -51,8 +51,8 @@ SKY_MIN_SIGMA_DEG = 3.0
 GRID_N = 600  # candidate suns of the sky fit's coarse search and of the fusion (one grid: evaluated once)
 GRID_MIN_ELEVATION_DEG = -5.0
 GLARE_SIGMA_DEG = 15.0
-HORIZON_SCALE_DEG = 12.0
-CHROMA_WEIGHT = 1.0  # weight of the chromaticity terms of the sky fit (0: luminance only)  # e-folding elevation of the free horizon-brightening term
+HORIZON_SCALE_DEG = 12.0  # e-folding elevation of the free horizon-brightening term
+CHROMA_WEIGHT = 1.0  # weight of the sky fit's chromaticity terms (0: luminance only); chosen on validation
 SKY_TURBIDITIES = (2.0, 2.6, 3.4, 4.5, 6.5)
 LOG_CLIP = float(np.log(luminance(srgb_decode(np.full(3, CLIP_LEVEL / 255.0)))))
 

@@ -261,7 +261,7 @@ def describe_cues(res) -> list[str]:
             )
     verdict = "UNCERTAIN: " + "; ".join(res.uncertain_reasons) if res.uncertain else "the cues agree"
     lines.append(
-        f"confidence {res.confidence:.2f} (the probability that the sun is within {CONFIDENCE_RADIUS_DEG:.0f} deg "
-        f"of this answer); {verdict}"
+        f"confidence {res.confidence:.2f} (the probability that the sun is within "
+        f"{CONFIDENCE_RADIUS_DEG:.0f} deg of this answer); {verdict}"
     )
     return lines

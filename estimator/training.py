@@ -166,5 +166,6 @@ class BatchProducer:
     def get(self):
         item = self._q.get()
         if isinstance(item, tuple) and len(item) == 2 and item[0] is self._ERROR:
-            raise RuntimeError(f"making a training batch failed: {type(item[1]).__name__}: {item[1]}") from item[1]
+            exc = item[1]
+            raise RuntimeError(f"making a training batch failed: {type(exc).__name__}: {exc}") from exc
         return item
