@@ -113,6 +113,44 @@ elif scenario == "fused":
     lay = _Layout()
     ui.draw_panel(lay, bpy.context)
     out["panel"] = lay.texts
+elif scenario == "job":
+    # the modal path, stepped the way the window manager's timer steps it
+    from bl_ext.user_default.sunlit import job as jobmod  # noqa: E402
+
+    animate_camera_along_poses()
+    scene.sunlit.method = "e2e"
+    j = jobmod.EstimateJob(bpy.context, scene.sunlit)
+    prog, states = [j.progress], [j.state]
+    while not j.step():
+        prog.append(j.progress)
+        states.append(j.state)
+    prog.append(j.progress)
+    out["progress"] = prog
+    out["states"] = sorted(set(states)) + [j.state]
+    out["job_sun"] = [float(x) for x in j.result.sun_world]
+    out["run"] = run()  # the blocking path on the same scene
+    out["lamp"] = lamp_dir()
+    # cancel while reading: nothing changes in the scene
+    before = sorted(o.name for o in scene.objects)
+    j2 = jobmod.EstimateJob(bpy.context, scene.sunlit)
+    j2.step()
+    j2.cancel()
+    while not j2.step():
+        pass
+    out["cancel_state"] = j2.state
+    out["cancel_objects_same"] = sorted(o.name for o in scene.objects) == before
+    # a frame that disappears while reading: the job fails with the frame's name
+    last = seq_dir / poses["frames"][-1]["image"]
+    data = last.read_bytes()
+    j3 = jobmod.EstimateJob(bpy.context, scene.sunlit)
+    last.unlink()
+    while not j3.step():
+        pass
+    last.write_bytes(data)
+    out["fail_state"], out["fail_error"] = j3.state, j3.error
+    # the redo panel shows nothing to tweak
+    rna = bpy.ops.sunlit.estimate_sun.get_rna_type().properties
+    out["hidden"] = {k: bool(rna[k].is_hidden) for k in ("blocking", "clip")}
 elif scenario == "errors":
     before = sorted(o.name for o in scene.objects)
     out["no_clip"] = run()

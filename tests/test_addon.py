@@ -105,6 +105,19 @@ def test_fused_method_matches_cli_and_says_how_sure_it_is(built, tmp_path):
     assert all(k in p["cues_summary"] for k in fired)
 
 
+def test_the_modal_job_steps_with_progress_cancels_and_fails_cleanly(built, tmp_path):
+    r = drive(built, "job", tmp_path)
+    prog = r["progress"]
+    assert prog[0] == 0.0 and prog[-1] == 1.0 and all(b >= a for a, b in zip(prog, prog[1:]))
+    assert len(prog) >= 5  # one step per frame read (4 frames), then the estimate
+    assert "reading" in r["states"] and r["states"][-1] == "done"
+    assert r["run"] == {"result": ["FINISHED"]}
+    assert angular_error_deg(r["job_sun"], r["lamp"]) < 1e-4  # stepped and blocking give the same sun
+    assert r["cancel_state"] == "cancelled" and r["cancel_objects_same"]
+    assert r["fail_state"] == "failed" and "frame_03.png" in r["fail_error"] and "missing" in r["fail_error"]
+    assert r["hidden"] == {"blocking": True, "clip": True}  # the redo panel cannot re-run an estimate
+
+
 def test_error_paths_report_and_change_nothing(built, tmp_path):
     r = drive(built, "errors", tmp_path)
     assert "no movie clip" in r["no_clip"]["error"]

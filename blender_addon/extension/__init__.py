@@ -1,5 +1,6 @@
 """Sunlit for Blender: "Estimate Sun from Footage" sets the scene's sun lamp (and optionally the sky and a
-shadow catcher) from a movie clip, with the project's four-stage estimator running on ONNX Runtime."""
+shadow catcher) from a movie clip, with the project's estimators (the networks on ONNX Runtime, fused with the
+physical cues by default) and their confidence in words."""
 
 import bpy
 

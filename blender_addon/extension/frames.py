@@ -131,11 +131,5 @@ def frame_poses(context, clip, frames: list):
     return [R] * len(frames), True, "static camera"
 
 
-def gather(context, props, work_width: int) -> ClipFootage:
-    clip = resolve_clip(context, props.clip_name)
-    frames = sample_frame_numbers(clip, props.frame_count, props.frame_start, props.frame_end)
-    poses, static, _ = frame_poses(context, clip, frames)
-    hfov = clip_hfov_deg(clip, context.scene)
-    images = [read_frame(clip, f, work_width) for f in frames]
-    names = [os.path.basename(_frame_path(clip, f)) for f in frames]
-    return ClipFootage(images, names, poses, [hfov] * len(frames), static, frames)
+def frame_name(clip, frame: int) -> str:
+    return os.path.basename(_frame_path(clip, frame))

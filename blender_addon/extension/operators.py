@@ -1,56 +1,32 @@
-"""``bpy.ops.sunlit.estimate_sun``: modal with progress and ESC (UI), or blocking (scripts and tests).
+"""``bpy.ops.sunlit.estimate_sun``: modal with progress and Esc from the UI, to the end from scripts.
 
-The worker thread does numpy and ONNX work only and hands results back through a queue that a timer drains;
-it never touches bpy data. Every failure becomes a report and leaves the scene as it was.
+The work is an :class:`~.job.EstimateJob` that the modal operator steps from a timer: frames are read one
+per tick on the main thread, then a worker thread runs the pure estimator and never touches bpy data. The UI
+keeps taking input meanwhile (every event but the timer and Esc passes through). Scripts get ``execute()``,
+which steps the same job to the end. Every failure becomes a report and leaves the scene as it was.
 """
-
-import queue
-import threading
 
 import bpy
 from bpy.props import BoolProperty, StringProperty
 
-from . import apply, frames, prefs
+from . import apply
 from .estimator.errors import SunlitError
-from .estimator.e2e import load_e2e_model
-from .estimator.fusion import plan_method, run_estimate
-from .estimator.inference import OnnxSunNet
+from .job import EstimateJob
 
-_RUNNING: list = []  # cancel events of running estimates (unregister stops them)
-
-
-class Cancelled(Exception):
-    pass
+_RUNNING: list = []  # running jobs (unregister cancels them)
+TIMER_S = 0.05
 
 
 def cancel_running():
-    for ev in list(_RUNNING):
-        ev.set()
+    for job in list(_RUNNING):
+        job.cancel()
 
 
-def _load_model(context, props):
-    """(network, fused?, model): the panel's method, ``auto`` resolved from the model file or the shipped cards."""
-    p = prefs.get(context)
-    path = bpy.path.abspath(p.model_path) if p and p.model_path else None
-    threads = p.threads if p else 0
-    network, fused = plan_method(props.method, path)
-    if network == "e2e":
-        return network, fused, load_e2e_model(path, threads)
-    return network, fused, OnnxSunNet(path, threads=threads)
-
-
-def _prepare(context, op):
+def _new_job(context, op) -> EstimateJob:
     props = context.scene.sunlit
     if op.clip:
         props.clip_name = op.clip
-    plan = _load_model(context, props)
-    footage = frames.gather(context, props, int(plan[2].card.get("work_width", 160)))
-    return props, plan, footage
-
-
-def _estimate(plan, footage, props, progress=None):
-    network, fused, model = plan
-    return run_estimate(footage, network, model, fused, props.seed, props.crops, progress)
+    return EstimateJob(context, props)
 
 
 class SUNLIT_OT_estimate_sun(bpy.types.Operator):
@@ -60,98 +36,89 @@ class SUNLIT_OT_estimate_sun(bpy.types.Operator):
     bl_label = "Estimate Sun from Footage"
     bl_options = {"REGISTER", "UNDO"}
 
-    blocking: BoolProperty(name="Blocking", default=False, options={"SKIP_SAVE"},
-                           description="Run to the end before returning (scripts and tests)")
-    clip: StringProperty(name="Clip", default="", options={"SKIP_SAVE"},
+    # hidden: the redo panel has nothing to tweak, so it never runs an estimate again
+    blocking: BoolProperty(name="Blocking", default=False, options={"SKIP_SAVE", "HIDDEN"},
+                           description="Run to the end before returning (what scripts get anyway)")
+    clip: StringProperty(name="Clip", default="", options={"SKIP_SAVE", "HIDDEN"},
                          description="Movie clip name (default: the panel's clip or the scene's active clip)")
 
     def _fail(self, msg):
         self.report({"ERROR"}, msg)
         return {"CANCELLED"}
 
+    def _apply(self, context, job):
+        if job.state == "cancelled":
+            job.props.status = "cancelled; the scene is unchanged"
+            self.report({"WARNING"}, "Sun estimation cancelled; the scene is unchanged")
+            return {"CANCELLED"}
+        if job.state == "failed":
+            job.props.status = f"failed: {job.error}"
+            return self._fail(job.error)
+        try:
+            apply.apply_result(context.scene, job.props, job.result, job.static)
+        except (SunlitError, ValueError) as exc:
+            return self._fail(str(exc))
+        self.report({"INFO"}, f"Sun: {job.props.status}")
+        return {"FINISHED"}
+
     def execute(self, context):
         try:
-            props, model, footage = _prepare(context, self)
-            result = _estimate(model, footage, props)
-            apply.apply_result(context.scene, props, result, footage.static)
+            job = _new_job(context, self)
+            _RUNNING.append(job)
+            try:
+                job.run()
+            finally:
+                _RUNNING.remove(job)
         except (SunlitError, ValueError) as exc:
             return self._fail(str(exc))
         except Exception as exc:  # never let a failure escape into Blender
             return self._fail(f"sun estimation failed: {type(exc).__name__}: {exc}")
-        self.report({"INFO"}, f"Sun: {props.status}")
-        return {"FINISHED"}
+        return self._apply(context, job)
 
     def invoke(self, context, event):
         if self.blocking:
             return self.execute(context)
         try:
-            props, model, footage = _prepare(context, self)
+            self._job = _new_job(context, self)
         except (SunlitError, ValueError) as exc:
             return self._fail(str(exc))
         except Exception as exc:
             return self._fail(f"sun estimation failed: {type(exc).__name__}: {exc}")
-        self._props, self._static = props, footage.static
-        self._queue = queue.Queue()
-        self._cancel = threading.Event()
-        _RUNNING.append(self._cancel)
-        n = len(footage.frames)
-
-        def progress(done, total):
-            if self._cancel.is_set():
-                raise Cancelled()
-            self._queue.put(("progress", done / total))
-
-        def work():
-            try:
-                self._queue.put(("done", _estimate(model, footage, props, progress)))
-            except Cancelled:
-                self._queue.put(("cancelled", None))
-            except Exception as exc:  # reported by the timer on the main thread
-                self._queue.put(("error", f"{type(exc).__name__}: {exc}" if not isinstance(exc, SunlitError) else str(exc)))
-
-        self._thread = threading.Thread(target=work, daemon=True)
-        self._thread.start()
+        _RUNNING.append(self._job)
         wm = context.window_manager
-        self._timer = wm.event_timer_add(0.1, window=context.window)
+        self._timer = wm.event_timer_add(TIMER_S, window=context.window)
         wm.progress_begin(0, 1)
-        props.status = f"estimating from {n} frames... (Esc cancels)"
+        self._job.props.status = f"estimating from {len(self._job.frame_numbers)} frames... (Esc cancels)"
         wm.modal_handler_add(self)
         return {"RUNNING_MODAL"}
 
     def _finish(self, context):
         wm = context.window_manager
-        wm.event_timer_remove(self._timer)
+        if getattr(self, "_timer", None) is not None:
+            wm.event_timer_remove(self._timer)
+            self._timer = None
         wm.progress_end()
-        if self._cancel in _RUNNING:
-            _RUNNING.remove(self._cancel)
+        if self._job in _RUNNING:
+            _RUNNING.remove(self._job)
 
     def modal(self, context, event):
         if event.type == "ESC":
-            self._cancel.set()
+            self._job.cancel()
+            return {"RUNNING_MODAL"}
         if event.type != "TIMER":
-            return {"RUNNING_MODAL"} if not self._cancel.is_set() else {"PASS_THROUGH"}
-        while True:
-            try:
-                kind, payload = self._queue.get_nowait()
-            except queue.Empty:
-                break
-            if kind == "progress":
-                context.window_manager.progress_update(payload)
-            elif kind == "done":
-                self._finish(context)
-                try:
-                    apply.apply_result(context.scene, self._props, payload, self._static)
-                except (SunlitError, ValueError) as exc:
-                    return self._fail(str(exc))
-                self.report({"INFO"}, f"Sun: {self._props.status}")
-                return {"FINISHED"}
-            elif kind == "cancelled":
-                self._finish(context)
-                self._props.status = "cancelled; the scene is unchanged"
-                self.report({"WARNING"}, "Sun estimation cancelled; the scene is unchanged")
-                return {"CANCELLED"}
-            else:
-                self._finish(context)
-                self._props.status = f"failed: {payload}"
-                return self._fail(payload)
-        return {"RUNNING_MODAL"}
+            return {"PASS_THROUGH"}  # the viewport, the timeline and every other editor keep working
+        try:
+            done = self._job.step()
+        except Exception as exc:  # a bug in a step must not leave the timer behind
+            self._finish(context)
+            return self._fail(f"sun estimation failed: {type(exc).__name__}: {exc}")
+        context.window_manager.progress_update(self._job.progress)
+        if not done:
+            return {"RUNNING_MODAL"}
+        self._finish(context)
+        return self._apply(context, self._job)
+
+    def cancel(self, context):
+        """Blender ends the modal (a file loads, the window closes): stop the job and remove the timer."""
+        self._job.cancel()
+        self._finish(context)

@@ -1,0 +1,150 @@
+"""One sun estimate as a plain state machine that the modal operator steps from its timer (and that tests step
+the same way through bpy in background mode).
+
+States: ``reading`` (one clip frame per :meth:`EstimateJob.step`, on the main thread, because reading a
+frame goes through bpy) -> ``estimating`` (a worker thread runs the pure estimator; each step drains its
+queue) -> ``done``, ``failed`` or ``cancelled``. :attr:`progress` runs from 0 to 1 over both phases, and
+:meth:`cancel` stops either phase at the next step. The worker never touches bpy data.
+"""
+
+import queue
+import threading
+
+import bpy
+
+from . import frames, prefs
+from .estimator.e2e import load_e2e_model
+from .estimator.errors import SunlitError
+from .estimator.fusion import plan_method, run_estimate
+from .estimator.inference import OnnxSunNet
+
+READ_SHARE = 0.5  # of the progress bar, for reading the frames
+
+
+class Cancelled(Exception):
+    pass
+
+
+def load_model(context, props):
+    """(network, fused?, model): the panel's method, ``auto`` resolved from the model file or the shipped cards."""
+    p = prefs.get(context)
+    path = bpy.path.abspath(p.model_path) if p and p.model_path else None
+    threads = p.threads if p else 0
+    network, fused = plan_method(props.method, path)
+    if network == "e2e":
+        return network, fused, load_e2e_model(path, threads)
+    return network, fused, OnnxSunNet(path, threads=threads)
+
+
+class EstimateJob:
+    def __init__(self, context, props):
+        """Resolve the model, the clip, the sampled frame numbers, their poses and the field of view (fast, main
+        thread); raises SunlitError for anything the user must fix first."""
+        self.props = props
+        self.plan = load_model(context, props)
+        self.work_width = int(self.plan[2].card.get("work_width", 160))
+        self.clip = frames.resolve_clip(context, props.clip_name)
+        self.frame_numbers = frames.sample_frame_numbers(self.clip, props.frame_count, props.frame_start,
+                                                         props.frame_end)
+        self.poses, self.static, _ = frames.frame_poses(context, self.clip, self.frame_numbers)
+        self.hfov = frames.clip_hfov_deg(self.clip, context.scene)
+        self.images: list = []
+        self.state = "reading"
+        self.result = None
+        self.error = ""
+        self._estimate_progress = 0.0
+        self._queue: queue.Queue = queue.Queue()
+        self._cancel = threading.Event()
+        self._thread = None
+
+    # -- what the operator reads ------------------------------------------------------------------------
+    @property
+    def finished(self) -> bool:
+        return self.state in ("done", "failed", "cancelled")
+
+    @property
+    def progress(self) -> float:
+        if self.state == "done":
+            return 1.0
+        read = len(self.images) / max(len(self.frame_numbers), 1)
+        return READ_SHARE * read + (1 - READ_SHARE) * self._estimate_progress
+
+    def cancel(self) -> None:
+        self._cancel.set()
+
+    @property
+    def cancel_event(self) -> threading.Event:
+        return self._cancel
+
+    # -- the work ---------------------------------------------------------------------------------------
+    def step(self) -> bool:
+        """Do one bounded piece of work; returns :attr:`finished`."""
+        if self.finished:
+            return True
+        if self._cancel.is_set() and self.state == "reading":
+            self.state = "cancelled"
+            return True
+        if self.state == "reading":
+            try:
+                f = self.frame_numbers[len(self.images)]
+                self.images.append(frames.read_frame(self.clip, f, self.work_width))
+            except SunlitError as exc:
+                self.state, self.error = "failed", str(exc)
+                return True
+            if len(self.images) == len(self.frame_numbers):
+                self._start_worker()
+            return False
+        while True:
+            try:
+                kind, payload = self._queue.get_nowait()
+            except queue.Empty:
+                return False
+            if kind == "progress":
+                self._estimate_progress = payload
+            elif kind == "done":
+                self.state, self.result = "done", payload
+                return True
+            elif kind == "cancelled":
+                self.state = "cancelled"
+                return True
+            else:
+                self.state, self.error = "failed", payload
+                return True
+
+    def _footage(self):
+        names = [frames.frame_name(self.clip, f) for f in self.frame_numbers]
+        return frames.ClipFootage(self.images, names, self.poses, [self.hfov] * len(self.images), self.static,
+                                  self.frame_numbers)
+
+    def _start_worker(self) -> None:
+        footage = self._footage()
+        network, fused, model = self.plan
+        seed, crops = self.props.seed, self.props.crops
+
+        def progress(done, total):
+            if self._cancel.is_set():
+                raise Cancelled()
+            self._queue.put(("progress", done / total))
+
+        def work():
+            try:
+                self._queue.put(("done", run_estimate(footage, network, model, fused, seed, crops, progress)))
+            except Cancelled:
+                self._queue.put(("cancelled", None))
+            except SunlitError as exc:
+                self._queue.put(("error", str(exc)))
+            except Exception as exc:  # reported on the main thread
+                self._queue.put(("error", f"{type(exc).__name__}: {exc}"))
+
+        self.state = "estimating"
+        self._thread = threading.Thread(target=work, daemon=True)
+        self._thread.start()
+
+    def run(self, wait_s: float = 0.005) -> "EstimateJob":
+        """Step to the end (scripts): the same path as the modal operator, without the UI."""
+        import time
+
+        while not self.step():
+            if self.state == "estimating":
+                time.sleep(wait_s)
+        return self
