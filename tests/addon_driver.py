@@ -113,6 +113,15 @@ elif scenario == "fused":
     lay = _Layout()
     ui.draw_panel(lay, bpy.context)
     out["panel"] = lay.texts
+    scene.sunlit.add_shadow_catcher = True
+    scene.render.engine = "BLENDER_EEVEE"  # an EEVEE user is told what the catcher needs
+    lay = _Layout()
+    ui.draw_panel(lay, bpy.context)
+    out["panel_eevee"] = lay.texts
+    scene.render.engine = "CYCLES"
+    lay = _Layout()
+    ui.draw_panel(lay, bpy.context)
+    out["panel_cycles"] = lay.texts
 elif scenario == "job":
     # the modal path, stepped the way the window manager's timer steps it
     from bl_ext.user_default.sunlit import job as jobmod  # noqa: E402

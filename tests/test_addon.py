@@ -101,6 +101,8 @@ def test_fused_method_matches_cli_and_says_how_sure_it_is(built, tmp_path):
     assert any(t.startswith("Confidence") for t in r["panel"])
     if cli["uncertain"]:
         assert any(t.startswith("Uncertain:") for t in r["panel"])
+    assert any("needs Cycles" in t for t in r["panel_eevee"])
+    assert not any("needs Cycles" in t for t in r["panel_cycles"])
     fired = [k for k, v in cli["cues"].items() if v["fired"]]
     assert all(k in p["cues_summary"] for k in fired)
 

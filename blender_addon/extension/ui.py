@@ -24,6 +24,9 @@ def draw_panel(layout, context):
     if props.set_world:
         col.prop(props, "turbidity")
     col.prop(props, "add_shadow_catcher")
+    if props.add_shadow_catcher and context.scene.render.engine != "CYCLES":
+        col.label(text="The shadow catcher needs Cycles:", icon="ERROR")
+        col.label(text="switch Render Engine to Cycles to judge the shadows")
     layout.operator("sunlit.estimate_sun", icon="LIGHT_SUN")
     if props.has_result:
         box = layout.box()
