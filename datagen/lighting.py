@@ -36,7 +36,7 @@ class Lighting:
     clouds: dict | None = None  # coverage, scale, brightness (Blender radiance), offset
 
 
-    def clouds_free_aerosol(self) -> float:
+    def aerosol_density(self) -> float:
         """Blender's scattering-sky aerosol density for this turbidity (1 at T = 3, a clear day)."""
         return float(np.clip((self.turbidity - 1.5) / 1.5, 0.3, 8.0))
 

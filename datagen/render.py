@@ -109,7 +109,7 @@ class Renderer:
             from .lighting import rescale_to_sky
 
             img = bs.bake_scattering_sky(light.sky_model.upper(), sun, 512,
-                                         aerosol_density=light.clouds_free_aerosol())
+                                         aerosol_density=light.aerosol_density())
             light = rescale_to_sky(light, img)
             path = write_exr(tmpdir / f"sky_{os.getpid()}_{time.monotonic_ns()}.exr", img * light.sky_strength)
             bs.set_sky_image(scene, path, strength=1.0 if light.sky_strength > 0 else 0.0)

@@ -33,7 +33,7 @@ pixels (overcast, no sky in view) makes the cue not fire.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -69,6 +69,15 @@ class Cue:
     detail: dict = field(default_factory=dict)
     loglik: object = None  # callable or None
     weight: float = 0.0  # set by the fusion: this cue's share of the fused posterior's precision
+
+    def tempered(self, temperature: float) -> "Cue":
+        """This cue with its likelihood widened: the log-likelihood divided by ``temperature`` and the width
+        times its square root (a sky's pixels are not independent; the fusion's calibration sets it)."""
+        if temperature == 1.0 or self.loglik is None:
+            return self
+        base = self.loglik
+        return replace(self, sigma_deg=self.sigma_deg * float(np.sqrt(temperature)),
+                       loglik=lambda dirs: base(dirs) / temperature)
 
     def as_json(self) -> dict:
         out = {
@@ -192,13 +201,12 @@ def detect_sun_blob(frame_u8: np.ndarray, hfov_deg: float, R_world_from_camera=N
 def visible_sun_cue(frames, poses, hfovs, min_score: float = 0.35) -> Cue:
     """The visible-sun cue over a sequence: every frame's blob (if any) through its pose, combined as the
     mean of the detections; fires when at least one frame detects a sun with a score of ``min_score``."""
-    hits, per_frame = [], []
+    hits = []
     for img, R, hf in zip(frames, poses, hfovs):
         b = detect_sun_blob(img, hf, R)
-        per_frame.append(None if b is None else round(b["score"], 3))
         if b is not None and b["score"] >= min_score:
             hits.append((b["score"], np.asarray(R) @ b["sun_camera"], R))
-    detail = {"frames_detected": int(len(hits)), "frames": len(per_frame)}
+    detail = {"frames_detected": int(len(hits)), "frames": len(frames)}
     if not hits:
         return Cue("visible_sun", False, None, 180.0, detail)
     wts = np.array([s for s, _, _ in hits])
@@ -281,9 +289,7 @@ def gather_sky(frames, poses, hfovs, per_frame: int = 90, seed: int = 0) -> SkyS
             gl = cd.sum(axis=0)
             gl /= max(np.linalg.norm(gl), 1e-12)
             size = float(np.degrees(np.sqrt(np.mean(np.arccos(np.clip(cd @ gl, -1, 1)) ** 2))))
-            span = float(
-                (m & clipped).any(axis=0).mean()
-            )  # share of the frame's width the clipped sky covers
+            span = float((m & clipped).any(axis=0).mean())  # share of the frame's width it covers
             glare.append((int(len(csel)), gl, int(m.sum()), size, span))
         else:
             glare.append((0, None, int(m.sum()), 0.0, 0.0))
@@ -508,11 +514,9 @@ def sky_cue(
     n_coarse: int = None,
     min_pixels: int = 60,
     min_log_std: float = 0.05,
-    temperature: float = 1.0,
     samples: SkySamples | None = None,
 ) -> Cue:
-    """The sky cue over a sequence (module docstring). ``temperature`` widens the likelihood (the pixels are
-    not independent); the fusion's calibration sets it."""
+    """The sky cue over a sequence (module docstring); the fusion widens it with :meth:`Cue.tempered`."""
     s = samples if samples is not None else gather_sky(frames, poses, hfovs, seed=seed)
     detail = {"pixels": int(len(s.log_y)), "sky_fraction": round(s.fraction, 4)}
     if len(s.log_y) < min_pixels:
@@ -534,7 +538,7 @@ def sky_cue(
     best, r_best, t_best = fine[k], float(rf[k]), float(tf[k])
     r2 = 1.0 - r_best / max(fit.var_y * (1 + (fit.chroma_weight if fit._chroma else 0.0)), 1e-12)
     # residual -> log-likelihood: Gaussian noise at the best fit's level over an effective number of pixels
-    n_eff = min(len(s.log_y), 40 * distinct_views(poses)) / temperature  # a repeated view adds no information
+    n_eff = min(len(s.log_y), 40 * distinct_views(poses))  # a repeated view adds no information
     sigma2 = max(r_best, 1e-4)
 
     memo[(coarse.shape, coarse[:1].tobytes(), coarse[-1:].tobytes())] = -0.5 * n_eff * (r - r_best) / sigma2
@@ -563,7 +567,7 @@ def sky_cue(
         detail["reason"] = "Preetham's gradient does not explain the sky"
         return Cue("sky", False, best, 180.0, detail)
     # the real sky is not Preetham's: never sharper than SKY_MIN_SIGMA_DEG
-    sigma = max(spread, SKY_MIN_SIGMA_DEG * np.sqrt(temperature))
+    sigma = max(spread, SKY_MIN_SIGMA_DEG)
     soften = min(1.0, (spread / sigma) ** 2) if spread > 0 else 1.0
 
     def loglik_soft(dirs, _f=loglik, _k=soften):

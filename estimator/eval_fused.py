@@ -17,8 +17,8 @@ import numpy as np
 
 from .errors import InputError
 from .geometry import angular_error_deg, camera_to_world, elevation_azimuth, sun_vector
+from .inference import fusion_card, fusion_card_path
 
-FUSION_CARD = Path(__file__).with_name("assets") / "fusion.json"
 BANDS = ((0.0, 15.0, "el < 15"), (15.0, 35.0, "15 <= el < 35"), (35.0, 91.0, "el >= 35"))
 SIGMA_GRID = {"four-stage": (25.0, 40.0, 60.0, 90.0), "e2e": (20.0, 30.0, 45.0, 60.0, 90.0)}
 TEMPERATURE_GRID = (1.0, 3.0, 10.0, 30.0)
@@ -39,15 +39,6 @@ def naive_rule(frames, poses, hfovs) -> np.ndarray:
     return m / np.linalg.norm(m)
 
 
-def load_fusion_card() -> dict:
-    if FUSION_CARD.is_file():
-        try:
-            return json.loads(FUSION_CARD.read_text())
-        except json.JSONDecodeError:
-            return {}
-    return {}
-
-
 def _one(s: Path, fs_model, e2e_model, seed: int) -> dict:
     """Networks, cues and the naive rule on one sequence (the fusion is redone cheaply per calibration)."""
     from .e2e import estimate_sequence_e2e
@@ -62,7 +53,7 @@ def _one(s: Path, fs_model, e2e_model, seed: int) -> dict:
     t1 = time.perf_counter()
     e2 = estimate_sequence_e2e(fo_e, e2e_model, seed)
     t2 = time.perf_counter()
-    cues = physical_cues(fo, seed, sky_temperature=1.0)  # the calibration scales it
+    cues = physical_cues(fo, seed)  # untempered: each calibration tempers the sky cue itself
     t3 = time.perf_counter()
     poses_path = s / "poses.json"
     meta = json.loads(poses_path.read_text()) if poses_path.is_file() else {}
@@ -83,20 +74,14 @@ def _one(s: Path, fs_model, e2e_model, seed: int) -> dict:
 
 
 def _fuse_one(r: dict, net: str, sigma: float, temperature: float):
+    """The fusion of one sequence's cached network result and cues, as :func:`estimator.fusion.run_estimate`
+    makes it with this calibration (the same :meth:`estimator.cues.Cue.tempered` widening of the sky)."""
     import copy
 
     from .fusion import apply_cues
 
-    res = copy.copy(r["nets"][net])
-    cues = []
-    for c in r["cues"]:
-        c2 = copy.copy(c)
-        if c.name == "sky" and c.loglik is not None:
-            base = c.loglik
-            c2.loglik = lambda d, _b=base, _t=temperature: _b(d) / _t
-            c2.sigma_deg = c.sigma_deg * np.sqrt(temperature)
-        cues.append(c2)
-    return apply_cues(res, r["footage"], network_sigma_deg=sigma, cues=cues)
+    cues = [copy.copy(c.tempered(temperature) if c.name == "sky" else c) for c in r["cues"]]
+    return apply_cues(copy.copy(r["nets"][net]), r["footage"], network_sigma_deg=sigma, cues=cues)
 
 
 def _summary(err: np.ndarray) -> dict:
@@ -188,7 +173,7 @@ def evaluate_fused(
         fired[name] = ~np.isnan(cue_err)
         errs[f"{name} (where fired)"] = cue_err[fired[name]]
 
-    card = load_fusion_card()
+    card = dict(fusion_card())
     calibration = []
     if calibrate:
         for net in ("four-stage", "e2e"):
@@ -371,9 +356,10 @@ def _record(card: dict, split: str, report: dict, key: str) -> None:
     card[f"{split}_rank_correlation"] = report["rank_correlation"]
     card[f"{split}_data"] = report["data"]
     card["fused_key"] = key
-    tmp = FUSION_CARD.with_suffix(".json.tmp")
+    path = fusion_card_path()
+    tmp = path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(card, indent=2))
-    tmp.replace(FUSION_CARD)
+    tmp.replace(path)
 
 
 def _plot_confidence(err, conf, uncertain, out: Path, label: str, save_figure) -> Path:

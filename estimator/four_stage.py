@@ -56,7 +56,6 @@ class SequenceResult:
     uncertain_reasons: list = field(default_factory=list)
     cues: list = field(default_factory=list)
     network_method: str | None = None
-    network_sun_world: np.ndarray | None = None
     expected_error_deg: float | None = None
 
     def as_json(self) -> dict:

@@ -24,9 +24,7 @@ from .cues import GRID_MIN_ELEVATION_DEG, GRID_N, Cue, candidate_directions, cap
 
 NETWORK_SIGMA_DEG = {"four-stage": 40.0, "e2e": 30.0}  # defaults; the fusion card's calibrated widths win
 OUTLIER = {"network": 0.05, "visible_sun": 0.2, "glare": 0.3, "sky": 0.25}  # chance that a fired cue is wrong
-CONFIDENCE_RADIUS_DEG = (
-    15.0  # confidence: the posterior probability that the sun is within this of the answer
-)
+CONFIDENCE_RADIUS_DEG = 15.0  # confidence: the posterior probability of the sun within this of the answer
 UNCERTAIN_BELOW = 0.5  # confidence under which the answer is called uncertain
 DISAGREE_SIGMAS = 3.0
 
@@ -145,26 +143,22 @@ def cue_poses(footage) -> tuple[list[np.ndarray], np.ndarray]:
     return list(footage.poses), np.eye(3)
 
 
-def physical_cues(footage, seed: int = 0, sky_temperature: float | None = None) -> list[Cue]:
-    """The visible-sun and sky cues of a footage, in the fusion frame of :func:`cue_poses`."""
+def physical_cues(footage, seed: int = 0, sky_temperature: float = 1.0) -> list[Cue]:
+    """The visible-sun, glare and sky cues of a footage, in the fusion frame of :func:`cue_poses`; the sky
+    likelihood widened by ``sky_temperature`` (:meth:`estimator.cues.Cue.tempered`)."""
     from .cues import gather_sky, glare_cue, sky_cue, visible_sun_cue
 
-    if sky_temperature is None:
-        sky_temperature = fusion_settings()["sky_temperature"]
     poses, _ = cue_poses(footage)
     samples = gather_sky(footage.frames, poses, footage.hfovs, seed=seed)
-    return [
-        visible_sun_cue(footage.frames, poses, footage.hfovs),
-        glare_cue(samples),
-        sky_cue(
-            footage.frames, poses, footage.hfovs, seed=seed, temperature=sky_temperature, samples=samples
-        ),
-    ]
+    sky = sky_cue(footage.frames, poses, footage.hfovs, seed=seed, samples=samples)
+    return [visible_sun_cue(footage.frames, poses, footage.hfovs), glare_cue(samples),
+            sky.tempered(sky_temperature)]
 
 
 def apply_cues(result, footage, seed: int = 0, network_sigma_deg: float | None = None, cues=None):
-    """Fuse a network's :class:`estimator.four_stage.SequenceResult` with the physical cues; returns the same
-    result, its sun replaced by the fused one and ``confidence``, ``uncertain`` and ``cues`` filled in."""
+    """Fuse a network's :class:`estimator.four_stage.SequenceResult` with the physical cues (``cues`` from
+    :func:`physical_cues`, computed here when not given); returns the same result, its sun replaced by the
+    fused one and ``confidence``, ``uncertain`` and ``cues`` filled in."""
     import time
 
     from .geometry import elevation_azimuth
@@ -180,7 +174,6 @@ def apply_cues(result, footage, seed: int = 0, network_sigma_deg: float | None =
         if c.sun_world is not None:
             c.sun_world = R_f.T @ c.sun_world
     el, az = elevation_azimuth(sun)
-    result.network_sun_world = np.asarray(result.sun_world)
     result.sun_world, result.elevation_deg, result.azimuth_deg = sun, float(el), float(az)
     result.confidence, result.uncertain = fused.confidence, fused.uncertain
     result.uncertain_reasons, result.cues = fused.reasons, fused.cues
@@ -193,17 +186,9 @@ def apply_cues(result, footage, seed: int = 0, network_sigma_deg: float | None =
 
 def fusion_settings() -> dict:
     """The fusion's calibration from its card (``estimator/assets/fusion.json``), or the built-in defaults."""
-    from .inference import ASSETS
+    from .inference import fusion_card
 
-    card = {}
-    p = ASSETS / "fusion.json"
-    if p.is_file():
-        import json
-
-        try:
-            card = json.loads(p.read_text())
-        except ValueError:
-            card = {}
+    card = fusion_card()
     sig = {**NETWORK_SIGMA_DEG, **(card.get("network_sigma_deg") or {})}
     return {
         "network": card.get("network", "e2e"),
@@ -244,7 +229,9 @@ def run_estimate(footage, network: str, model, fused: bool, seed: int = 0, crops
     else:
         res = estimate_sequence(footage, model, crops, seed, progress)
     if fused:
-        apply_cues(res, footage, seed, fusion_settings()["network_sigma_deg"].get(network))
+        settings = fusion_settings()
+        cues = physical_cues(footage, seed, settings["sky_temperature"])
+        apply_cues(res, footage, seed, settings["network_sigma_deg"].get(network), cues)
     return res
 
 

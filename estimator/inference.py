@@ -24,15 +24,26 @@ def shipped_model(method: str) -> Path | None:
     return p if p is not None and p.is_file() else None
 
 
+def fusion_card_path() -> Path:
+    return ASSETS / "fusion.json"
+
+
+def fusion_card() -> dict:
+    """The fusion's card (calibration, validation and test figures), ``{}`` when none ships."""
+    card = fusion_card_path()
+    if not card.is_file():
+        return {}
+    try:
+        return json.loads(card.read_text())
+    except json.JSONDecodeError as exc:
+        raise ModelError(f"{card}: unreadable fusion card ({exc})") from exc
+
+
 def auto_method() -> str:
-    """``--method auto``: ``fused`` when the fusion card (``assets/fusion.json``) records test figures in which
-    the fused estimator's median beats both networks alone; otherwise the network choice below."""
-    card = ASSETS / "fusion.json"
-    if card.is_file():
-        try:
-            figs = json.loads(card.read_text()).get("test_figures") or {}
-        except json.JSONDecodeError as exc:
-            raise ModelError(f"{card}: unreadable fusion card ({exc})") from exc
+    """``--method auto``: ``fused`` when the fusion card (``assets/fusion.json``) records test figures in
+    which the fused estimator's median beats both networks alone; otherwise the network choice below."""
+    figs = fusion_card().get("test_figures") or {}
+    if figs:
         fused = [v["median"] for k, v in figs.items() if k.startswith("fused") and "median" in v]
         nets = [figs[k]["median"] for k in ("four-stage", "e2e") if "median" in figs.get(k, {})]
         if fused and nets and min(fused) < min(nets):
