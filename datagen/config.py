@@ -17,10 +17,15 @@ Range = tuple[float, float]
 
 @dataclass(frozen=True)
 class SceneConfig:
-    kind: Literal["primitive", "realistic", "park", "mixed"] = "primitive"  # mixed: 30 % primitive, 70 % realistic
+    # mixed: 30 % primitive, 70 % realistic. varied: streets, rural roads, plazas, parking lots, forest edges
+    # and primitives (scenes.VARIED_KINDS), never park, which the validation and test recipes keep for themselves.
+    kind: Literal["primitive", "realistic", "park", "rural", "plaza", "lot", "forest_edge", "mixed", "varied"] = "primitive"
     objects: tuple[int, int] = (4, 10)  # primitives per scene (primitive kind)
     texture_probability: float = 0.6  # chance that a material is a procedural texture, not a flat colour
     albedo_value: Range = (0.05, 0.85)  # range of albedo brightness (HSV value)
+    # hsv: brightness as an sRGB HSV value per role (the first datasets); measured: each role's broadband
+    # albedo drawn from measured ranges (asphalt 0.04 to 0.18, concrete 0.2 to 0.45, grass 0.12 to 0.26, ...)
+    albedo_model: Literal["hsv", "measured"] = "hsv"
     user_meshes: str = ""  # folder of .obj/.glb/.ply meshes to scatter in (loaded with trimesh)
     user_mesh_count: tuple[int, int] = (0, 3)
 
@@ -35,6 +40,9 @@ class SunConfig:
     azimuth_deg: Range = (0.0, 360.0)
     angle_deg: Range = (0.5, 2.5)  # angular diameter of the lamp: soft shadows
     direct_to_diffuse: Range = (1.5, 6.0)  # horizontal direct irradiance / sky irradiance
+    # with a cloud deck, the chance that the sun is behind it: direct_to_diffuse is then drawn from the range below
+    behind_cloud_probability: float = 0.0
+    behind_cloud_direct_to_diffuse: Range = (0.05, 0.8)
 
 
 @dataclass(frozen=True)
@@ -42,6 +50,7 @@ class SkyConfig:
     # random: one of preetham, hosek_wilkie, lm per sample. multiple_scattering / single_scattering are
     # Blender's physically based skies, baked once per sample to an environment image.
     model: Literal["preetham", "hosek_wilkie", "lm", "multiple_scattering", "single_scattering", "random"] = "preetham"
+    random_models: tuple[str, ...] = ("preetham", "hosek_wilkie", "lm")  # what "random" draws from, uniformly
     turbidity: Range = (2.0, 6.0)
     beta: Range = (50.0, 300.0)  # Lalonde-Matthews sun lobe, also drawn for the camera-visible sun
     kappa: Range = (0.01, 0.05)
@@ -59,6 +68,7 @@ class CameraConfig:
     pitch_deg: Range = (-10.0, 10.0)
     roll_deg: Range = (-2.0, 2.0)
     height_m: Range = (1.4, 2.2)  # eye to car-roof height
+    clearance_m: float = 0.0  # > 0: the camera stands at least this far from every object (0: as first drawn)
     sun_in_view_probability: float = 0.0  # sequences: chance that the path is turned to have the sun in view
 
 
@@ -129,6 +139,11 @@ class RenderConfig:
             raise InputError("config key 'output.panorama_width': must be even and >= 16")
         if self.scene.user_meshes and not Path(self.scene.user_meshes).is_dir():
             raise InputError(f"config key 'scene.user_meshes': {self.scene.user_meshes} is not a folder")
+        bad_sky = set(self.sky.random_models) - {"preetham", "hosek_wilkie", "lm", "multiple_scattering", "single_scattering"}
+        if bad_sky or not self.sky.random_models:
+            raise InputError(f"config key 'sky.random_models': unknown or no sky models {sorted(bad_sky)}")
+        if self.camera.clearance_m < 0:
+            raise InputError("config key 'camera.clearance_m': must be >= 0")
         bad = set(self.pipeline.tone) - {"srgb", "filmic", "reinhard", "gamma", "log", "aces"}
         if bad:
             raise InputError(f"config key 'pipeline.tone': unknown tone curve(s) {sorted(bad)}")

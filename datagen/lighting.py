@@ -77,7 +77,7 @@ def sample_lighting(cfg, rng: np.random.Generator, avoid_sun=None) -> Lighting:
     el, az = sample_sun_direction(cfg.sun, rng, avoid_sun)
     s = sun_vector(el, az)
     T = float(rng.uniform(*cfg.sky.turbidity))
-    model = cfg.sky.model if cfg.sky.model != "random" else str(rng.choice(["preetham", "hosek_wilkie", "lm"]))
+    model = cfg.sky.model if cfg.sky.model != "random" else str(rng.choice(list(cfg.sky.random_models)))
     zenith_rgb = preetham_radiance(np.array([0.0, 0.0, 1.0]), s, T) * BLENDER_PREETHAM_SCALE
     if model == "lm":
         w_sky = np.clip(zenith_rgb * rng.uniform(0.7, 1.3) * rng.uniform(0.9, 1.1, 3), 1e-4, None)
@@ -104,6 +104,13 @@ def sample_lighting(cfg, rng: np.random.Generator, avoid_sun=None) -> Lighting:
         clouds = {"coverage": float(rng.uniform(*cfg.sky.cloud_coverage)), "scale": float(rng.uniform(*cfg.sky.cloud_scale)),
                   "brightness": float(rng.uniform(*cfg.sky.cloud_brightness) * e_sky / np.pi * k),
                   "offset": [float(x) for x in rng.uniform(-100, 100, 3)]}
+        if cfg.sun.behind_cloud_probability > 0 and rng.random() < cfg.sun.behind_cloud_probability:
+            # the sun behind the deck: weak, soft shadows and a dim disc (the lamp and the LM lobe scale together)
+            ratio = float(rng.uniform(*cfg.sun.behind_cloud_direct_to_diffuse))
+            strength = ratio * e_sky / max(np.sin(np.radians(el)), 0.05)
+            w_sun = np.asarray(colour) * strength / lm_sun_solid_angle(beta, kappa)
+            lm = replace(lm, w_sun=tuple(float(x) for x in w_sun))
+            clouds["sun_behind"] = True
     return Lighting(el, az, float(rng.uniform(*cfg.sun.angle_deg)), float(strength), colour, model, T,
                     float(k), ratio, lm, bool(cfg.sky.sun_visible), clouds)
 

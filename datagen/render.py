@@ -239,7 +239,7 @@ class Renderer:
 
         c = self.cfg.scene
         desc = build_scene(c.kind, rng_geo, c.objects, self.user_meshes, c.user_mesh_count)
-        return resample_materials(desc, rng_mat, c.texture_probability, c.albedo_value)
+        return resample_materials(desc, rng_mat, c.texture_probability, c.albedo_value, c.albedo_model)
 
     def _base_meta(self, seed, index, desc):
         return {"seed": int(seed), "index": int(index), "scene": desc.summary(), "config_kind": self.cfg.output.kind}
@@ -251,7 +251,8 @@ class Renderer:
         g_geo, g_mat1, g_mat3, g_l1, g_l2, g_cam, g_pipe, _ = sample_rngs(seed, index)
         c = self.cfg
         desc1 = self._scene_desc(g_geo, g_mat1)
-        desc3 = resample_materials(desc1, g_mat3, c.scene.texture_probability, c.scene.albedo_value)
+        desc3 = resample_materials(desc1, g_mat3, c.scene.texture_probability, c.scene.albedo_value,
+                                   c.scene.albedo_model)
         cam = sample_camera(desc1, g_cam, c.camera)
         light1 = sample_lighting(c, g_l1)
         light2 = sample_lighting(c, g_l2, avoid_sun=light1.sun_world)

@@ -99,31 +99,52 @@ _ROLE_SCALE = {"building": (1.0, 1.6), "sidewalk": (0.3, 1.2), "road": (0.15, 0.
                "foliage": (0.1, 0.4), "trunk": (0.05, 0.2)}
 
 
-def _colour(rng, hue, sat, val) -> tuple[float, float, float]:
+# role -> range of broadband (luminance) albedo, linear, from measured surfaces: fresh to aged asphalt 0.04 to
+# 0.18, concrete and paving 0.2 to 0.45, brick 0.2 to 0.4, grass 0.15 to 0.26, foliage 0.08 to 0.2, bark
+# 0.1 to 0.2, soil 0.1 to 0.3, paint 0.05 to 0.85 (Taha et al. 1992; ASHRAE; the ECOSTRESS spectral library).
+_MEASURED_ALBEDO = {
+    "ground": (0.1, 0.4), "primitive": (0.05, 0.85), "terrain": (0.12, 0.26), "road": (0.04, 0.18),
+    "sidewalk": (0.2, 0.45), "building": (0.2, 0.6), "roof": (0.08, 0.35), "car": (0.04, 0.8),
+    "glass": (0.03, 0.08), "tyre": (0.02, 0.05), "pole": (0.1, 0.5), "fence": (0.12, 0.45),
+    "trunk": (0.1, 0.2), "foliage": (0.08, 0.2), "user": (0.05, 0.85),
+}
+_LUMA = np.array([0.2126, 0.7152, 0.0722])
+
+
+def _colour(rng, hue, sat, val, albedo=None) -> tuple[float, float, float]:
+    """A linear RGB albedo: hue and saturation drawn in HSV; brightness either the HSV value in sRGB terms
+    (``albedo`` None) or a broadband albedo drawn from ``albedo`` (luminance, linear)."""
     r, g, b = colorsys.hsv_to_rgb(rng.uniform(*hue) % 1.0, rng.uniform(*sat), rng.uniform(*val))
     lin = srgb_decode(np.asarray([r, g, b], dtype=np.float64))
+    if albedo is not None:
+        lin = lin * (float(rng.uniform(*albedo)) / max(float(lin @ _LUMA), 1e-4))
     return tuple(float(x) for x in np.clip(lin, 0.005, 0.9))
 
 
 def sample_material(role: str, rng: np.random.Generator, texture_probability: float = 0.6,
-                    albedo_value=(0.05, 0.85)) -> Material:
+                    albedo_value=(0.05, 0.85), albedo_model: str = "hsv") -> Material:
+    """A material for ``role``. ``albedo_model`` "hsv" draws brightness as an sRGB HSV value (the first
+    datasets); "measured" draws it from the role's measured broadband albedo range."""
     kinds, hue, sat, val = _ROLE_STYLE.get(role, _ROLE_STYLE["primitive"])
     val = val or albedo_value
+    albedo = _MEASURED_ALBEDO.get(role, albedo_value) if albedo_model == "measured" else None
     textured = bool(kinds) and (role in ("building", "road", "terrain", "foliage") or rng.random() < texture_probability)
     kind = str(rng.choice(kinds)) if textured else "flat"
     n = 1 if kind == "flat" else 2
-    colors = [_colour(rng, hue, sat, val) for _ in range(n)]
+    colors = [_colour(rng, hue, sat, val, albedo) for _ in range(n)]
     if kind == "windows":  # facade wall + darker window glass
-        colors = [colors[0], _colour(rng, (0.5, 0.65), (0.05, 0.3), (0.03, 0.15))]
+        colors = [colors[0], _colour(rng, (0.5, 0.65), (0.05, 0.3), (0.03, 0.15),
+                                     _MEASURED_ALBEDO["glass"] if albedo else None)]
     lo, hi = _ROLE_SCALE.get(role, (0.2, 1.5))
     return Material(kind, tuple(colors), float(rng.uniform(lo, hi)), tuple(float(x) for x in rng.uniform(-50, 50, 3)))
 
 
 def resample_materials(scene: Scene, rng: np.random.Generator, texture_probability: float = 0.6,
-                       albedo_value=(0.05, 0.85)) -> Scene:
+                       albedo_value=(0.05, 0.85), albedo_model: str = "hsv") -> Scene:
     """Same geometry, new materials for every object: the first draw of a scene's materials, and the
     triplet's "different albedo"."""
-    objs = [replace(o, material=sample_material(o.role, rng, texture_probability, albedo_value)) for o in scene.objects]
+    objs = [replace(o, material=sample_material(o.role, rng, texture_probability, albedo_value, albedo_model))
+            for o in scene.objects]
     return replace(scene, objects=objs)
 
 
@@ -405,11 +426,188 @@ def park_scene(rng: np.random.Generator, user_meshes: list[Path] = (), n_user=(0
     return Scene("park", objs, focus=(0.0, 0.0, 1.5))
 
 
+def _turned(objs: list[SceneObject], deg: float) -> list[SceneObject]:
+    """Turn objects about the world origin by ``deg`` (counter-clockwise seen from above)."""
+    Rz = rotation_z(deg)
+    for o in objs:
+        o.location = tuple(float(x) for x in Rz @ np.asarray(o.location))
+        o.rot_z_deg = o.rot_z_deg + deg
+    return objs
+
+
+def _open_terrain(rng, flat_radius: float, size: float = 900.0, corridor: float | None = None):
+    """Gently rolling ground, flat within ``flat_radius`` of the origin (or, with ``corridor``, within that
+    distance of the line x = 0: a road), with hills on the horizon: the terrain object and its height
+    function."""
+    noise = _smooth_noise(rng, float(rng.uniform(0.1, 1.0)), wavelengths=(60.0, 25.0, 9.0))
+    n_hills = int(rng.integers(3, 9))
+    hill_h, hill_az, hill_w = rng.uniform(5, 50, n_hills), rng.uniform(0, 2 * np.pi, n_hills), rng.uniform(0.25, 0.8, n_hills)
+
+    def height(X, Y):
+        r = np.hypot(X, Y)
+        a = np.arctan2(Y, X)
+        hills = sum(h * np.exp(-((np.angle(np.exp(1j * (a - az)))) / w) ** 2) for h, az, w in zip(hill_h, hill_az, hill_w))
+        far = np.clip((r - 150.0) / 200.0, 0, 1)
+        near = np.abs(X) - corridor if corridor is not None else r - flat_radius
+        return noise(X, Y) * np.clip(near / 20.0, 0, 1) + far * hills - 0.02
+
+    return SceneObject("terrain", "terrain", *_grid(size, size, 90, 90, height)), height
+
+
+def _on_terrain(objs: list[SceneObject], height) -> list[SceneObject]:
+    for o in objs:
+        x, y, z = o.location
+        o.location = (x, y, z + float(height(np.array(x), np.array(y))))
+    return objs
+
+
+def rural_scene(rng: np.random.Generator, user_meshes: list[Path] = (), n_user=(0, 2)) -> Scene:
+    """A country road through fields: hedgerows with gaps, fence lines, a row of utility poles, field trees,
+    a few farm buildings 40 to 150 m off, and hills on the horizon."""
+    half = float(rng.uniform(2.0, 3.5))
+    terrain, height = _open_terrain(rng, flat_radius=0.0, corridor=half + 1.0)
+    objs: list[SceneObject] = [terrain, SceneObject("road", "road", *_box(2 * half, 400.0, 0.03, z0=-0.01))]
+    for side in (-1, 1):
+        off = side * (half + float(rng.uniform(2.5, 8.0)))
+        if rng.random() < 0.7:  # a hedgerow with gaps
+            y = -120.0
+            while y < 120.0:
+                seg = float(rng.uniform(6, 30))
+                if rng.random() < 0.8:
+                    hh = float(rng.uniform(0.9, 2.8))
+                    objs.append(SceneObject(f"hedge_{side}_{int(y)}", "foliage",
+                                            *_box(float(rng.uniform(0.8, 2.0)), seg, hh, cx=off, cy=y + seg / 2)))
+                y += seg + float(rng.uniform(0, 8))
+        else:
+            objs += _fence(rng, f"fence_{side}", off, -60.0, 60.0)
+    pole_x = float(rng.choice([-1, 1])) * (half + 1.2)
+    for k, py in enumerate(np.arange(-150 + rng.uniform(0, 40), 150, rng.uniform(35, 60))):
+        ph = float(rng.uniform(7, 10))
+        pv, pf = _mesh(trimesh.creation.cylinder(radius=0.13, height=ph, sections=10))
+        pv[:, 2] += ph / 2
+        objs.append(SceneObject(f"pole_{k}", "pole", pv, pf, (pole_x, float(py), 0.0)))
+    for k in range(int(rng.integers(4, 18))):  # field trees
+        x, y = float(rng.choice([-1, 1]) * rng.uniform(half + 10, 120)), float(rng.uniform(-150, 150))
+        objs += _tree(rng, f"tree_{k}", x, y)
+    for k in range(int(rng.integers(0, 4))):  # farm buildings
+        side = float(rng.choice([-1, 1]))
+        objs += _building(rng, f"farm_{k}", side * float(rng.uniform(40, 150)), float(rng.uniform(-120, 120)),
+                          float(rng.uniform(8, 25)), float(rng.uniform(8, 15)), float(rng.uniform(4, 9)), -side)
+    objs += _user_objects(rng, user_meshes, n_user, extent=half)
+    _on_terrain([o for o in objs if o.role not in ("terrain", "road")], height)
+    heading = float(rng.uniform(0, 360))
+    _turned(objs, -heading)
+    return Scene("rural", objs, focus=(0.0, 0.0, 1.5), street_heading_deg=heading, street_half_width=half)
+
+
+def plaza_scene(rng: np.random.Generator, user_meshes: list[Path] = (), n_user=(0, 2)) -> Scene:
+    """A paved town square 30 to 70 m across, closed by building fronts on three or four sides, with trees,
+    benches, lamp posts and a fountain basin."""
+    half = float(rng.uniform(15, 35))
+    objs: list[SceneObject] = [SceneObject("ground", "road", *_grid(600, 600, 1, 1)),
+                               SceneObject("paving", "sidewalk", *_box(2 * half, 2 * half, 0.03, z0=-0.01))]
+    sides = 4 if rng.random() < 0.5 else 3
+    for k in range(sides):
+        edge: list[SceneObject] = []
+        y = -half
+        b = 0
+        while y < half - 4:
+            width = float(rng.uniform(7, 18))
+            depth = float(rng.uniform(8, 14))
+            height = float(rng.choice([rng.uniform(6, 12), rng.uniform(12, 28)], p=[0.6, 0.4]))
+            edge += _building(rng, f"bldg_{k}_{b}", half + depth / 2, y + width / 2, width, depth, height, 1)
+            y += width + (float(rng.uniform(2, 10)) if rng.random() < 0.25 else 0.0)
+            b += 1
+        objs += _turned(edge, 90.0 * k)
+    for k in range(int(rng.integers(0, 9))):
+        objs += _tree(rng, f"tree_{k}", *(float(t) for t in rng.uniform(-half + 3, half - 3, 2)))
+    for k in range(int(rng.integers(2, 8))):
+        ph = float(rng.uniform(3.5, 5.5))
+        pv, pf = _mesh(trimesh.creation.cylinder(radius=0.08, height=ph, sections=10))
+        pv[:, 2] += ph / 2
+        objs.append(SceneObject(f"lamp_{k}", "pole", pv, pf, (*(float(t) for t in rng.uniform(-half + 2, half - 2, 2)), 0.0)))
+    for k in range(int(rng.integers(0, 6))):
+        objs.append(SceneObject(f"bench_{k}", "fence", *_box(1.8, 0.5, 0.45),
+                                (*(float(t) for t in rng.uniform(-half + 2, half - 2, 2)), 0.0), float(rng.uniform(0, 360))))
+    if rng.random() < 0.5:
+        fv, ff = _mesh(trimesh.creation.cylinder(radius=float(rng.uniform(2, 5)), height=0.6, sections=32))
+        fv[:, 2] += 0.3
+        objs.append(SceneObject("fountain", "fence", fv, ff, (*(float(t) for t in rng.uniform(-half / 3, half / 3, 2)), 0.0)))
+    objs += _user_objects(rng, user_meshes, n_user, extent=half / 2)
+    _turned(objs, float(rng.uniform(0, 360)))
+    return Scene("plaza", objs, focus=(0.0, 0.0, 1.5), street_half_width=half * 0.8)
+
+
+def lot_scene(rng: np.random.Generator, user_meshes: list[Path] = (), n_user=(0, 2)) -> Scene:
+    """A parking lot: asphalt with rows of parked cars and aisles between, tall light poles, a long low
+    store front on one or two edges, and planted trees and open land beyond."""
+    terrain, height = _open_terrain(rng, flat_radius=70.0)
+    hx, hy = float(rng.uniform(25, 50)), float(rng.uniform(20, 40))
+    objs: list[SceneObject] = [terrain, SceneObject("lot", "road", *_box(2 * hx, 2 * hy, 0.03, z0=-0.01))]
+    rows = np.arange(-hy + 4, hy - 4, 16.0)
+    for r, ry in enumerate(rows):  # a double row of cars every 16 m, aisles between
+        for dy in (-2.6, 2.6):
+            for k, cx in enumerate(np.arange(-hx + 3, hx - 3, 2.7)):
+                if rng.random() < float(rng.uniform(0.3, 0.8)):
+                    objs += _car(rng, f"car_{r}_{dy > 0}_{k}", float(cx), float(ry + dy), 90.0 + float(rng.choice([0, 180])))
+    for k, (px, py) in enumerate(zip(rng.uniform(-hx, hx, 6), rng.uniform(-hy, hy, 6))):
+        ph = float(rng.uniform(8, 12))
+        pv, pf = _mesh(trimesh.creation.cylinder(radius=0.15, height=ph, sections=10))
+        pv[:, 2] += ph / 2
+        objs.append(SceneObject(f"light_{k}", "pole", pv, pf, (float(px), float(py), 0.0)))
+    for k in range(1 if rng.random() < 0.6 else 2):
+        edge = _building(rng, f"store_{k}", hx + 10, 0.0, float(rng.uniform(40, 90)), 20.0, float(rng.uniform(5, 10)), 1)
+        objs += _turned(edge, 180.0 * k)
+    for k, a in enumerate(np.arange(0, 2 * np.pi, rng.uniform(0.15, 0.3))):  # planted trees around the edge
+        if rng.random() < 0.6:
+            rr = float(np.hypot(hx, hy)) + float(rng.uniform(3, 12))
+            objs += _tree(rng, f"edge_{k}", rr * math.cos(a), rr * math.sin(a))
+    objs += _user_objects(rng, user_meshes, n_user, extent=5.0)
+    _turned(objs, float(rng.uniform(0, 360)))
+    return Scene("lot", objs, focus=(0.0, 0.0, 1.5), street_half_width=min(hx, hy) * 0.8)
+
+
+def forest_edge_scene(rng: np.random.Generator, user_meshes: list[Path] = (), n_user=(0, 2)) -> Scene:
+    """A meadow at the edge of a wood: a dense wall of trees 10 to 30 m off along one side, a track, a few
+    single trees and bushes in the open, and hills beyond the meadow."""
+    terrain, height = _open_terrain(rng, flat_radius=25.0)
+    objs: list[SceneObject] = [terrain]
+    edge = float(rng.uniform(10, 30))
+    for k, y in enumerate(np.arange(-150, 150, rng.uniform(2.5, 4.5))):  # the wood: three staggered ranks
+        for rank in range(3):
+            if rng.random() < 0.85:
+                objs += _tree(rng, f"wood_{k}_{rank}", edge + rank * float(rng.uniform(3, 6)) + float(rng.uniform(-1.5, 1.5)),
+                              float(y + rng.uniform(-1.5, 1.5)))
+    for o in objs[1:]:  # forest trees are tall
+        if o.role == "trunk":
+            o.vertices = o.vertices * np.array([1.0, 1.0, 2.2])
+        elif o.role == "foliage":
+            o.vertices = o.vertices * np.array([1.0, 1.0, 1.6]) + np.array([0.0, 0.0, 3.5])
+    objs.append(SceneObject("track", "sidewalk", *_box(float(rng.uniform(2, 3.5)), 300.0, 0.03, z0=-0.01,
+                                                       cx=float(rng.uniform(-8, edge - 6)))))
+    for k in range(int(rng.integers(0, 6))):
+        objs += _tree(rng, f"tree_{k}", -float(rng.uniform(10, 80)), float(rng.uniform(-80, 80)))
+    for k in range(int(rng.integers(2, 10))):
+        objs.append(_bush(rng, f"bush_{k}", float(rng.uniform(-40, edge - 3)), float(rng.uniform(-60, 60))))
+    objs += _user_objects(rng, user_meshes, n_user, extent=5.0)
+    _on_terrain([o for o in objs if o.role not in ("terrain",)], height)
+    _turned(objs, float(rng.uniform(0, 360)))
+    return Scene("forest_edge", objs, focus=(0.0, 0.0, 1.5), street_half_width=6.0)
+
+
+# scene.kind "varied" (the training mix): every family but park, which validation and test keep to themselves
+VARIED_KINDS = {"realistic": 0.3, "rural": 0.17, "plaza": 0.15, "lot": 0.15, "forest_edge": 0.13, "primitive": 0.1}
+_BUILDERS = {"park": park_scene, "rural": rural_scene, "plaza": plaza_scene, "lot": lot_scene,
+             "forest_edge": forest_edge_scene}
+
+
 def build_scene(kind: str, rng: np.random.Generator, n_objects=(4, 10), user_meshes=(), n_user=(0, 3)) -> Scene:
-    if kind == "park":
-        return park_scene(rng, user_meshes, n_user)
     if kind == "mixed":
         kind = "primitive" if rng.random() < 0.3 else "realistic"
+    elif kind == "varied":
+        kind = str(rng.choice(list(VARIED_KINDS), p=list(VARIED_KINDS.values())))
+    if kind in _BUILDERS:
+        return _BUILDERS[kind](rng, user_meshes, n_user)
     if kind == "primitive":
         return primitive_scene(rng, n_objects, user_meshes, n_user)
     return realistic_scene(rng, user_meshes, n_user)
@@ -446,13 +644,51 @@ class CameraSpec:
                 "roll_deg": self.roll_deg, "hfov_deg": self.hfov_deg}
 
 
+_FLOOR_ROLES = ("ground", "terrain", "road")
+
+
+def obstacle_boxes(scene: Scene) -> np.ndarray:
+    """(N, 4) xy bounds (x0, y0, x1, y1) of everything a camera must not stand in or against: objects more
+    than 0.25 m tall, not the ground, terrain or road."""
+    boxes = []
+    for o in scene.objects:
+        if o.role in _FLOOR_ROLES:
+            continue
+        v = o.world_vertices()
+        if np.ptp(v[:, 2]) > 0.25:
+            boxes.append((*v[:, :2].min(axis=0), *v[:, :2].max(axis=0)))
+    return np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+
+
+def is_clear(xy, boxes: np.ndarray, clearance: float) -> bool:
+    """True when ``xy`` lies at least ``clearance`` metres outside every box."""
+    x, y = float(xy[0]), float(xy[1])
+    inside = ((boxes[:, 0] - clearance < x) & (x < boxes[:, 2] + clearance)
+              & (boxes[:, 1] - clearance < y) & (y < boxes[:, 3] + clearance))
+    return not bool(inside.any())
+
+
 def sample_camera(scene: Scene, rng: np.random.Generator, cam_cfg) -> CameraSpec:
-    """A camera at eye or car-roof height looking at the scene's content, pitch near the horizon."""
+    """A camera at eye or car-roof height looking at the scene's content, pitch near the horizon. With
+    ``camera.clearance_m`` > 0 the spot is drawn again (up to 100 times) until it stands that far from every
+    object: never inside a car or against a wall."""
+    clearance = float(getattr(cam_cfg, "clearance_m", 0.0))
+    if clearance <= 0:
+        return _sample_camera(scene, rng, cam_cfg)
+    boxes = obstacle_boxes(scene)
+    for _ in range(100):
+        cam = _sample_camera(scene, rng, cam_cfg)
+        if is_clear(cam.location, boxes, clearance):
+            break
+    return cam
+
+
+def _sample_camera(scene: Scene, rng: np.random.Generator, cam_cfg) -> CameraSpec:
     h = float(rng.uniform(*cam_cfg.height_m))
     hfov = float(rng.uniform(*cam_cfg.hfov_deg))
     roll = float(rng.uniform(*cam_cfg.roll_deg))
     lo, hi = cam_cfg.pitch_deg
-    if scene.kind == "realistic" and scene.street_heading_deg is not None:
+    if scene.kind in ("realistic", "rural") and scene.street_heading_deg is not None:
         along = float(rng.uniform(-25, 25))
         across = float(rng.uniform(-0.6, 0.6) * scene.street_half_width)
         sh = math.radians(scene.street_heading_deg)
@@ -465,6 +701,10 @@ def sample_camera(scene: Scene, rng: np.random.Generator, cam_cfg) -> CameraSpec
     if scene.kind == "park":  # in the open near the centre, any heading
         x, y = (float(t) for t in rng.uniform(-3, 3, 2))
         return CameraSpec((x, y, h), float(rng.uniform(0, 360)), float(rng.uniform(lo, hi)), roll, hfov)
+    if scene.kind in ("plaza", "lot", "forest_edge"):  # standing in the open space, any heading
+        r, a = scene.street_half_width * math.sqrt(float(rng.random())), float(rng.uniform(0, 2 * np.pi))
+        return CameraSpec((r * math.cos(a), r * math.sin(a), h), float(rng.uniform(0, 360)), float(rng.uniform(lo, hi)),
+                          roll, hfov)
     fx, fy, fz = scene.focus
     dist = float(rng.uniform(4.5, 10.0))
     heading = float(rng.uniform(0, 360))  # camera looks along this heading towards the focus
@@ -501,7 +741,7 @@ def camera_path(scene: Scene, rng: np.random.Generator, cam_cfg, frames: int, ki
             yaw = start.yaw_deg + sweep * k / max(frames - 1, 1)
             cams.append(CameraSpec(start.location, yaw % 360, start.pitch_deg + float(rng.uniform(-2, 2)), start.roll_deg, start.hfov_deg))
     else:  # orbit around the focus (or a point ahead on the street)
-        if scene.kind == "realistic":
+        if scene.kind in ("realistic", "rural", "plaza", "lot", "forest_edge"):
             fx, fy = start.location[0] + 8 * math.sin(math.radians(start.yaw_deg)), start.location[1] + 8 * math.cos(math.radians(start.yaw_deg))
         else:
             fx, fy = scene.focus[0], scene.focus[1]

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
+from .training import add_train_arguments
 
 def register(sub, groups: dict) -> None:
     """``estimate``, ``train`` and ``eval``; ``groups["train"]`` and ``groups["eval"]`` take the other packages'
@@ -53,11 +54,7 @@ def register(sub, groups: dict) -> None:
         "single", help="the single-image sun network of the four-stage method",
         description="Train the single-image network on crops cut from datagen panoramas and sequences. "
                     "Writes config.yaml, log.csv, last.pt, best.pt, model.onnx and model.json into --out.")
-    ts.add_argument("config", nargs="?", help="YAML over the preset's values")
-    ts.add_argument("--preset", default=None, help="compact (default, CPU), paper (Sec. 4.3.1), tiny (tests)")
-    ts.add_argument("--data", nargs="+", required=True, help="datagen dataset folders")
-    ts.add_argument("--out", required=True, help="run folder")
-    ts.add_argument("--resume", action="store_true", help="continue the run in --out from last.pt")
+    add_train_arguments(ts, "compact (default, CPU), paper (Sec. 4.3.1), tiny (tests)")
     ts.set_defaults(func=cmd_train_single)
     te = train_sub.add_parser(
         "e2e", help="the end-to-end spatio-temporal Transformer (Sec. 4.2.2)",
@@ -65,11 +62,7 @@ def register(sub, groups: dict) -> None:
                     "k frames x n crops as tokens, cyclic positional encoding, Transformer, Lalonde-Matthews "
                     "parameters, L_light = L_sun + L_param. Writes config.yaml, log.csv, last.pt, best.pt, "
                     "model.onnx and model.json into --out. Ablations: loss, posenc, frames, crops_per_frame.")
-    te.add_argument("config", nargs="?", help="YAML over the preset's values")
-    te.add_argument("--preset", default=None, help="compact (default, CPU), paper (Sec. 4.2.2), tiny (tests)")
-    te.add_argument("--data", nargs="+", required=True, help="datagen dataset folders")
-    te.add_argument("--out", required=True, help="run folder")
-    te.add_argument("--resume", action="store_true", help="continue the run in --out from last.pt")
+    add_train_arguments(te, "compact (default, CPU), paper (Sec. 4.2.2), tiny (tests)")
     te.set_defaults(func=cmd_train_e2e)
 
     v = sub.add_parser("eval", help="evaluate a model", description="Evaluate one of the project's models.")
@@ -174,25 +167,17 @@ def cmd_estimate(args) -> int:
 
 
 def cmd_train_single(args) -> int:
-    from .outputs import check_output_dir
     from .train_single import load_train_config, train
+    from .training import run_train_command
 
-    check_output_dir(args.out, "--out")
-
-    cfg = load_train_config(args.config, args.preset)
-    train(cfg, args.data, args.out, args.resume, log=lambda m: print(m, file=sys.stderr))
-    return 0
+    return run_train_command(args, load_train_config, train)
 
 
 def cmd_train_e2e(args) -> int:
-    from .outputs import check_output_dir
     from .train_e2e import load_train_config, train
+    from .training import run_train_command
 
-    check_output_dir(args.out, "--out")
-
-    cfg = load_train_config(args.config, args.preset)
-    train(cfg, args.data, args.out, args.resume, log=lambda m: print(m, file=sys.stderr))
-    return 0
+    return run_train_command(args, load_train_config, train)
 
 
 def cmd_eval_estimator(args) -> int:

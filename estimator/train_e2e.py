@@ -12,7 +12,6 @@ run continues as if never killed. Ablation switches: ``loss``, ``posenc`` (cycli
 from __future__ import annotations
 
 import json
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -23,8 +22,7 @@ from . import config as _cfg
 from .e2e import MAX_FRAMES, PARAM_GROUPS, ParamCodec, lm_vector, tokens_for_frames
 from .errors import InputError
 from .posenc import ENCODINGS
-from .training import (BatchProducer, CsvLog, EarlyStopping, close_epoch, load_checkpoint, resume_run,
-                       save_checkpoint, split_by_index, start_run)
+from .training import TrainTask, fit, split_by_index
 
 
 @dataclass(frozen=True)
@@ -42,6 +40,8 @@ class TrainE2EConfig:
     max_minutes: float = 0.0
     seed: int = 0
     threads: int = 0
+    device: str = "auto"  # auto (a CUDA GPU when torch sees one), cpu or cuda
+    workers: int = 0  # batch-making threads (0: 1 on up to 4 cores, else half the cores, at most 8)
     work_width: int = 160
     aspect: tuple[float, ...] = (1.333, 1.5, 1.778)
     crop_frac: tuple[float, float] = (0.35, 0.7)
@@ -186,7 +186,7 @@ def light_losses(sun_mean, params_mean, sun_true, params_true, has_params, use_p
 
     from .losses import sun_losses
 
-    up = torch.tensor([0.0, 0.0, 1.0]).expand_as(sun_true)
+    up = torch.tensor([0.0, 0.0, 1.0], device=sun_true.device).expand_as(sun_true)
     terms = sun_losses(sun_mean, sun_true, up)
     terms = {"sun": terms["total"], "cosine": terms["cosine"], "norm": terms["norm"], "hemi": terms["hemi"]}
     if sun_tokens is not None and token_weight > 0:
@@ -231,123 +231,140 @@ def export_onnx(model, path: Path, size: int, width: int, frames_checked=(1, 8, 
     return worst
 
 
-def train(cfg: TrainE2EConfig, data_dirs, run_dir: str | Path, resume: bool = False, progress: bool = True,
-          log=print) -> dict:
-    import torch
-    from tqdm import tqdm
+class E2ETask(TrainTask):
+    """The end-to-end model (Sec. 4.4): L_light on sequences of crop tokens, validated by the median angular
+    error of the aligned mean on the held-back sources."""
 
-    from .losses import angular_error_deg_t
-    from .models import build_e2e
-    from .models.e2e import align_mean as align_mean_torch
+    section = "train_e2e"
+    columns = ["sun", "param", "val_median_deg", "val_mean_deg", "val_param_rmse"]
+    unit = "sequence"
 
-    run_dir = start_run(run_dir, resume, "train_e2e", cfg, data_dirs, cfg.threads, cfg.seed)
-    train_src, val_src = split_by_index(discover(data_dirs), cfg.val_every)
-    with_params = [s.params for s in train_src if s.params is not None]
-    if cfg.loss == "light" and not with_params:
-        raise InputError("--data: no sample records Lalonde-Matthews parameters; use `loss: sun` in the config")
-    codec = ParamCodec.fit(np.stack(with_params)) if with_params else ParamCodec((0.0,) * 9, (1.0,) * 9)
-    for s in tqdm(train_src + val_src, desc="load data", unit="src", disable=not progress, leave=False):
-        load_pixels(s)
-    model = build_e2e(cfg.model)
-    size, width = model.cfg.input_size, model.cfg.width
-    if cfg.init_backbone and not resume:
-        n = model.load_backbone(load_checkpoint(Path(cfg.init_backbone))["model"])
-        log(f"backbone: {n} tensors from {cfg.init_backbone}")
-    bb = list(model.backbone.net.parameters())
-    bb_ids = {id(p) for p in bb}
-    rest = [p for p in model.parameters() if id(p) not in bb_ids]
-    opt = torch.optim.AdamW([{"params": bb, "lr": cfg.backbone_lr}, {"params": rest, "lr": cfg.lr}],
-                            weight_decay=cfg.weight_decay)
-    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=[cfg.backbone_lr, cfg.lr],
-                                                total_steps=cfg.epochs * cfg.steps_per_epoch, pct_start=0.1)
-    card = {"kind": "e2e", "name": f"e2e-{cfg.model}", "model_config": cfg.model, "input_size": size,
-            "width": width, "frames": cfg.frames, "crops_per_frame": cfg.crops_per_frame, "posenc": cfg.posenc,
-            "alpha": cfg.alpha, "loss": cfg.loss, "token_loss": cfg.token_loss,
-            "yaw_span_deg": list(cfg.yaw_span_deg), "work_width": cfg.work_width, "param_stats": codec.as_dict(),
-            "data": [str(d) for d in data_dirs], "train_sources": len(train_src), "val_sources": len(val_src)}
-    state = {"epoch": 0, "train_seconds": 0.0, "sequences_seen": 0}
-    stopper = EarlyStopping(cfg.patience)
-    if resume:
-        ck = resume_run(run_dir, model, opt, stopper, sched)
-        state, card = ck["state"], ck["card"]
-        codec = ParamCodec.from_dict(card["param_stats"])
-        log(f"resumed {run_dir} at epoch {state['epoch']}")
-    val = [torch.from_numpy(a) for a in validation_set(val_src, cfg, codec, width, size)]
-    logger = CsvLog(run_dir / "log.csv", ["epoch", "lr", "loss", "sun", "param", "train_median_deg",
-                                          "val_median_deg", "val_mean_deg", "val_param_rmse", "sequences_per_s",
-                                          "train_seconds"])
+    def __init__(self, cfg: TrainE2EConfig, data_dirs, progress: bool = True, log=print):
+        self.cfg, self.data_dirs, self.progress, self.log = cfg, data_dirs, progress, log
+        self.items_per_step = cfg.batch_size
 
-    def evaluate():
-        model.eval()
+    def setup(self, resume, log):
+        import torch
+        from tqdm import tqdm
+
+        from .models import build_e2e
+        from .training import load_checkpoint
+
+        cfg = self.cfg
+        self.train_src, self.val_src = split_by_index(discover(self.data_dirs), cfg.val_every)
+        with_params = [s.params for s in self.train_src if s.params is not None]
+        if cfg.loss == "light" and not with_params:
+            raise InputError("--data: no sample records Lalonde-Matthews parameters; use `loss: sun` in the config")
+        self.codec = ParamCodec.fit(np.stack(with_params)) if with_params else ParamCodec((0.0,) * 9, (1.0,) * 9)
+        for s in tqdm(self.train_src + self.val_src, desc="load data", unit="src", disable=not self.progress, leave=False):
+            load_pixels(s)
+        self.model = model = build_e2e(cfg.model)
+        self.size, self.width = model.cfg.input_size, model.cfg.width
+        if cfg.init_backbone and not resume:
+            n = model.load_backbone(load_checkpoint(Path(cfg.init_backbone))["model"])
+            log(f"backbone: {n} tensors from {cfg.init_backbone}")
+        self.bb = list(model.backbone.net.parameters())
+        bb_ids = {id(p) for p in self.bb}
+        rest = [p for p in model.parameters() if id(p) not in bb_ids]
+        self.optimizer = torch.optim.AdamW([{"params": self.bb, "lr": cfg.backbone_lr}, {"params": rest, "lr": cfg.lr}],
+                                           weight_decay=cfg.weight_decay)
+        self.scheduler = torch.optim.lr_scheduler.OneCycleLR(self.optimizer, max_lr=[cfg.backbone_lr, cfg.lr],
+                                                             total_steps=cfg.epochs * cfg.steps_per_epoch, pct_start=0.1)
+        self.card = {"kind": "e2e", "name": f"e2e-{cfg.model}", "model_config": cfg.model, "input_size": self.size,
+                     "width": self.width, "frames": cfg.frames, "crops_per_frame": cfg.crops_per_frame,
+                     "posenc": cfg.posenc, "alpha": cfg.alpha, "loss": cfg.loss, "token_loss": cfg.token_loss,
+                     "yaw_span_deg": list(cfg.yaw_span_deg), "work_width": cfg.work_width,
+                     "param_stats": self.codec.as_dict(), "data": [str(d) for d in self.data_dirs],
+                     "train_sources": len(self.train_src), "val_sources": len(self.val_src)}
+        self._val = None
+
+    def restore(self, checkpoint):
+        self.card = checkpoint["card"]
+        self.codec = ParamCodec.from_dict(self.card["param_stats"])
+
+    def checkpoint_extra(self):
+        return {"card": self.card}
+
+    @property
+    def val(self):
+        import torch
+
+        if self._val is None:  # after a resume's restore: the validation targets use the run's codec
+            self._val = [torch.from_numpy(a) for a in validation_set(self.val_src, self.cfg, self.codec, self.width,
+                                                                      self.size)]
+        return self._val
+
+    def steps(self, epoch):
+        return self.cfg.steps_per_epoch
+
+    def begin_epoch(self, epoch):
+        frozen = epoch < self.cfg.freeze_backbone_epochs
+        for p in self.bb:
+            p.requires_grad_(not frozen)
+        return " (backbone frozen)" if frozen else ""
+
+    def make_batch(self, epoch, step):
+        return make_batch(self.train_src, self.cfg, self.codec, np.random.SeedSequence([self.cfg.seed, epoch, step]),
+                          self.width, self.size)
+
+    def train_step(self, batch):
+        from .losses import angular_error_deg_t
+        from .models.e2e import align_mean as align_mean_torch
+
+        x, pe, R, sun, par, has = self.to_device(*batch)
+        with self.autocast():
+            tokens = self.model(x, pe)
+        s_mean, p_mean, s_tok = align_mean_torch(tokens.float(), R)
+        terms = light_losses(s_mean, p_mean, sun, par, has, self.cfg.loss == "light", s_tok, self.cfg.token_loss)
+        self.optimizer.zero_grad(set_to_none=True)
+        terms["total"].backward()
+        self.optimizer.step()
+        self.scheduler.step()
+        out = {k: float(terms[k].detach()) for k in ("total", "sun", "param")}
+        out["errors"] = angular_error_deg_t(s_mean.detach(), sun).cpu().numpy()
+        return out
+
+    def validate(self):
+        import torch
+
+        from .losses import angular_error_deg_t
+        from .models.e2e import align_mean as align_mean_torch
+
+        val = self.val
+        self.model.eval()
         sun_p, par_p = [], []
         with torch.no_grad():
             for i in range(0, len(val[0]), 8):
-                s, p, _ = align_mean_torch(model(val[0][i:i + 8], val[1][i:i + 8]), val[2][i:i + 8])
+                with self.autocast():
+                    tokens = self.model(val[0][i:i + 8].to(self.device), val[1][i:i + 8].to(self.device))
+                s, p, _ = align_mean_torch(tokens.float().cpu(), val[2][i:i + 8])
                 sun_p.append(s)
                 par_p.append(p)
-        model.train()
+        self.model.train()
         err = angular_error_deg_t(torch.cat(sun_p), val[3]).numpy()
         has = val[5].numpy()
         rmse = float(np.sqrt(np.mean((torch.cat(par_p).numpy()[has] - val[4].numpy()[has]) ** 2))) if has.any() else float("nan")
-        return float(np.median(err)), float(np.mean(err)), rmse
+        return {"score": float(np.median(err)), "val_median_deg": float(np.median(err)),
+                "val_mean_deg": float(np.mean(err)), "val_param_rmse": rmse}
 
-    def save(path):
-        save_checkpoint(path, {"model": model.state_dict(), "optimizer": opt.state_dict(),
-                               "scheduler": sched.state_dict(), "state": state, "early_stopping": stopper.state(),
-                               "model_config": cfg.model, "train_config": _cfg.to_dict(cfg), "card": card})
+    def describe(self, epoch, row, best, note):
+        return (f"epoch {epoch}{note}: loss {row['loss']:.3f}, train median {row['train_median_deg']:.1f} deg, val "
+                f"median {row['val_median_deg']:.1f} deg (best {best:.1f}), val parameter RMSE {row['val_param_rmse']:.2f}")
 
-    stop_reason = "epochs done"
-    try:
-        while state["epoch"] < cfg.epochs:
-            epoch = state["epoch"]
-            frozen = epoch < cfg.freeze_backbone_epochs
-            for p in bb:
-                p.requires_grad_(not frozen)
-            q = BatchProducer(lambda step, e=epoch: make_batch(train_src, cfg, codec, np.random.SeedSequence(
-                [cfg.seed, e, step]), width, size), cfg.steps_per_epoch, 4)
-            sums = {"total": 0.0, "sun": 0.0, "param": 0.0}
-            errs = []
-            t0 = time.perf_counter()
-            bar = tqdm(range(cfg.steps_per_epoch), desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="step",
-                       disable=not progress, leave=False, dynamic_ncols=True)
-            for step in bar:
-                x, pe, R, sun, par, has = (torch.from_numpy(a) for a in q.get())
-                s_mean, p_mean, s_tok = align_mean_torch(model(x, pe), R)
-                terms = light_losses(s_mean, p_mean, sun, par, has, cfg.loss == "light", s_tok, cfg.token_loss)
-                opt.zero_grad(set_to_none=True)
-                terms["total"].backward()
-                opt.step()
-                sched.step()
-                for k in sums:
-                    sums[k] += float(terms[k].detach())
-                errs.append(angular_error_deg_t(s_mean.detach(), sun).numpy())
-                bar.set_postfix(loss=f"{sums['total'] / (step + 1):.3f}", med=f"{np.median(np.concatenate(errs)):.1f}°")
-            dt = time.perf_counter() - t0
-            state["train_seconds"] += dt
-            state["sequences_seen"] += cfg.steps_per_epoch * cfg.batch_size
-            vmed, vmean, vrmse = evaluate()
-            state["epoch"] = epoch + 1
-            n = cfg.steps_per_epoch
-            train_med = float(np.median(np.concatenate(errs)))
-            sps = n * cfg.batch_size / dt
-            logger.row(epoch=epoch + 1, lr=float(sched.get_last_lr()[-1]), loss=sums["total"] / n, sun=sums["sun"] / n,
-                       param=sums["param"] / n, train_median_deg=train_med, val_median_deg=vmed, val_mean_deg=vmean,
-                       val_param_rmse=vrmse, sequences_per_s=sps, train_seconds=state["train_seconds"])
-            reason = close_epoch(stopper, vmed, save, run_dir, state["train_seconds"], cfg.max_minutes)
-            log(f"epoch {epoch + 1}{' (backbone frozen)' if frozen else ''}: loss {sums['total'] / n:.3f}, train "
-                f"median {train_med:.1f} deg, val median {vmed:.1f} deg (best {stopper.best:.1f}), val parameter "
-                f"RMSE {vrmse:.2f}, {sps:.2f} sequences/s")
-            if reason:
-                stop_reason = reason
-                break
-    finally:
-        logger.close()
-    ck = load_checkpoint(run_dir / "best.pt")
-    model.load_state_dict(ck["model"])
-    diff = export_onnx(model, run_dir / "model.onnx", size, width, crops=cfg.crops_per_frame)
-    card.update({"val_median_deg": stopper.best, "epochs": state["epoch"], "train_seconds": state["train_seconds"],
-                 "sequences_seen": state["sequences_seen"], "stop": stop_reason, "onnx_max_abs_diff": diff})
-    (run_dir / "model.json").write_text(json.dumps(card, indent=2))
-    log(f"{stop_reason}; best validation median {stopper.best:.2f} deg; exported {run_dir / 'model.onnx'} "
-        f"(ONNX Runtime vs torch max |diff| {diff:.1e} for 1, 8 and 16 frames)")
-    return card
+    def finish(self, run_dir, summary):
+        cfg = self.cfg
+        diff = export_onnx(self.model, run_dir / "model.onnx", self.size, self.width, crops=cfg.crops_per_frame)
+        self.card.update({"val_median_deg": summary["best"], "epochs": summary["epochs"],
+                          "train_seconds": summary["train_seconds"], "sequences_seen": summary["seen"],
+                          "stop": summary["stop"], "device": summary["device"], "throughput": summary["throughput"],
+                          "onnx_max_abs_diff": diff})
+        (run_dir / "model.json").write_text(json.dumps(self.card, indent=2))
+        self.log(f"{summary['stop']}; best validation median {summary['best']:.2f} deg; exported "
+                 f"{run_dir / 'model.onnx'} (ONNX Runtime vs torch max |diff| {diff:.1e} for 1, 8 and 16 frames)")
+        return self.card
+
+
+def train(cfg: TrainE2EConfig, data_dirs, run_dir: str | Path, resume: bool = False, progress: bool = True,
+          log=print) -> dict:
+    """Train the end-to-end model; returns its card (run_dir/model.json)."""
+    return fit(E2ETask(cfg, data_dirs, progress, log), cfg, data_dirs, run_dir, resume, progress, log)

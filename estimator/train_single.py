@@ -9,7 +9,6 @@ Batches depend only on (seed, epoch, step): a resumed run continues as if never 
 from __future__ import annotations
 
 import json
-import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -20,8 +19,7 @@ from . import config as _cfg
 from .crops import cut_crops, perspective_from_equirect, sample_crops, sample_view
 from .errors import InputError
 from .exr import read_exr
-from .training import (BatchProducer, CsvLog, EarlyStopping, close_epoch, load_checkpoint, resume_run,
-                       save_checkpoint, split_by_index, start_run)
+from .training import TrainTask, fit, split_by_index
 
 
 @dataclass(frozen=True)
@@ -37,6 +35,8 @@ class TrainSingleConfig:
     max_minutes: float = 0.0  # stop after this much training time (0: no limit)
     seed: int = 0
     threads: int = 0  # torch threads (0: all cores)
+    device: str = "auto"  # auto (a CUDA GPU when torch sees one), cpu or cuda
+    workers: int = 0  # batch-making threads (0: 1 on up to 4 cores, else half the cores, at most 8)
     work_width: int = 160  # frames are cut (and footage downscaled) to this width before cropping
     crop_frac: tuple[float, float] = (0.35, 0.7)
     hfov_deg: tuple[float, float] = (50.0, 80.0)
@@ -172,101 +172,93 @@ def validation_set(val: list[Source], cfg: TrainSingleConfig, size: int):
 # ------------------------------------------------------------------------------------------ training
 
 
+class SingleTask(TrainTask):
+    """The four-stage model's crop network (Sec. 4.3.1): Eq. 4.4's losses on crops cut from panoramas and
+    rendered frames, validated by the median angular error on the held-back sources."""
+
+    section = "train_single"
+    columns = ["cosine", "norm", "hemi", "val_median_deg", "val_mean_deg"]
+    unit = "crop"
+    queue_size = 6
+
+    def __init__(self, cfg: TrainSingleConfig, data_dirs, progress: bool = True, log=print):
+        self.cfg, self.data_dirs, self.progress, self.log = cfg, data_dirs, progress, log
+        self.items_per_step = cfg.batch_size
+
+    def setup(self, resume, log):
+        import torch
+        from tqdm import tqdm
+
+        from .models import build_sunnet
+
+        cfg = self.cfg
+        self.train_src, self.val_src = split_by_index(discover(self.data_dirs), cfg.val_every)
+        for s in tqdm(self.train_src + self.val_src, desc="load data", unit="src", disable=not self.progress, leave=False):
+            load_pixels(s)
+        self.model = build_sunnet(cfg.model)
+        self.size = self.model.cfg.input_size
+        self.optimizer = torch.optim.AdamW(self.model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+        self.scheduler = torch.optim.lr_scheduler.OneCycleLR(self.optimizer, max_lr=cfg.lr,
+                                                             total_steps=cfg.epochs * cfg.steps_per_epoch, pct_start=0.1)
+        self.xv, self.yv = validation_set(self.val_src, cfg, self.size)
+
+    def steps(self, epoch):
+        return self.cfg.steps_per_epoch
+
+    def make_batch(self, epoch, step):
+        return make_batch(self.train_src, self.cfg, np.random.SeedSequence([self.cfg.seed, epoch, step]), self.size)
+
+    def train_step(self, batch):
+        from .losses import angular_error_deg_t, sun_losses
+
+        x, y, up = self.to_device(*batch)
+        with self.autocast():
+            pred = self.model(x)
+        terms = sun_losses(pred.float(), y, up)
+        self.optimizer.zero_grad(set_to_none=True)
+        terms["total"].backward()
+        self.optimizer.step()
+        self.scheduler.step()
+        out = {k: terms[k].item() for k in ("total", "cosine", "norm", "hemi")}
+        out["errors"] = angular_error_deg_t(pred.detach().float(), y).cpu().numpy()
+        return out
+
+    def validate(self):
+        import torch
+
+        from .losses import angular_error_deg_t
+
+        self.model.eval()
+        preds = []
+        with torch.no_grad(), self.autocast():
+            for i in range(0, len(self.xv), 256):
+                preds.append(self.model(torch.from_numpy(self.xv[i:i + 256]).to(self.device)).float().cpu())
+        self.model.train()
+        err = angular_error_deg_t(torch.cat(preds), torch.from_numpy(self.yv).float()).numpy()
+        return {"score": float(np.median(err)), "val_median_deg": float(np.median(err)),
+                "val_mean_deg": float(np.mean(err))}
+
+    def describe(self, epoch, row, best, note):
+        return (f"epoch {epoch}: loss {row['loss']:.3f}, train median {row['train_median_deg']:.1f} deg, val median "
+                f"{row['val_median_deg']:.1f} deg (best {best:.1f})")
+
+    def finish(self, run_dir, summary):
+        from .inference import export_onnx
+
+        cfg = self.cfg
+        onnx_path = export_onnx(self.model, run_dir / "model.onnx", self.size)
+        card = {"name": f"sunnet-{cfg.model}", "input_size": self.size, "work_width": cfg.work_width,
+                "crops_per_frame_default": 32, "val_median_deg": summary["best"], "epochs": summary["epochs"],
+                "train_seconds": summary["train_seconds"], "crops_seen": summary["seen"],
+                "train_sources": len(self.train_src), "val_sources": len(self.val_src), "stop": summary["stop"],
+                "device": summary["device"], "throughput": summary["throughput"],
+                "data": [str(d) for d in self.data_dirs]}
+        (run_dir / "model.json").write_text(json.dumps(card, indent=2))
+        self.log(f"{summary['stop']}; best validation median {summary['best']:.2f} deg; exported {onnx_path}")
+        return card
+
+
 def train(cfg: TrainSingleConfig, data_dirs, run_dir: str | Path, resume: bool = False, progress: bool = True,
           log=print) -> dict:
-    import torch
-    from tqdm import tqdm
-
-    from .inference import export_onnx
-    from .losses import angular_error_deg_t, sun_losses
-    from .models import build_sunnet
-
-    run_dir = start_run(run_dir, resume, "train_single", cfg, data_dirs, cfg.threads, cfg.seed)
-    train_src, val_src = split_by_index(discover(data_dirs), cfg.val_every)
-    for s in tqdm(train_src + val_src, desc="load data", unit="src", disable=not progress, leave=False):
-        load_pixels(s)
-    model = build_sunnet(cfg.model)
-    size = model.cfg.input_size
-    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    total_steps = cfg.epochs * cfg.steps_per_epoch
-    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=total_steps, pct_start=0.1)
-    state = {"epoch": 0, "train_seconds": 0.0, "crops_seen": 0}
-    stopper = EarlyStopping(cfg.patience)
-    if resume:
-        state = resume_run(run_dir, model, opt, stopper, sched)["state"]
-        log(f"resumed {run_dir} at epoch {state['epoch']}")
-    xv, yv = validation_set(val_src, cfg, size)
-    logger = CsvLog(run_dir / "log.csv", ["epoch", "lr", "loss", "cosine", "norm", "hemi", "train_median_deg",
-                                          "val_median_deg", "val_mean_deg", "crops_per_s", "train_seconds"])
-
-    def evaluate():
-        model.eval()
-        preds = []
-        with torch.no_grad():
-            for i in range(0, len(xv), 256):
-                preds.append(model(torch.from_numpy(xv[i:i + 256])))
-        model.train()
-        err = angular_error_deg_t(torch.cat(preds), torch.from_numpy(yv).float()).numpy()
-        return float(np.median(err)), float(np.mean(err))
-
-    def save(path):
-        save_checkpoint(path, {"model": model.state_dict(), "optimizer": opt.state_dict(),
-                               "scheduler": sched.state_dict(), "state": state, "early_stopping": stopper.state(),
-                               "model_config": cfg.model, "train_config": _cfg.to_dict(cfg)})
-
-    stop_reason = "epochs done"
-    try:
-        while state["epoch"] < cfg.epochs:
-            epoch = state["epoch"]
-            q = BatchProducer(lambda step, e=epoch: make_batch(train_src, cfg, np.random.SeedSequence(
-                [cfg.seed, e, step]), size), cfg.steps_per_epoch, 6)
-            sums = {"total": 0.0, "cosine": 0.0, "norm": 0.0, "hemi": 0.0}
-            errs = []
-            t0 = time.perf_counter()
-            bar = tqdm(range(cfg.steps_per_epoch), desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="step",
-                       disable=not progress, leave=False, dynamic_ncols=True)
-            for step in bar:
-                x, y, up = q.get()
-                xt, yt = torch.from_numpy(x), torch.from_numpy(y)
-                pred = model(xt)
-                terms = sun_losses(pred, yt, torch.from_numpy(up))
-                opt.zero_grad(set_to_none=True)
-                terms["total"].backward()
-                opt.step()
-                sched.step()
-                for k in sums:
-                    sums[k] += terms[k].item()
-                errs.append(angular_error_deg_t(pred.detach(), yt).numpy())
-                if step % 10 == 0:
-                    bar.set_postfix(loss=f"{sums['total'] / (step + 1):.3f}",
-                                    med=f"{np.median(np.concatenate(errs)):.1f}°")
-            dt = time.perf_counter() - t0
-            state["train_seconds"] += dt
-            state["crops_seen"] += cfg.steps_per_epoch * cfg.batch_size
-            vmed, vmean = evaluate()
-            state["epoch"] = epoch + 1
-            n = cfg.steps_per_epoch
-            train_med = float(np.median(np.concatenate(errs)))
-            logger.row(epoch=epoch + 1, lr=float(sched.get_last_lr()[0]), loss=sums["total"] / n,
-                       cosine=sums["cosine"] / n, norm=sums["norm"] / n, hemi=sums["hemi"] / n,
-                       train_median_deg=train_med, val_median_deg=vmed, val_mean_deg=vmean,
-                       crops_per_s=n * cfg.batch_size / dt, train_seconds=state["train_seconds"])
-            reason = close_epoch(stopper, vmed, save, run_dir, state["train_seconds"], cfg.max_minutes)
-            log(f"epoch {epoch + 1}: loss {sums['total'] / n:.3f}, train median {train_med:.1f} deg, val median "
-                f"{vmed:.1f} deg (best {stopper.best:.1f}), {n * cfg.batch_size / dt:.0f} crops/s")
-            if reason:
-                stop_reason = reason
-                break
-    finally:
-        logger.close()
-    ck = load_checkpoint(run_dir / "best.pt")
-    model.load_state_dict(ck["model"])
-    onnx_path = export_onnx(model, run_dir / "model.onnx", size)
-    card = {"name": f"sunnet-{cfg.model}", "input_size": size, "work_width": cfg.work_width,
-            "crops_per_frame_default": 32, "val_median_deg": stopper.best, "epochs": state["epoch"],
-            "train_seconds": state["train_seconds"], "crops_seen": state["crops_seen"],
-            "train_sources": len(train_src), "val_sources": len(val_src), "stop": stop_reason,
-            "data": [str(d) for d in data_dirs]}
-    (run_dir / "model.json").write_text(json.dumps(card, indent=2))
-    log(f"{stop_reason}; best validation median {stopper.best:.2f} deg; exported {onnx_path}")
-    return card
+    """Train the crop network of the four-stage model; returns its card (run_dir/model.json)."""
+    return fit(SingleTask(cfg, data_dirs, progress, log), cfg, data_dirs, run_dir, resume, progress, log)

@@ -1,7 +1,10 @@
-"""Plumbing shared by the training commands: the run folder, atomic checkpoints, the CSV log, early stopping.
+"""The one training loop of the three trainers, and its plumbing: the run folder, the device, atomic
+checkpoints, resume with a configuration check, the batch producer, early stopping, the time budget and the
+CSV log.
 
-A run folder holds ``config.yaml`` (the resolved configuration), ``log.csv`` (one row per epoch, every loss
-term), ``last.pt`` (to resume) and ``best.pt`` (best validation score).
+A trainer is a :class:`TrainTask`: its model, optimiser, batches, step, validation and export. :func:`fit`
+runs it. A run folder holds ``config.yaml`` (the resolved configuration), ``log.csv`` (one row per epoch,
+every loss term), ``last.pt`` (to resume) and ``best.pt`` (best validation score).
 """
 
 from __future__ import annotations
@@ -26,9 +29,15 @@ def prepare_run_dir(run_dir: str | Path, resume: bool) -> Path:
     return run_dir
 
 
+# keys that describe the machine or the session, not the run: --resume may change them (e.g. a larger time
+# budget to continue a run its budget stopped)
+RESUMABLE_KEYS = ("threads", "device", "workers", "max_minutes")
+
+
 def start_run(run_dir: str | Path, resume: bool, section: str, cfg, data_dirs, threads: int, seed: int) -> Path:
     """The common start of a training command: the run folder, torch's threads and seed, and ``config.yaml``
-    with the resolved configuration under ``section`` and the data folders."""
+    with the resolved configuration under ``section`` and the data folders. ``--resume`` with another
+    configuration or other data than the run's is refused (only RESUMABLE_KEYS may differ)."""
     import torch
 
     from . import config as _cfg
@@ -37,9 +46,43 @@ def start_run(run_dir: str | Path, resume: bool, section: str, cfg, data_dirs, t
     if threads:
         torch.set_num_threads(threads)
     torch.manual_seed(seed)
-    (run_dir / "config.yaml").write_text(_cfg.dump_yaml({section: _cfg.to_dict(cfg),
-                                                         "data": [str(d) for d in data_dirs]}))
+    now = {section: _cfg.to_dict(cfg), "data": [str(d) for d in data_dirs]}
+    path = run_dir / "config.yaml"
+    if resume and path.is_file():
+        import yaml
+
+        was = yaml.safe_load(path.read_text()) or {}
+        changed = sorted(k for k in set(was.get(section, {})) | set(now[section])
+                         if k not in RESUMABLE_KEYS and was.get(section, {}).get(k) != now[section].get(k))
+        if was.get("data") != now["data"]:
+            changed.append("--data")
+        if changed:
+            raise InputError(f"--resume: {run_dir} was started with another configuration ({', '.join(changed)} "
+                             "differ from its config.yaml); resume with the same settings or start a new --out")
+    path.write_text(_cfg.dump_yaml(now))
     return run_dir
+
+
+def resolve_device(name: str = "auto"):
+    """``auto`` (a CUDA GPU when torch sees one, else the CPU), ``cpu`` or ``cuda``, as a torch device."""
+    import torch
+
+    if name not in ("auto", "cpu", "cuda"):
+        raise InputError(f"--device: {name!r} is not one of auto, cpu, cuda")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise InputError("--device cuda: torch sees no CUDA GPU here (use --device auto or cpu)")
+    if name == "auto":
+        name = "cuda" if torch.cuda.is_available() else "cpu"
+    return torch.device(name)
+
+
+def loader_workers(requested: int = 0) -> int:
+    """Batch-making threads: ``requested``, or by default one on a small machine and up to 8 on a big one
+    (half the cores, the other half for torch)."""
+    if requested > 0:
+        return requested
+    cores = os.cpu_count() or 1
+    return 1 if cores <= 4 else min(8, cores // 2)
 
 
 def split_by_index(indexed: list, val_every: int) -> tuple[list, list]:
@@ -58,18 +101,6 @@ def save_checkpoint(path: Path, payload: dict) -> None:
     tmp = path.with_suffix(".tmp")
     torch.save(payload, tmp)
     os.replace(tmp, path)
-
-
-def resume_run(run_dir: Path, model, opt, stopper: "EarlyStopping", sched=None) -> dict:
-    """Load ``last.pt`` of a run into the model, optimiser, scheduler and early stopping; returns the
-    checkpoint (its ``state`` and anything else the trainer stored)."""
-    ck = load_checkpoint(Path(run_dir) / "last.pt")
-    model.load_state_dict(ck["model"])
-    opt.load_state_dict(ck["optimizer"])
-    if sched is not None:
-        sched.load_state_dict(ck["scheduler"])
-    stopper.load(ck["early_stopping"])
-    return ck
 
 
 def load_checkpoint(path: Path) -> dict:
@@ -142,22 +173,33 @@ def close_epoch(stopper: EarlyStopping, score: float, save, run_dir: Path, train
 
 
 class BatchProducer:
-    """``steps`` batches made by ``make(step)`` in a background thread, ``queue_size`` ahead of the training
-    loop. ``get()`` returns them in order; an exception in ``make`` reaches the loop there, instead of leaving
-    it waiting on an empty queue forever."""
+    """``steps`` batches made by ``make(step)`` in ``workers`` background threads, ``queue_size`` ahead of the
+    training loop. ``get()`` returns them in step order whatever the workers (a batch depends on its step
+    alone); an exception in ``make`` reaches the loop there, instead of leaving it waiting forever."""
 
     _ERROR = object()
 
-    def __init__(self, make, steps: int, queue_size: int = 4):
+    def __init__(self, make, steps: int, queue_size: int = 4, workers: int = 1):
         import queue
         import threading
+        from concurrent.futures import ThreadPoolExecutor
 
         self._q: queue.Queue = queue.Queue(maxsize=queue_size)
 
         def run():
             try:
-                for step in range(steps):
-                    self._q.put(make(step))
+                if workers <= 1:
+                    for step in range(steps):
+                        self._q.put(make(step))
+                    return
+                with ThreadPoolExecutor(workers) as pool:
+                    ahead: list = []
+                    for step in range(steps):
+                        ahead.append(pool.submit(make, step))
+                        if len(ahead) > workers:
+                            self._q.put(ahead.pop(0).result())
+                    for f in ahead:
+                        self._q.put(f.result())
             except BaseException as exc:  # noqa: BLE001  (handed to the consumer)
                 self._q.put((self._ERROR, exc))
 
@@ -169,3 +211,195 @@ class BatchProducer:
             exc = item[1]
             raise RuntimeError(f"making a training batch failed: {type(exc).__name__}: {exc}") from exc
         return item
+
+
+# ------------------------------------------------------------------------------------------ the commands
+
+
+def add_train_arguments(parser, presets: str, data_help: str = "datagen dataset folders") -> None:
+    """The arguments every ``sunlit train <model>`` takes."""
+    parser.add_argument("config", nargs="?", help="YAML over the preset's values")
+    parser.add_argument("--preset", default=None, help=presets)
+    parser.add_argument("--data", nargs="+", required=True, help=data_help)
+    parser.add_argument("--out", required=True, help="run folder")
+    parser.add_argument("--resume", action="store_true",
+                        help="continue the run in --out from last.pt (with the same configuration and data)")
+    parser.add_argument("--device", choices=("auto", "cpu", "cuda"), default=None,
+                        help="where to train: auto (default: a CUDA GPU when torch sees one, with bfloat16 mixed "
+                             "precision; else the CPU, in fp32), cpu or cuda")
+
+
+def run_train_command(args, load_config, train) -> int:
+    """``sunlit train <model>``: check --out, read the configuration (--device over its ``device``), train."""
+    import sys
+    from dataclasses import replace
+
+    from .outputs import check_output_dir
+
+    check_output_dir(args.out, "--out")
+    cfg = load_config(args.config, args.preset)
+    if args.device:
+        cfg = replace(cfg, device=args.device)
+    train(cfg, args.data, args.out, args.resume, log=lambda m: print(m, file=sys.stderr))
+    return 0
+
+
+# ------------------------------------------------------------------------------------------ the loop
+
+
+class TrainTask:
+    """What a trainer plugs into :func:`fit`. Set in ``setup``: ``model``, ``optimizer`` and (optionally)
+    ``scheduler``. ``fit`` sets ``device`` before ``setup`` and ``state`` (epoch, train_seconds, ...) before
+    the loop."""
+
+    section = "train"  # config.yaml section
+    columns: list[str] = []  # log.csv columns besides epoch, lr, loss, train_median_deg, throughput, train_seconds
+    unit = "item"  # what one step's ``items_per_step`` counts (crops, sequences, triplets)
+    items_per_step = 1
+    queue_size = 4
+    model = optimizer = scheduler = None
+    device = None
+    state: dict = {}
+
+    def setup(self, resume: bool, log) -> None:
+        raise NotImplementedError
+
+    def restore(self, checkpoint: dict) -> None:
+        """Extra state of a resumed run (``checkpoint`` is last.pt)."""
+
+    def steps(self, epoch: int) -> int:
+        raise NotImplementedError
+
+    def begin_epoch(self, epoch: int) -> str:
+        """Prepare an epoch (runs before its batches are made); returns a note for the epoch's log line."""
+        return ""
+
+    def make_batch(self, epoch: int, step: int):
+        """The batch of (epoch, step) as numpy arrays; runs in the producer threads."""
+        raise NotImplementedError
+
+    def train_step(self, batch) -> dict:
+        """One optimisation step; returns its loss terms as floats (``total`` included) and optionally
+        ``errors``, the batch's angular errors in degrees (for the train median)."""
+        raise NotImplementedError
+
+    def validate(self) -> dict:
+        """Validation metrics; ``score`` (lower is better) drives early stopping and best.pt."""
+        raise NotImplementedError
+
+    def checkpoint_extra(self) -> dict:
+        return {}
+
+    def describe(self, epoch: int, row: dict, best: float, note: str) -> str:
+        return (f"epoch {epoch}{note}: loss {row['loss']:.4g}, validation {row.get('score', float('nan')):.4g} "
+                f"(best {best:.4g})")
+
+    def finish(self, run_dir: Path, summary: dict) -> dict:
+        """Export the best model (loaded into ``self.model``, on the CPU) and write its card; returns it."""
+        raise NotImplementedError
+
+    def autocast(self):
+        """Mixed precision (bfloat16) on a GPU; nothing on the CPU, where training is exactly fp32."""
+        import contextlib
+
+        import torch
+
+        if self.device is not None and self.device.type == "cuda":
+            return torch.autocast("cuda", dtype=torch.bfloat16)
+        return contextlib.nullcontext()
+
+    def to_device(self, *arrays):
+        import torch
+
+        return [torch.as_tensor(a).to(self.device, non_blocking=True) for a in arrays]
+
+
+def fit(task: TrainTask, cfg, data_dirs, run_dir: str | Path, resume: bool = False, progress: bool = True,
+        log=print) -> dict:
+    """Run ``task`` under ``cfg`` (its epochs, patience, max_minutes, seed, threads, device, workers): the run
+    folder, resume, the epochs with their producer threads and progress bar, validation, the CSV log,
+    checkpoints, early stopping and the time budget, then the export of best.pt. Returns the task's card."""
+    import time
+
+    import numpy as np
+    import torch
+    from tqdm import tqdm
+
+    from . import config as _cfg
+
+    run_dir = start_run(run_dir, resume, task.section, cfg, data_dirs, cfg.threads, cfg.seed)
+    task.device = resolve_device(getattr(cfg, "device", "cpu"))
+    workers = loader_workers(getattr(cfg, "workers", 0))
+    task.setup(resume, log)
+    task.model.to(task.device)
+    task.state = {"epoch": 0, "train_seconds": 0.0, "seen": 0}
+    stopper = EarlyStopping(cfg.patience)
+    if resume:
+        ck = load_checkpoint(run_dir / "last.pt")
+        task.model.load_state_dict(ck["model"])
+        task.optimizer.load_state_dict(ck["optimizer"])
+        if task.scheduler is not None and ck.get("scheduler") is not None:
+            task.scheduler.load_state_dict(ck["scheduler"])
+        stopper.load(ck["early_stopping"])
+        task.state = {"seen": 0, **ck["state"]}
+        task.restore(ck)
+        log(f"resumed {run_dir} at epoch {task.state['epoch']}")
+    cols = ["epoch", "lr", "loss", *task.columns, "train_median_deg", f"{task.unit}s_per_s", "train_seconds"]
+    logger = CsvLog(run_dir / "log.csv", cols)
+
+    def save(path):
+        save_checkpoint(path, {"model": task.model.state_dict(), "optimizer": task.optimizer.state_dict(),
+                               "scheduler": task.scheduler.state_dict() if task.scheduler is not None else None,
+                               "state": task.state, "early_stopping": stopper.state(),
+                               "model_config": cfg.model, "train_config": _cfg.to_dict(cfg), **task.checkpoint_extra()})
+
+    stop_reason, rate = "epochs done", float("nan")
+    try:
+        while task.state["epoch"] < cfg.epochs:
+            epoch = task.state["epoch"]
+            note = task.begin_epoch(epoch)
+            n = task.steps(epoch)
+            q = BatchProducer(lambda step, e=epoch: task.make_batch(e, step), n, task.queue_size, workers)
+            sums: dict[str, float] = {}
+            errs = []
+            t0 = time.perf_counter()
+            bar = tqdm(range(n), desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="step", disable=not progress,
+                       leave=False, dynamic_ncols=True)
+            for step in bar:
+                terms = task.train_step(q.get())
+                if "errors" in terms:
+                    errs.append(np.asarray(terms.pop("errors")))
+                for k, v in terms.items():
+                    sums[k] = sums.get(k, 0.0) + float(v)
+                if step % 5 == 0:
+                    post = {"loss": f"{sums['total'] / (step + 1):.3f}"}
+                    if errs:
+                        post["med"] = f"{np.median(np.concatenate(errs)):.1f}°"
+                    bar.set_postfix(post)
+            dt = time.perf_counter() - t0
+            task.state["train_seconds"] += dt
+            task.state["seen"] = task.state.get("seen", 0) + n * task.items_per_step
+            metrics = task.validate()
+            task.state["epoch"] = epoch + 1
+            rate = n * task.items_per_step / dt
+            lr = float(task.optimizer.param_groups[-1]["lr"])
+            row = {"epoch": epoch + 1, "lr": lr, "loss": sums["total"] / n,
+                   **{k: v / n for k, v in sums.items() if k != "total"}, **metrics,
+                   "train_median_deg": float(np.median(np.concatenate(errs))) if errs else float("nan"),
+                   f"{task.unit}s_per_s": rate, "train_seconds": task.state["train_seconds"]}
+            logger.row(**row)
+            reason = close_epoch(stopper, metrics["score"], save, run_dir, task.state["train_seconds"], cfg.max_minutes)
+            log(task.describe(epoch + 1, row, stopper.best, note) + f", {rate:.3g} {task.unit}s/s")
+            if reason:
+                stop_reason = reason
+                break
+    finally:
+        logger.close()
+    if (run_dir / "best.pt").is_file():
+        task.model.load_state_dict(load_checkpoint(run_dir / "best.pt")["model"])
+    task.model.cpu().eval()
+    summary = {"stop": stop_reason, "best": stopper.best, "epochs": task.state["epoch"],
+               "train_seconds": task.state["train_seconds"], "seen": task.state.get("seen", 0),
+               "device": torch.cuda.get_device_name(task.device) if task.device.type == "cuda" else "cpu",
+               "throughput": f"{rate:.3g} {task.unit}s/s (last epoch)"}
+    return task.finish(run_dir, summary)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import sys
 
+from estimator.training import add_train_arguments
+
 
 def register(sub, groups: dict) -> None:
     """``sunlit train intrinsic``, ``sunlit eval intrinsic`` (into the groups ``estimator.cli_estimate``
@@ -12,11 +14,7 @@ def register(sub, groups: dict) -> None:
         "intrinsic", help="the Chapter 3 U-Net Siamese intrinsic decomposition",
         description="Siamese triplet training (Eq. 3.1 + Eq. 3.2) on datagen triplets. Writes config.yaml, "
                     "log.csv (every loss term), last.pt, best.pt, summary.json and model.onnx (of best.pt) into --out.")
-    t.add_argument("config", nargs="?", help="YAML over the preset's values")
-    t.add_argument("--preset", help="compact (default, CPU), paper (288x288 U-Net), tiny (tests)")
-    t.add_argument("--data", nargs="+", required=True, help="datagen triplet datasets")
-    t.add_argument("--out", required=True, help="run folder")
-    t.add_argument("--resume", action="store_true")
+    add_train_arguments(t, "compact (default, CPU), paper (288x288 U-Net), tiny (tests)", "datagen triplet datasets")
     t.set_defaults(func=cmd_train)
     e = groups["eval"].add_parser("intrinsic", help="Table 3.1 statistics and decomposition errors",
                                          description="Evaluate an intrinsic checkpoint per dataset and split.")
@@ -33,13 +31,11 @@ def register(sub, groups: dict) -> None:
 
 
 def cmd_train(args) -> int:
-    from estimator.outputs import check_output_dir
+    from estimator.training import run_train_command
 
-    check_output_dir(args.out, "--out")
     from .train import load_config, train
 
-    train(load_config(args.config, args.preset), args.data, args.out, args.resume, log=lambda m: print(m, file=sys.stderr))
-    return 0
+    return run_train_command(args, load_config, train)
 
 
 def cmd_eval(args) -> int:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -12,8 +11,7 @@ import numpy as np
 
 from estimator import config as _cfg
 from estimator.errors import InputError
-from estimator.training import (CsvLog, EarlyStopping, close_epoch, load_checkpoint, resume_run,
-                                save_checkpoint, split_by_index, start_run)
+from estimator.training import TrainTask, fit, load_checkpoint, split_by_index
 
 from .data import collate, find_triplets, load_triplet, mirror
 
@@ -36,6 +34,8 @@ class TrainIntrinsicConfig:
     flip: float = 0.0  # probability of training on a triplet's mirror image (sun x negated)
     seed: int = 0
     threads: int = 0
+    device: str = "auto"  # auto (a CUDA GPU when torch sees one), cpu or cuda
+    workers: int = 0  # batch-making threads (0: 1 on up to 4 cores, else half the cores, at most 8)
 
 
 PRESETS = {
@@ -66,86 +66,98 @@ def step_losses(model, batch, cfg: TrainIntrinsicConfig):
                       masked(batch["A"], m), masked(batch["S"], m), cfg.w_supervised), outs
 
 
-def train(cfg: TrainIntrinsicConfig, data_dirs, run_dir, resume=False, progress=True, log=print) -> dict:
-    import torch
-    from tqdm import tqdm
+class IntrinsicTask(TrainTask):
+    """The Chapter 3 U-Net, Siamese on triplets (Eq. 3.1 + Eq. 3.2), validated by the loss on the held-back
+    triplets; an epoch is one pass over the training triplets in a fresh order."""
 
-    from .models import build
+    section = "train_intrinsic"
+    columns = ["recon", "L1", "L2", "L3", "L4", "lighting", "supervised", "val_loss", "val_median_deg"]
+    unit = "triplet"
+    queue_size = 2
 
-    run_dir = start_run(run_dir, resume, "train_intrinsic", cfg, data_dirs, cfg.threads, cfg.seed)
-    folders = find_triplets(data_dirs)
-    train_f, val_f = split_by_index([(int(f.name.split("_")[1]), f) for f in folders], cfg.val_every)
-    model = build(cfg.model, cfg.input_size)
-    size = model.cfg.input_size
-    data = {f: load_triplet(f, size, cfg.input, cfg.clip) for f in tqdm(folders, desc="load triplets", disable=not progress, leave=False)}
-    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr)
-    state = {"epoch": 0, "train_seconds": 0.0}
-    stopper = EarlyStopping(cfg.patience)
-    if resume:
-        state = resume_run(run_dir, model, opt, stopper)["state"]
-    cols = ["epoch", "loss", "recon", "L1", "L2", "L3", "L4", "lighting", "supervised", "val_loss", "val_median_deg",
-            "triplets_per_s", "train_seconds"]
-    logger = CsvLog(run_dir / "log.csv", cols)
+    def __init__(self, cfg: TrainIntrinsicConfig, data_dirs, progress: bool = True, log=print):
+        self.cfg, self.data_dirs, self.progress, self.log = cfg, data_dirs, progress, log
+        self.items_per_step = cfg.batch_size
 
-    def validate():
-        model.eval()
+    def setup(self, resume, log):
+        import torch
+        from tqdm import tqdm
+
+        from .models import build
+
+        cfg = self.cfg
+        folders = find_triplets(self.data_dirs)
+        self.train_f, self.val_f = split_by_index([(int(f.name.split("_")[1]), f) for f in folders], cfg.val_every)
+        self.model = build(cfg.model, cfg.input_size)
+        size = self.model.cfg.input_size
+        self.data = {f: load_triplet(f, size, cfg.input, cfg.clip)
+                     for f in tqdm(folders, desc="load triplets", disable=not self.progress, leave=False)}
+        self.optimizer = torch.optim.AdamW(self.model.parameters(), lr=cfg.lr)
+
+    def steps(self, epoch):
+        return len(range(0, len(self.train_f), self.cfg.batch_size))
+
+    def begin_epoch(self, epoch):
+        rng = np.random.default_rng([self.cfg.seed, epoch])
+        self.order = [self.train_f[i] for i in rng.permutation(len(self.train_f))]
+        self.mirrored = [rng.random() < self.cfg.flip for _ in self.order]
+        return ""
+
+    def make_batch(self, epoch, step):
+        b = self.cfg.batch_size
+        return collate([mirror(self.data[f]) if m else self.data[f]
+                        for f, m in zip(self.order[step * b:(step + 1) * b], self.mirrored[step * b:(step + 1) * b])])
+
+    def _to_device(self, batch):
+        if self.device.type == "cpu":
+            return batch
+        return {k: [t.to(self.device) for t in v] if isinstance(v, list) else v.to(self.device) for k, v in batch.items()}
+
+    def train_step(self, batch):
+        with self.autocast():
+            terms, _ = step_losses(self.model, self._to_device(batch), self.cfg)
+        self.optimizer.zero_grad(set_to_none=True)
+        terms["total"].backward()
+        self.optimizer.step()
+        return {k: v.item() for k, v in terms.items()}
+
+    def validate(self):
+        import torch
+
+        cfg = self.cfg
+        self.model.eval()
         tot, errs = [], []
-        with torch.no_grad():
-            for i in range(0, len(val_f), cfg.batch_size):
-                b = collate([data[f] for f in val_f[i:i + cfg.batch_size]])
-                terms, outs = step_losses(model, b, cfg)
+        with torch.no_grad(), self.autocast():
+            for i in range(0, len(self.val_f), cfg.batch_size):
+                b = self._to_device(collate([self.data[f] for f in self.val_f[i:i + cfg.batch_size]]))
+                terms, outs = step_losses(self.model, b, cfg)
                 tot.append(float(terms["total"]))
                 for o, t in zip(outs, b["sun"]):
-                    c = (o[2] * t).sum(1) / o[2].norm(dim=1).clamp_min(1e-8)
-                    errs += list(torch.rad2deg(torch.arccos(c.clamp(-1, 1))).numpy())
-        model.train()
-        return float(np.mean(tot)), float(np.median(errs))
+                    sun = o[2].float()
+                    c = (sun * t).sum(1) / sun.norm(dim=1).clamp_min(1e-8)
+                    errs += list(torch.rad2deg(torch.arccos(c.clamp(-1, 1))).cpu().numpy())
+        self.model.train()
+        return {"score": float(np.mean(tot)), "val_loss": float(np.mean(tot)), "val_median_deg": float(np.median(errs))}
 
-    def save(path):
-        save_checkpoint(path, {"model": model.state_dict(), "optimizer": opt.state_dict(), "state": state,
-                               "early_stopping": stopper.state(), "model_config": cfg.model,
-                               "train_config": _cfg.to_dict(cfg)})
+    def describe(self, epoch, row, best, note):
+        return f"epoch {epoch}: loss {row['loss']:.4f}, val loss {row['val_loss']:.4f}, val sun median {row['val_median_deg']:.1f} deg"
 
-    stop = "epochs done"
-    try:
-        while state["epoch"] < cfg.epochs:
-            rng = np.random.default_rng([cfg.seed, state["epoch"]])
-            order = [train_f[i] for i in rng.permutation(len(train_f))]
-            sums: dict[str, float] = {}
-            t0 = time.perf_counter()
-            steps = range(0, len(order), cfg.batch_size)
-            for i in tqdm(steps, desc=f"epoch {state['epoch'] + 1}/{cfg.epochs}", disable=not progress, leave=False):
-                items = [mirror(data[f]) if rng.random() < cfg.flip else data[f] for f in order[i:i + cfg.batch_size]]
-                terms, _ = step_losses(model, collate(items), cfg)
-                opt.zero_grad(set_to_none=True)
-                terms["total"].backward()
-                opt.step()
-                for k, v in terms.items():
-                    sums[k] = sums.get(k, 0.0) + v.item()
-            dt = time.perf_counter() - t0
-            state["train_seconds"] += dt
-            state["epoch"] += 1
-            vloss, vmed = validate()
-            n = len(steps)
-            logger.row(epoch=state["epoch"], loss=sums["total"] / n, recon=sums["recon"] / n,
-                       **{k: sums[k] / n for k in ("L1", "L2", "L3", "L4", "lighting")},
-                       supervised=sums.get("supervised", 0.0) / n, val_loss=vloss, val_median_deg=vmed,
-                       triplets_per_s=len(order) / dt, train_seconds=state["train_seconds"])
-            reason = close_epoch(stopper, vloss, save, run_dir, state["train_seconds"], cfg.max_minutes)
-            log(f"epoch {state['epoch']}: loss {sums['total'] / n:.4f}, val loss {vloss:.4f}, val sun median {vmed:.1f} deg")
-            if reason:
-                stop = reason
-                break
-    finally:
-        logger.close()
-    summary = {"stop": stop, "best_val_loss": stopper.best, "epochs": state["epoch"], "train_triplets": len(train_f),
-               "val_triplets": len(val_f), "train_seconds": state["train_seconds"]}
-    if (run_dir / "best.pt").is_file():
-        best, _ = load_model(run_dir / "best.pt")
-        summary["onnx_max_abs_diff"] = export_onnx(best, run_dir / "model.onnx")
-    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
-    log(f"{stop}; best validation loss {stopper.best:.4f}")
-    return summary
+    def finish(self, run_dir, summary):
+        out = {"stop": summary["stop"], "best_val_loss": summary["best"], "epochs": summary["epochs"],
+               "train_triplets": len(self.train_f), "val_triplets": len(self.val_f),
+               "train_seconds": summary["train_seconds"], "device": summary["device"],
+               "throughput": summary["throughput"]}
+        if (run_dir / "best.pt").is_file():
+            best, _ = load_model(run_dir / "best.pt")
+            out["onnx_max_abs_diff"] = export_onnx(best, run_dir / "model.onnx")
+        (run_dir / "summary.json").write_text(json.dumps(out, indent=2))
+        self.log(f"{summary['stop']}; best validation loss {summary['best']:.4f}")
+        return out
+
+
+def train(cfg: TrainIntrinsicConfig, data_dirs, run_dir, resume=False, progress=True, log=print) -> dict:
+    """Train the intrinsic U-Net; returns the run's summary (run_dir/summary.json)."""
+    return fit(IntrinsicTask(cfg, data_dirs, progress, log), cfg, data_dirs, run_dir, resume, progress, log)
 
 
 def export_onnx(model, path: Path, batches=(1, 3)) -> float:

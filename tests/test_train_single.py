@@ -103,3 +103,50 @@ def test_a_failing_batch_maker_stops_training_with_its_error():
     threading.Thread(target=consume, daemon=True).start()
     assert done.wait(10), "the loop would hang"
     assert "bad crop" in err[0] and "ValueError" in err[0]
+
+
+def test_batch_producer_keeps_step_order_with_many_workers():
+    import time
+
+    from estimator.training import BatchProducer
+
+    def make(step):
+        time.sleep(0.002 * ((7 * step) % 5))  # later steps often finish first
+        return step * step
+
+    q = BatchProducer(make, 20, queue_size=3, workers=4)
+    assert [q.get() for _ in range(20)] == [s * s for s in range(20)]
+
+
+def test_device_cpu_trains_exactly_as_auto_here_and_cuda_is_refused_without_a_gpu(panos, tmp_path):
+    from dataclasses import replace
+
+    from estimator.errors import InputError
+    from estimator.training import resolve_device
+
+    cfg = replace(load_train_config(preset="tiny"), epochs=1, steps_per_epoch=3)
+    train(replace(cfg, device="cpu"), [panos], tmp_path / "cpu", progress=False, log=lambda m: None)
+    card = train(replace(cfg, device="auto"), [panos], tmp_path / "auto", progress=False, log=lambda m: None)
+    if torch.cuda.is_available():
+        assert card["device"] != "cpu"
+        return
+    assert card["device"] == "cpu" and "crops/s" in card["throughput"]
+    a, b = _weights(tmp_path / "cpu" / "last.pt"), _weights(tmp_path / "auto" / "last.pt")
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    with pytest.raises(InputError, match="--device cuda"):
+        resolve_device("cuda")
+
+
+def test_resume_refuses_another_configuration(panos, tmp_path):
+    from dataclasses import replace
+
+    from estimator.errors import InputError
+
+    cfg = replace(load_train_config(preset="tiny"), epochs=2, steps_per_epoch=2)
+    train(replace(cfg, max_minutes=1e-9), [panos], tmp_path / "r", progress=False, log=lambda m: None)
+    before = (tmp_path / "r" / "config.yaml").read_text()
+    with pytest.raises(InputError, match=r"another configuration \(lr differ"):
+        train(replace(cfg, lr=0.5), [panos], tmp_path / "r", resume=True, progress=False, log=lambda m: None)
+    assert (tmp_path / "r" / "config.yaml").read_text() == before  # nothing overwritten
+    train(replace(cfg, workers=1), [panos], tmp_path / "r", resume=True, progress=False, log=lambda m: None)
+    assert len(list(csv.DictReader(open(tmp_path / "r" / "log.csv")))) == 2

@@ -1,0 +1,23 @@
+# Training panoramas of the second shipped models (realistic training data): 1650 panoramas of dataset seed
+# 2000; both trainers hold every 11th back for validation (early stopping, best epoch), leaving 1500 to train
+# on. About 1.7 h on the 2-core CPU (3.7 s a panorama, benchmarks/bench_render_quality.py), then about 1.4 h
+# of training: `make models`. Kept out of training on purpose, for validation and test: the park scene family
+# and Blender's MULTIPLE_SCATTERING sky (estimator/recipes/val-sequences.yaml).
+# 8 samples at 384 px instead of 16 at 512: 1.7x the panoramas per hour; the frames the networks see differ by
+# 35.6 dB PSNR and the shipped four-stage model's answer moves by 0.9 deg (median), against its 36.6 deg error.
+scene: {kind: varied, albedo_model: measured, texture_probability: 0.7}
+sun:
+  elevation_deg: [15.0, 88.0]
+  low_probability: 0.33  # a third of the suns below 15 deg
+  low_elevation_deg: [1.0, 15.0]
+  angle_deg: [0.5, 2.0]
+  behind_cloud_probability: 0.3  # of the clouded skies
+sky:
+  model: random
+  random_models: [preetham, hosek_wilkie, lm, single_scattering]
+  turbidity: [2.0, 8.0]
+  cloud_probability: 0.6
+  cloud_coverage: [0.05, 0.75]
+camera: {height_m: [1.4, 2.0], clearance_m: 1.0}
+output: {kind: panorama, panorama_width: 384}
+image: {samples: 8, denoise: true, normal: false, depth: false, filter_width_px: 1.5}
