@@ -17,7 +17,7 @@ ESTIMATOR = HERE.parent / "estimator"
 ADDON_ID = "sunlit"
 # The pure estimator modules the add-on runs (numpy + onnxruntime + scikit-learn, no torch, no PIL).
 CORE_MODULES = ("__init__", "errors", "geometry", "crops", "aggregate", "four_stage", "inference", "sky", "e2e",
-                "posenc", "cues", "fusion")
+                "posenc", "cues", "fusion", "world")
 WHEEL_PACKAGES = ("onnxruntime", "scikit-learn", "scipy", "joblib", "threadpoolctl")
 PLATFORM_TAGS = {
     "linux-x64": ["manylinux_2_28_x86_64", "manylinux_2_27_x86_64", "manylinux_2_17_x86_64", "manylinux2014_x86_64"],

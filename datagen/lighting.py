@@ -13,11 +13,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from estimator.geometry import angular_error_deg, sun_vector
-from estimator.sky import LMParams, lm_sun_solid_angle, preetham_radiance, preetham_relative_luminance, sky_irradiance, luminance
-
-# Blender's PREETHAM radiance / estimator.sky.preetham_radiance (kcd/m^2); measured 0.0600 +- 0.0001
-# (benchmarks/bench_sky.py).
-BLENDER_PREETHAM_SCALE = 0.06
+from estimator.sky import (BLENDER_PREETHAM_SCALE, LMParams, lm_sun_solid_angle, luminance, preetham_radiance,
+                           preetham_relative_luminance, sky_irradiance)
 
 
 @dataclass(frozen=True)

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import sys
-from pathlib import Path
 
 import numpy as np
 
@@ -90,13 +88,10 @@ def register(sub, groups: dict) -> None:
     ve.add_argument("--ray", nargs="?", const="local", metavar="ADDRESS",
                     help="run the sequences as Ray tasks (the sunlit[ray] extra); without ADDRESS a local Ray "
                          "instance is started, with one the cluster is joined (same figures either way)")
-    ve.add_argument("--record-cards", action="store_true",
-                    help="with --method e2e: write both methods' median errors into the evaluated model's card "
-                         "and the shipped four-stage card (heldout_median_deg)")
     ve.add_argument("--record-fusion-card", choices=["validation", "test"],
                     help="with --method fused: write this split's figures into the fusion card "
-                         "(estimator/assets/fusion.json; validation needs --calibrate, which --method auto "
-                         "never reads; auto compares the test figures)")
+                         "(estimator/assets/fusion.json) and each network's into its model card; validation "
+                         "needs --calibrate; --method auto compares the test figures only")
     ve.set_defaults(func=cmd_eval_estimator)
 
 
@@ -202,13 +197,4 @@ def cmd_eval_estimator(args) -> int:
                                 panorama_every=args.panorama_every, method=args.method,
                                 ray_address=args.ray)
     print(report["text"])
-    if args.record_cards:
-        from .evaluate import record_heldout
-        from .inference import DEFAULT_MODEL
-
-        if args.method != "e2e" or not args.model:
-            raise InputError("--record-cards: needs --method e2e and --model FILE.onnx")
-        record_heldout(report, Path(args.model).with_suffix(".json"), DEFAULT_MODEL.with_suffix(".json"))
-        print(f"recorded held-out medians in {Path(args.model).with_suffix('.json')} and "
-              f"{DEFAULT_MODEL.with_suffix('.json')}")
     return 0

@@ -356,9 +356,28 @@ def _record(card: dict, split: str, report: dict, key: str) -> None:
     card[f"{split}_rank_correlation"] = report["rank_correlation"]
     card[f"{split}_data"] = report["data"]
     card["fused_key"] = key
-    path = fusion_card_path()
+    _write_json(fusion_card_path(), card)
+    record_network_cards(report, split)
+
+
+def record_network_cards(report: dict, split: str) -> None:
+    """Each shipped network's figures on this split (overall and by group: elevation band, static or moving
+    camera, sun in view) into its own model card under ``validation`` or ``test``; ``--method auto``
+    compares the networks' test figures."""
+    from .inference import model_card, shipped_model
+
+    for method in ("four-stage", "e2e"):
+        path = shipped_model(method)
+        if path is None or method not in report["by_group"]:
+            continue
+        card = model_card(path)
+        card[split] = {"data": report["data"], "evaluated": report["evaluated"], "by_group": report["by_group"][method]}
+        _write_json(path.with_suffix(".json"), card)
+
+
+def _write_json(path: Path, data: dict) -> None:
     tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(card, indent=2))
+    tmp.write_text(json.dumps(data, indent=2))
     tmp.replace(path)
 
 

@@ -324,23 +324,3 @@ def evaluate_sequences_e2e(data_dirs, model_path=None, out_dir="eval-estimator",
     report["text"] = "\n".join(lines)
     (out / "report.txt").write_text(report["text"] + "\n")
     return report
-
-
-def record_heldout(report: dict, e2e_card: Path, four_stage_card: Path) -> None:
-    """Write the two methods' sequence errors of an e2e report into their model cards: the median over all
-    evaluated sequences (``heldout_median_deg``) and per kind of held-back footage (``heldout_by_kind``:
-    rendered camera paths, sequences cut from panoramas), which ``--method auto`` compares."""
-    rows = report["sequences"]
-    kinds = {"rendered sequences": [r for r in rows if r["path"] != "panorama"],
-             "panorama cuts": [r for r in rows if r["path"] == "panorama"]}
-    for card_path, key, col in ((Path(e2e_card), "e2e sequence", "error_deg"),
-                                (Path(four_stage_card), "four-stage sequence", "four_stage_error_deg")):
-        card = json.loads(card_path.read_text()) if card_path.is_file() else {}
-        card["heldout_median_deg"] = report["stats"][key]["median"]
-        card["heldout_mean_deg"] = report["stats"][key]["mean"]
-        card["heldout_sequences"] = report["stats"][key]["count"]
-        card["heldout_by_kind"] = {k: {"median_deg": float(np.median([r[col] for r in v])), "sequences": len(v)}
-                                   for k, v in kinds.items() if v}
-        tmp = card_path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(card, indent=2))
-        tmp.replace(card_path)

@@ -52,18 +52,18 @@ def auto_method() -> str:
 
 
 def auto_network() -> str:
-    """The end-to-end model when it ships and its card shows a lower median error than the four-stage card on
-    every kind of held-back footage (``heldout_by_kind``, else the overall ``heldout_median_deg``), so that
-    auto never trades a loss on one kind for a gain on another; otherwise four-stage."""
+    """The end-to-end model when it ships and its card's test figures (``test``, written by ``sunlit eval
+    estimator --method fused --record-fusion-card test``) show a lower median error than the four-stage
+    card's for both moving and static cameras, so that auto never trades a loss on one kind of footage for a
+    gain on another; otherwise four-stage. Without test figures in both cards: four-stage."""
     fs, e2e = shipped_model("four-stage"), shipped_model("e2e")
     if e2e is None or fs is None:
         return "four-stage" if fs is not None or e2e is None else "e2e"
-    a, b = model_card(e2e), model_card(fs)
-    ka, kb = a.get("heldout_by_kind") or {}, b.get("heldout_by_kind") or {}
-    if ka and set(ka) == set(kb):
-        return "e2e" if all(ka[k]["median_deg"] < kb[k]["median_deg"] for k in ka) else "four-stage"
-    inf = float("inf")
-    return "e2e" if float(a.get("heldout_median_deg", inf)) < float(b.get("heldout_median_deg", inf)) else "four-stage"
+    a, b = (model_card(p).get("test", {}).get("by_group", {}) for p in (e2e, fs))
+    kinds = [k for k in ("moving camera", "static camera") if k in a and k in b] or [k for k in ("all",) if k in a and k in b]
+    if not kinds:
+        return "four-stage"
+    return "e2e" if all(a[k]["median"] < b[k]["median"] for k in kinds) else "four-stage"
 
 
 def model_method(path: str | Path) -> str:

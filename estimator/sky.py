@@ -21,6 +21,8 @@ from .errors import InputError
 from .geometry import as_unit, sun_vector
 
 TURBIDITY_RANGE = (1.7, 10.0)
+# Blender's PREETHAM radiance / preetham_radiance (kcd/m^2); measured 0.0600 +- 0.0001 (benchmarks/bench_sky.py).
+BLENDER_PREETHAM_SCALE = 0.06
 
 # Appendix A, Eq. A.5: Perez coefficients (A..E) as [T, 1] rows, for Y, x and y.
 PEREZ_Y = np.array([[0.1787, -1.4630], [-0.3554, 0.4275], [-0.0227, 5.3251], [0.1206, -2.5771], [-0.0670, 0.3703]])

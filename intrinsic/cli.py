@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 
 from estimator.training import add_train_arguments
 

@@ -69,18 +69,24 @@ if scenario == "static":
     out["R0"] = R0.tolist()
 elif scenario == "animated":
     animate_camera_along_poses()
-    scene.sunlit.set_world = True
+    scene.world = bpy.data.worlds.new("Artist World")
+    scene.sunlit.world_mode = "NEW"
     scene.sunlit.add_shadow_catcher = True
     out["run"] = run()
     out["lamp"] = lamp_dir()
     out["static"] = scene.sunlit.static_camera
     sky = [n for n in scene.world.node_tree.nodes if n.bl_idname == "ShaderNodeTexSky"]
     out["sky_dir"] = list(sky[0].sun_direction) if sky else None
+    out["world"] = scene.world.name
+    out["old_world_kept"] = bool(bpy.data.worlds.get("Artist World") and bpy.data.worlds["Artist World"].use_fake_user)
+    light = bpy.data.objects["Sun"].data
+    out["lamp_energy"], out["lamp_angle"], out["lamp_color"] = light.energy, light.angle, list(light.color)
+    out["status"] = scene.sunlit.status
     out["catcher"] = bool(bpy.data.objects.get("Sunlit Shadow Catcher") and bpy.data.objects["Sunlit Shadow Catcher"].is_shadow_catcher)
 elif scenario == "e2e":
     animate_camera_along_poses()
     scene.sunlit.method = "e2e"
-    scene.sunlit.set_world = True
+    scene.sunlit.world_mode = "NEW"
     scene.sunlit.turbidity = 9.5
     out["run"] = run()
     out["lamp"] = lamp_dir()
@@ -186,6 +192,58 @@ elif scenario == "errors":
     out["after"] = sorted(o.name for o in scene.objects)
     out["before"] = before
     out["has_result"] = scene.sunlit.has_result
+elif scenario == "hdri":
+    # an artist's HDRI world: the Environment Texture inside a node group, behind a Mapping node that is
+    # already turned; only that rotation may change
+    import os
+
+    animate_camera_along_poses()
+    world = bpy.data.worlds.new("Artist HDRI")
+    world.use_nodes = True
+    scene.world = world
+    nt = world.node_tree
+    group = bpy.data.node_groups.new("HDRI Group", "ShaderNodeTree")
+    group.interface.new_socket("Color", in_out="OUTPUT", socket_type="NodeSocketColor")
+    g_out = group.nodes.new("NodeGroupOutput")
+    coords = group.nodes.new("ShaderNodeTexCoord")
+    mapping = group.nodes.new("ShaderNodeMapping")
+    mapping.inputs["Rotation"].default_value = (0.0, 0.0, 0.7)
+    env = group.nodes.new("ShaderNodeTexEnvironment")
+    env.image = bpy.data.images.load(os.environ["SUNLIT_TEST_HDRI"])
+    group.links.new(coords.outputs["Generated"], mapping.inputs["Vector"])
+    group.links.new(mapping.outputs["Vector"], env.inputs["Vector"])
+    group.links.new(env.outputs["Color"], g_out.inputs["Color"])
+    gnode = nt.nodes.new("ShaderNodeGroup")
+    gnode.node_tree = group
+    bg = next(n for n in nt.nodes if n.bl_idname == "ShaderNodeBackground")
+    nt.links.new(gnode.outputs["Color"], bg.inputs["Color"])
+
+    def snapshot():
+        rows = []
+        for tree in (nt, group):
+            for n in tree.nodes:
+                vals = {i.identifier: (list(i.default_value) if hasattr(i.default_value, "__len__") else i.default_value)
+                        for i in n.inputs if hasattr(i, "default_value")
+                        and not (n.bl_idname == "ShaderNodeMapping" and i.identifier == "Rotation")}
+                rows.append([tree.name, n.name, n.bl_idname, json.dumps(vals, sort_keys=True, default=str)])
+            rows += [[tree.name, "link", l.from_node.name, l.to_node.name] for l in tree.links]
+        return sorted(rows)
+
+    before = snapshot()
+    scene.sunlit.world_mode = "ALIGN"
+    out["run"] = run()
+    out["same_nodes"] = snapshot() == before
+    out["world"] = scene.world.name
+    out["rotation"] = list(mapping.inputs["Rotation"].default_value)
+    out["sun_world"] = list(scene.sunlit.sun_world)
+    out["elevation_difference"] = scene.sunlit.hdri_elevation_difference_deg
+    out["status"] = scene.sunlit.status
+    out["lamp_energy"] = bpy.data.objects["Sun"].data.energy
+    # an overcast HDRI has no sun to turn: a clear error and nothing changes
+    rot = list(mapping.inputs["Rotation"].default_value)
+    env.image = bpy.data.images.load(os.environ["SUNLIT_TEST_OVERCAST"])
+    out["overcast"] = run()
+    out["overcast_rotation_same"] = list(mapping.inputs["Rotation"].default_value) == rot
 elif scenario == "unregister":
     module = next(a.module for a in bpy.context.preferences.addons if a.module.endswith("sunlit"))
     bpy.ops.preferences.addon_disable(module=module)

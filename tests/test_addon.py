@@ -26,9 +26,9 @@ def built(tmp_path_factory):
     return zip_path, seq_dir
 
 
-def drive(built, scenario, tmp_path):
+def drive(built, scenario, tmp_path, **env_extra):
     zip_path, seq_dir = built
-    env = {**os.environ, "BLENDER_USER_RESOURCES": str(tmp_path / "blender-user")}
+    env = {**os.environ, "BLENDER_USER_RESOURCES": str(tmp_path / "blender-user"), **env_extra}
     r = subprocess.run([sys.executable, str(DRIVER), str(zip_path), str(seq_dir), scenario], capture_output=True,
                        text=True, env=env, timeout=600)
     lines = [ln for ln in r.stdout.splitlines() if ln.startswith("RESULT ")]
@@ -72,6 +72,36 @@ def test_animated_camera_matches_cli_and_sets_sky(built, tmp_path):
     assert angular_error_deg(r["lamp"], cli["sun_world"]) < 0.5
     assert angular_error_deg(r["sky_dir"], r["lamp"]) < 1e-4
     assert r["catcher"]
+    assert r["world"] == "Sunlit Sky" and r["old_world_kept"]  # a new world; the artist's stays in the file
+    from estimator.world import sun_lamp
+
+    sky = cli.get("sky")  # the default method fuses the end-to-end network, whose sky sets the lamp
+    want = sun_lamp(r["lamp"], sky["turbidity"] if sky else 3.0, sky)  # the estimate's, not a fixed 4.0
+    assert abs(r["lamp_energy"] - want.strength * max(want.colour)) < 1e-3 * want.strength
+    assert abs(np.degrees(r["lamp_angle"]) - want.angle_deg) < 1e-3 and max(r["lamp_color"]) == pytest.approx(1.0)
+    assert "lamp" in r["status"]
+
+
+def test_an_hdri_world_keeps_every_node_and_its_sun_turns_onto_the_estimate(built, tmp_path):
+    from estimator.exr import write_exr
+    from estimator.geometry import elevation_azimuth, sun_vector
+    from estimator.sky import LMParams, render_lm
+    from estimator.world import euler_xyz_matrix
+
+    texture_sun = sun_vector(25.0, 140.0)  # where the sun sits in the image itself
+    hdri, overcast = tmp_path / "sky.exr", tmp_path / "overcast.exr"
+    write_exr(hdri, render_lm(1024, LMParams(25.0, 140.0, 3.0, (4e4, 3.6e4, 3e4), (0.4, 0.5, 0.7), 150.0, 0.02)))
+    write_exr(overcast, render_lm(256, LMParams(40.0, 10.0, 9.0, (0.0, 0.0, 0.0), (0.5, 0.5, 0.5), 150.0, 0.02)))
+    r = drive(built, "hdri", tmp_path, SUNLIT_TEST_HDRI=str(hdri), SUNLIT_TEST_OVERCAST=str(overcast))
+    assert r["run"] == {"result": ["FINISHED"]}, r["run"]
+    assert r["same_nodes"] and r["world"] == "Artist HDRI"  # only the Mapping rotation changed
+    seen = euler_xyz_matrix(r["rotation"]).T @ texture_sun  # the node maps world d to texture R d
+    el, az = elevation_azimuth(seen)
+    est_el, est_az = elevation_azimuth(np.asarray(r["sun_world"]))
+    assert abs((az - est_az + 180) % 360 - 180) < 2.0
+    assert abs(r["elevation_difference"] - (el - est_el)) < 0.5 and "HDRI turned" in r["status"]
+    assert r["lamp_energy"] > 0
+    assert "no distinct sun" in r["overcast"]["error"] and r["overcast_rotation_same"]
 
 
 def test_e2e_method_sets_lamp_and_sky_turbidity(built, tmp_path):

@@ -263,9 +263,9 @@ def test_panning_sequences_stay_within_their_arc(tmp_path):
         load_train_config(bad)
 
 
-def test_auto_picks_the_shipped_network_with_the_lower_heldout_error(tmp_path, monkeypatch):
+def test_auto_picks_the_shipped_network_with_the_lower_test_error(tmp_path, monkeypatch):
     from estimator import inference
-    from estimator.evaluate import record_heldout
+    from estimator.eval_fused import record_network_cards
 
     fs, e2e = tmp_path / "fs.onnx", tmp_path / "e2e.onnx"
     monkeypatch.setattr(inference, "SHIPPED", {"four-stage": fs, "e2e": e2e})
@@ -274,18 +274,22 @@ def test_auto_picks_the_shipped_network_with_the_lower_heldout_error(tmp_path, m
     assert inference.auto_network() == "four-stage"
     e2e.write_bytes(b"x")
     e2e.with_suffix(".json").write_text(json.dumps({"kind": "e2e"}))
-    assert inference.auto_network() == "four-stage"  # no held-out figures: keep four-stage
-    rows = [{"path": "pan", "error_deg": 20.0, "four_stage_error_deg": 30.0},
-            {"path": "panorama", "error_deg": 10.0, "four_stage_error_deg": 35.0}]
-    report = {"stats": {"e2e sequence": {"median": 15.0, "mean": 15.0, "count": 2},
-                        "four-stage sequence": {"median": 32.5, "mean": 32.5, "count": 2}}, "sequences": rows}
-    record_heldout(report, e2e.with_suffix(".json"), fs.with_suffix(".json"))
-    assert inference.auto_network() == "e2e"  # better on both kinds of held-back footage
+    assert inference.auto_network() == "four-stage"  # no test figures: keep four-stage
+
+    def report(e2e_moving, e2e_static):
+        g = lambda m: {"median": m, "mean": m, "n": 3}  # noqa: E731
+        return {"data": ["test-seq"], "evaluated": "today",
+                "by_group": {"e2e": {"all": g(e2e_moving), "moving camera": g(e2e_moving), "static camera": g(e2e_static)},
+                             "four-stage": {"all": g(30.0), "moving camera": g(30.0), "static camera": g(30.0)}}}
+
+    record_network_cards(report(15.0, 20.0), "validation")
+    assert inference.auto_network() == "four-stage"  # validation figures never choose
+    record_network_cards(report(15.0, 20.0), "test")
+    assert inference.auto_network() == "e2e"  # better for moving and for static cameras
     card = json.loads(e2e.with_suffix(".json").read_text())
-    assert card["kind"] == "e2e" and card["heldout_by_kind"]["panorama cuts"]["median_deg"] == 10.0
-    rows[0]["error_deg"] = 40.0  # better overall, worse on rendered sequences: auto keeps four-stage
-    report["stats"]["e2e sequence"]["median"] = 25.0
-    record_heldout(report, e2e.with_suffix(".json"), fs.with_suffix(".json"))
+    assert card["kind"] == "e2e" and card["test"]["by_group"]["moving camera"]["median"] == 15.0
+    assert card["validation"]["data"] == ["test-seq"]
+    record_network_cards(report(15.0, 45.0), "test")  # better when moving, worse when static: keep four-stage
     assert inference.auto_network() == "four-stage"
 
 

@@ -1,7 +1,10 @@
 """Setting the scene from an estimate: the Sun lamp, optionally a matching sky and a shadow catcher."""
 
 import bpy
+import numpy as np
 from mathutils import Vector
+
+from .estimator.errors import InputError
 
 SHADOW_CATCHER = "Sunlit Shadow Catcher"
 
@@ -25,20 +28,134 @@ def point_sun_lamp(scene, sun_world, name: str = ""):
     return obj
 
 
-def set_sky(scene, sun_world, turbidity: float) -> None:
-    """World = Blender's PREETHAM sky for the same sun (it matches the project's Appendix A sky)."""
-    world = scene.world or bpy.data.worlds.new("World")
-    scene.world = world
-    world.use_nodes = True
-    nt = world.node_tree
+SUNLIT_SKY = "Sunlit Sky"
+
+
+def _node_tree(world):
+    if world.node_tree is None:
+        world.use_nodes = True  # deprecated in 5.0, but the only way to give a world its tree
+    return world.node_tree
+
+
+def new_sky_world(scene, sun_world, turbidity: float):
+    """A new world "Sunlit Sky" (Blender's Preetham sky, which is what the estimator's sky fit and the
+    training renders use) made the scene's world; the old world stays in the file (with a fake user) to
+    switch back to. A second estimate updates the same Sunlit Sky."""
+    old = scene.world
+    world = bpy.data.worlds.get(SUNLIT_SKY) or bpy.data.worlds.new(SUNLIT_SKY)
+    nt = _node_tree(world)
     sky = next((n for n in nt.nodes if n.bl_idname == "ShaderNodeTexSky"), None) or nt.nodes.new("ShaderNodeTexSky")
     sky.sky_type = "PREETHAM"
     sky.sun_direction = tuple(float(x) for x in sun_world)
     sky.turbidity = float(turbidity)
     bg = next((n for n in nt.nodes if n.bl_idname == "ShaderNodeBackground"), None) or nt.nodes.new("ShaderNodeBackground")
+    bg.inputs["Strength"].default_value = 1.0
     out = next((n for n in nt.nodes if n.bl_idname == "ShaderNodeOutputWorld"), None) or nt.nodes.new("ShaderNodeOutputWorld")
     nt.links.new(sky.outputs["Color"], bg.inputs["Color"])
     nt.links.new(bg.outputs["Background"], out.inputs["Surface"])
+    if old is not None and old != world:
+        old.use_fake_user = True
+    scene.world = world
+    return world
+
+
+def _environment_nodes(tree, seen=None):
+    """(tree, node) for every Environment Texture with an image, in groups too."""
+    seen = seen if seen is not None else set()
+    if tree is None or tree.as_pointer() in seen:
+        return
+    seen.add(tree.as_pointer())
+    for node in tree.nodes:
+        if node.bl_idname == "ShaderNodeTexEnvironment" and node.image is not None:
+            yield tree, node
+        elif node.bl_idname == "ShaderNodeGroup":
+            yield from _environment_nodes(node.node_tree, seen)
+
+
+def _mapping_for(tree, env):
+    """The Mapping node feeding ``env``'s Vector, inserted (fed by what fed the texture, or by Generated
+    coordinates) when there is none; returns (node, added)."""
+    vec = env.inputs["Vector"]
+    if vec.is_linked and vec.links[0].from_node.bl_idname == "ShaderNodeMapping":
+        return vec.links[0].from_node, False
+    mapping = tree.nodes.new("ShaderNodeMapping")
+    mapping.name = mapping.label = "Sunlit Mapping"
+    mapping.location = (env.location.x - 200, env.location.y)
+    if vec.is_linked:
+        src = vec.links[0].from_socket
+        tree.links.remove(vec.links[0])
+    else:
+        coords = tree.nodes.new("ShaderNodeTexCoord")
+        coords.location = (env.location.x - 400, env.location.y)
+        src = coords.outputs["Generated"]
+    tree.links.new(src, mapping.inputs["Vector"])
+    tree.links.new(mapping.outputs["Vector"], vec)
+    return mapping, True
+
+
+def image_pixels(image) -> np.ndarray:
+    """An image's pixels as float32 (H, W, 4), row 0 at the top."""
+    w, h = image.size
+    if w == 0 or h == 0:
+        raise InputError(f"the environment image '{image.name}' has no pixels (is its file missing?)")
+    px = np.empty(w * h * image.channels, dtype=np.float32)
+    image.pixels.foreach_get(px)
+    px = px.reshape(h, w, image.channels)[::-1]
+    if image.channels < 3:
+        px = np.repeat(px[..., :1], 3, axis=2)
+    return px
+
+
+def align_hdri(scene, sun_world):
+    """Turn the world's environment image about the vertical, through its Mapping node (one is added if
+    none), so that the image's own sun lands on the estimated azimuth. Nothing else in the node tree
+    changes. Returns (world.Alignment, world.ImageSun, the image's sky irradiance without its sun)."""
+    from .estimator.world import align_mapping, euler_xyz_matrix, find_image_sun, image_sky_irradiance, matrix_euler_xyz
+
+    world = scene.world
+    found = list(_environment_nodes(world.node_tree if world is not None else None))
+    if not found:
+        raise InputError("'Turn the HDRI' needs a world with an Environment Texture that has an image; "
+                         "use 'New Sunlit Sky' instead")
+    tree, env = found[0]
+    px = image_pixels(env.image)
+    if px.shape[1] != 2 * px.shape[0]:
+        raise InputError(f"the environment image '{env.image.name}' is {px.shape[1]} x {px.shape[0]}, not an "
+                         "equirectangular 2:1 panorama")
+    sun = find_image_sun(px[..., :3])
+    if not sun.compact:
+        raise InputError(f"the environment image '{env.image.name}' has no distinct sun to turn onto the "
+                         "estimate (overcast or sun hidden); use 'New Sunlit Sky', or turn it by hand")
+    mapping, _ = _mapping_for(tree, env)
+    rot = mapping.inputs["Rotation"]
+    if rot.is_linked:
+        raise InputError(f"the Mapping node '{mapping.name}' has its rotation driven by a link; unlink it first")
+    inverse = mapping.vector_type == "TEXTURE"  # that type applies the inverse rotation
+    start = tuple(rot.default_value)
+    if inverse:
+        start = matrix_euler_xyz(euler_xyz_matrix(start).T)
+    a = align_mapping(start, sun.direction, sun_world)
+    new = matrix_euler_xyz(euler_xyz_matrix(a.rotation_euler).T) if inverse else a.rotation_euler
+    rot.default_value = tuple(float(x) for x in new)
+    return a, sun, image_sky_irradiance(px[..., :3], sun)
+
+
+def match_lamp(lamp_obj, sun_world, turbidity: float, sky: dict | None, hdri_sky_irradiance: float | None = None):
+    """Strength, colour and angular size of the Sun lamp from the estimate (estimator.world.sun_lamp). With
+    an HDRI world, the strength follows the image's own sky irradiance instead of Blender's Preetham sky."""
+    import math
+
+    from .estimator.world import preetham_sky_irradiance, sun_lamp
+
+    lamp = sun_lamp(sun_world, turbidity, sky)
+    strength = lamp.strength
+    if hdri_sky_irradiance is not None:
+        strength *= hdri_sky_irradiance / max(preetham_sky_irradiance(sun_world, turbidity), 1e-12)
+    peak = max(lamp.colour)
+    lamp_obj.data.energy = float(strength * peak)
+    lamp_obj.data.color = tuple(float(c / peak) for c in lamp.colour)
+    lamp_obj.data.angle = math.radians(lamp.angle_deg)
+    return lamp, strength * peak
 
 
 def add_shadow_catcher(scene, size: float = 40.0):
@@ -54,7 +171,15 @@ def add_shadow_catcher(scene, size: float = 40.0):
 
 
 def apply_result(scene, props, result, static: bool) -> None:
-    """One place that changes the scene, so an estimate is a single undo step."""
+    """One place that changes the scene, so an estimate is a single undo step. The HDRI is turned first: it
+    is what can refuse (no image, no distinct sun), and then nothing else has changed."""
+    notes = []
+    hdri_e = None
+    if props.world_mode == "ALIGN":
+        a, img_sun, hdri_e = align_hdri(scene, result.sun_world)
+        notes.append(f"HDRI turned {a.turn_deg:+.1f}° about Z; its sun lies {a.elevation_difference_deg:+.1f}° "
+                     "from the estimate's elevation")
+        props.hdri_elevation_difference_deg = float(a.elevation_difference_deg)
     lamp = point_sun_lamp(scene, result.sun_world, props.sun_object)
     props.sun_object = lamp.name
     props.sun_world = tuple(float(x) for x in result.sun_world)
@@ -70,14 +195,20 @@ def apply_result(scene, props, result, static: bool) -> None:
     props.uncertain_reasons = "; ".join(getattr(result, "uncertain_reasons", []) or [])
     props.cues_summary = ", ".join(f"{c.name} {c.weight:.2f}" if c.fired else f"{c.name} -"
                                    for c in getattr(result, "cues", []) or [])
-    if getattr(result, "sky", None):  # the end-to-end method estimates the Lalonde-Matthews sky too
-        props.turbidity = float(result.sky["turbidity"])
-    if props.set_world:
-        set_sky(scene, result.sun_world, props.turbidity)
+    sky = getattr(result, "sky", None)
+    if sky:  # the end-to-end method estimates the Lalonde-Matthews sky too
+        props.turbidity = float(sky["turbidity"])
+    if props.world_mode == "NEW":
+        new_sky_world(scene, result.sun_world, props.turbidity)
+        notes.append(f"world '{SUNLIT_SKY}'")
+    if props.match_lamp:
+        lamp_fit, energy = match_lamp(lamp, result.sun_world, props.turbidity, sky, hdri_e)
+        notes.append(f"lamp {energy:.2f} W/m², {lamp_fit.angle_deg:.2f}° across, from {lamp_fit.source}")
     if props.add_shadow_catcher:
         add_shadow_catcher(scene)
     props.status = (f"elevation {result.elevation_deg:.1f}°, azimuth {result.azimuth_deg:.1f}°, spread "
                     f"{result.spread_deg:.1f}° over {len(result.frames)} frames ({result.method})"
                     + (f"; confidence {conf:.2f}" if conf is not None else "")
                     + ("; UNCERTAIN" if props.uncertain else "")
-                    + (" (static camera: world = scene camera orientation)" if static else ""))
+                    + (" (static camera: world = scene camera orientation)" if static else "")
+                    + "".join(f"; {n}" for n in notes))

@@ -21,9 +21,20 @@ class SunlitSceneProps(bpy.types.PropertyGroup):
     seed: IntProperty(name="Seed", default=0, min=0)
     # what to set
     sun_object: StringProperty(name="Sun lamp", description="Sun lamp to point (empty: create or reuse 'Sun')")
-    set_world: BoolProperty(name="Set sky", default=False, description="Set the World to a matching sky texture")
+    world_mode: EnumProperty(name="World", default="KEEP", items=[
+        ("KEEP", "Leave the world", "Do not touch the scene's world"),
+        ("ALIGN", "Turn the HDRI", "Turn the world's environment image about the vertical (through its Mapping "
+                                   "node, added if none) so that the image's own sun lands on the estimate; "
+                                   "nothing else in the node tree changes"),
+        ("NEW", "New Sunlit Sky", "Make a new world 'Sunlit Sky' (Blender's Preetham sky, as the estimator "
+                                  "fits) for the estimated sun; the old world stays in the file")])
+    match_lamp: BoolProperty(name="Match lamp strength", default=True,
+                             description="Set the lamp's strength, colour and angular size from the estimate: "
+                                         "the end-to-end sky where there is one, else a clear sky's sun-to-sky "
+                                         "ratio at that elevation, in the units of the world's sky")
     turbidity: FloatProperty(name="Turbidity", default=3.0, min=1.7, max=10.0,
-                             description="Sky turbidity for 'Set sky' (the end-to-end method sets it from footage)")
+                             description="Sky turbidity for the Sunlit Sky and the lamp (the end-to-end method "
+                                         "sets it from footage)")
     add_shadow_catcher: BoolProperty(name="Shadow catcher", default=False,
                                      description="Add a shadow-catcher ground plane to judge the match")
     # results
@@ -42,4 +53,6 @@ class SunlitSceneProps(bpy.types.PropertyGroup):
     has_result: BoolProperty(default=False)
     static_camera: BoolProperty(name="Static camera", default=False)
     frames_used: IntProperty(name="Frames used", default=0)
+    hdri_elevation_difference_deg: FloatProperty(name="HDRI elevation difference", default=0.0, precision=1,
+                                                 description="The turned HDRI's sun elevation minus the estimate's")
     status: StringProperty(name="Status", default="")

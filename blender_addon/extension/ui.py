@@ -20,13 +20,15 @@ def draw_panel(layout, context):
     col.prop(props, "crops")
     col = layout.column(align=True)
     col.prop_search(props, "sun_object", bpy.data, "objects", text="Sun lamp")
-    col.prop(props, "set_world")
-    if props.set_world:
+    col.prop(props, "world_mode")
+    col.prop(props, "match_lamp")
+    if props.world_mode == "NEW" or props.match_lamp:
         col.prop(props, "turbidity")
     col.prop(props, "add_shadow_catcher")
     if props.add_shadow_catcher and context.scene.render.engine != "CYCLES":
         col.label(text="The shadow catcher needs Cycles:", icon="ERROR")
-        col.label(text="switch Render Engine to Cycles to judge the shadows")
+        col.label(text="switch Render Engine to Cycles to judge the shadows,")
+        col.label(text="or judge them on a ground plane of the plate's colour")
     layout.operator("sunlit.estimate_sun", icon="LIGHT_SUN")
     if props.has_result:
         box = layout.box()
