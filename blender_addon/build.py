@@ -17,8 +17,8 @@ ESTIMATOR = HERE.parent / "estimator"
 ADDON_ID = "sunlit"
 # The pure estimator modules the add-on runs (numpy + onnxruntime + scikit-learn, no torch, no PIL).
 CORE_MODULES = ("__init__", "errors", "geometry", "crops", "aggregate", "four_stage", "inference", "sky", "e2e",
-                "posenc", "cues", "fusion", "world")
-WHEEL_PACKAGES = ("onnxruntime", "scikit-learn", "scipy", "joblib", "threadpoolctl")
+                "posenc", "cues", "fusion", "world", "video")
+WHEEL_PACKAGES = ("onnxruntime", "scikit-learn", "scipy", "joblib", "threadpoolctl", "imageio-ffmpeg")
 PLATFORM_TAGS = {
     "linux-x64": ["manylinux_2_28_x86_64", "manylinux_2_27_x86_64", "manylinux_2_17_x86_64", "manylinux2014_x86_64"],
     "windows-x64": ["win_amd64"],
@@ -49,24 +49,39 @@ def _manifest(wheels: list[str], platforms: list[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def download_wheels(dest: Path, pythons, platforms) -> list[str]:
-    """Binary wheels of WHEEL_PACKAGES (the versions installed here) for each Python and platform."""
+WHEEL_CACHE = HERE.parent / "build" / "wheel-cache"  # fetched once, reused by later builds and the tests
+
+
+def download_wheels(dest: Path, pythons, platforms, cache: Path | None = None) -> list[str]:
+    """Binary wheels of WHEEL_PACKAGES (the versions installed here) for each Python and platform, copied
+    into ``dest``. They are fetched once into ``cache`` (default build/wheel-cache, or $SUNLIT_WHEEL_CACHE),
+    one folder per Python, platform and package version, and taken from there afterwards."""
+    import shutil
+
+    cache = Path(cache or os.environ.get("SUNLIT_WHEEL_CACHE") or WHEEL_CACHE)
     names: set[str] = set()
     for py in pythons:
         for plat in platforms:
             tags = sum((["--platform", t] for t in PLATFORM_TAGS[plat]), [])
             for pkg in WHEEL_PACKAGES:
-                spec = f"{pkg}=={version(pkg)}" if py == f"{sys.version_info.major}.{sys.version_info.minor}" else pkg
-                before = set(os.listdir(dest))
-                cmd = [sys.executable, "-m", "pip", "download", "--quiet", "--only-binary=:all:", "--no-deps",
-                       "--python-version", py, "--implementation", "cp", *tags, "-d", str(dest), spec]
-                r = subprocess.run(cmd, capture_output=True, text=True)
-                if r.returncode != 0:
-                    raise SunlitError(f"could not download a wheel of {spec} for Python {py} on {plat}: "
-                                      f"{r.stderr.strip().splitlines()[-1] if r.stderr.strip() else r.returncode}")
-                new = set(os.listdir(dest)) - before
-                names |= new or {n for n in os.listdir(dest) if n.lower().startswith(pkg.replace("-", "_"))}
-    return sorted(n for n in names if n.endswith(".whl"))
+                here = py == f"{sys.version_info.major}.{sys.version_info.minor}"
+                spec = f"{pkg}=={version(pkg)}" if here else pkg
+                slot = cache / f"{py}-{plat}" / (spec.replace("==", "-") if here else f"{pkg}-latest")
+                got = sorted(slot.glob("*.whl")) if slot.is_dir() else []
+                if not got:
+                    slot.mkdir(parents=True, exist_ok=True)
+                    cmd = [sys.executable, "-m", "pip", "download", "--quiet", "--only-binary=:all:", "--no-deps",
+                           "--python-version", py, "--implementation", "cp", *tags, "-d", str(slot), spec]
+                    r = subprocess.run(cmd, capture_output=True, text=True)
+                    got = sorted(slot.glob("*.whl"))
+                    if r.returncode != 0 or not got:
+                        raise SunlitError(f"could not download a wheel of {spec} for Python {py} on {plat}: "
+                                          f"{r.stderr.strip().splitlines()[-1] if r.stderr.strip() else r.returncode}")
+                for w in got:
+                    if not (dest / w.name).exists():
+                        shutil.copy2(w, dest / w.name)
+                    names.add(w.name)
+    return sorted(names)
 
 
 def build_extension(out_dir, pythons=("3.11", "3.13"), platforms=("linux-x64",), wheels: bool = True) -> Path:

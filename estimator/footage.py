@@ -20,6 +20,7 @@ from PIL import Image, UnidentifiedImageError
 from .crops import resize_to_width
 from .errors import InputError
 from .geometry import check_rotation
+from .video import ffmpeg_message, video_frame, video_info
 
 IMAGE_EXTS = {".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".webp"}
 VIDEO_EXTS = {".mp4", ".mov", ".avi", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg"}
@@ -89,66 +90,29 @@ def read_image(path: Path, work_width: int) -> tuple[np.ndarray, tuple[int, int]
     return resize_to_width(arr, work_width), size
 
 
-def _first_line(exc: Exception) -> str:
-    """The informative line of an ffmpeg error (no banner, no configuration dump)."""
-    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
-    keep = [ln for ln in lines if not ln.startswith(("ffmpeg version", "built with", "configuration:", "lib"))]
-    return (keep or lines or [type(exc).__name__])[-1][:200]
-
-
 def video_frame_indices(n_frames: int, max_frames: int) -> np.ndarray:
     return np.unique(np.linspace(0, n_frames - 1, min(max_frames, n_frames)).round().astype(int))
-
-
-def _video_frame_at(path: Path, t: float, scale_width: int) -> np.ndarray | None:
-    """The first frame at or after time ``t`` (seconds): ffmpeg seeks to the key frame before it and decodes from there,
-    scaled to ``scale_width`` on the way out, so one frame costs one short decode whatever the clip's length."""
-    import imageio_ffmpeg
-
-    gen = imageio_ffmpeg.read_frames(str(path), input_params=["-ss", f"{max(t, 0.0):.4f}"],
-                                     output_params=["-frames:v", "1", "-vf", f"scale='min({scale_width},iw)':-2"])
-    try:
-        meta = next(gen)
-        w, h = meta["size"]
-        buf = next(gen, None)
-    finally:
-        gen.close()
-    if buf is None:
-        return None
-    return np.frombuffer(buf, np.uint8)[: w * h * 3].reshape(h, w, 3)
 
 
 def _read_video(path: Path, work_width: int, max_frames: int, warn=print) -> tuple[list[np.ndarray], list[str], list]:
     """The sampled frames only: ``max_frames`` times spread over the clip, each reached by seeking (so a long
     clip costs what its sampled frames cost), with a progress bar for many frames. ffmpeg applies the
     container's rotation flag, and a variable frame rate is read at the times a player would show them."""
-    import imageio_ffmpeg
     from tqdm import tqdm
 
-    if path.stat().st_size == 0:
-        raise InputError(f"{path}: the file is empty (0 bytes); it is not a video")
-    try:
-        gen = imageio_ffmpeg.read_frames(str(path))
-        meta = next(gen)
-        gen.close()
-    except Exception as exc:  # imageio-ffmpeg raises a variety of errors for broken files
-        raise InputError(f"{path}: cannot read video ({_first_line(exc)})") from exc
-    fps, dur = float(meta.get("fps") or 0), float(meta.get("duration") or 0)
-    n_est = int(round(fps * dur)) if fps > 0 and dur > 0 else 0
-    if n_est < 1:
-        raise InputError(f"{path}: the video reports no frames (duration {dur:g} s at {fps:g} fps)")
-    pick = video_frame_indices(n_est, max_frames)
+    info = video_info(path)
+    pick = video_frame_indices(info.frames, max_frames)
     frames, names = [], []
     for i in tqdm(pick, desc=f"reading {path.name}", unit="frame", disable=len(pick) < PROGRESS_FRAMES,
                   leave=False):
         try:
-            fr = _video_frame_at(path, (i - 0.25) / fps, 2 * work_width)  # ffmpeg keeps frames from t on
+            fr = video_frame(path, int(i), info.fps, work_width)
         except Exception as exc:
-            warn(f"warning: skipping {path.name}#{i}: {_first_line(exc)}")
+            warn(f"warning: skipping {path.name}#{i}: {ffmpeg_message(exc)}")
             continue
         if fr is None:  # past the real end: the container's duration overstated the clip
             continue
-        frames.append(resize_to_width(fr, work_width))
+        frames.append(fr)
         names.append(f"{path.name}#{int(i)}")
     if not frames:
         raise InputError(f"{path}: the video has no readable frames")

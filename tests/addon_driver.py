@@ -244,6 +244,22 @@ elif scenario == "hdri":
     env.image = bpy.data.images.load(os.environ["SUNLIT_TEST_OVERCAST"])
     out["overcast"] = run()
     out["overcast_rotation_same"] = list(mapping.inputs["Rotation"].default_value) == rot
+elif scenario == "movie":
+    # the same frames as an image sequence and as an .mp4 movie clip
+    import os
+
+    animate_camera_along_poses()
+    out["run_sequence"] = run()
+    out["sun_sequence"] = list(scene.sunlit.sun_world)
+    movie = bpy.data.movieclips.load(os.environ["SUNLIT_TEST_MOVIE"])
+    movie.tracking.camera.sensor_width = clip.tracking.camera.sensor_width
+    movie.tracking.camera.focal_length = clip.tracking.camera.focal_length
+    movie.frame_start = clip.frame_start
+    out["movie_source"], out["movie_frames"] = movie.source, movie.frame_duration
+    scene.active_clip = movie
+    out["run_movie"] = run()
+    out["sun_movie"] = list(scene.sunlit.sun_world)
+    out["status"] = scene.sunlit.status
 elif scenario == "unregister":
     module = next(a.module for a in bpy.context.preferences.addons if a.module.endswith("sunlit"))
     bpy.ops.preferences.addon_disable(module=module)

@@ -51,6 +51,7 @@ def test_zip_layout(built):
     assert "blender_manifest.toml" in names and "__init__.py" in names and "estimator/assets/sunnet-compact.onnx" in names
     manifest = zipfile.ZipFile(zip_path).read("blender_manifest.toml").decode()
     assert 'id = "sunlit"' in manifest and "onnxruntime" in manifest and "scikit_learn" in manifest
+    assert "imageio_ffmpeg" in manifest  # movie clips decode with the bundled ffmpeg
     assert all(n[len("wheels/"):] in manifest for n in names if n.startswith("wheels/"))
 
 
@@ -150,6 +151,27 @@ def test_the_modal_job_steps_with_progress_cancels_and_fails_cleanly(built, tmp_
     assert r["hidden"] == {"blocking": True, "clip": True}  # the redo panel cannot re-run an estimate
 
 
+def test_a_movie_clip_gives_the_image_sequence_estimate(built, tmp_path):
+    import imageio_ffmpeg
+    from PIL import Image
+
+    seq_dir = built[1]
+    poses = json.loads((seq_dir / "poses.json").read_text())
+    frames = [np.asarray(Image.open(seq_dir / f["image"]).convert("RGB")) for f in poses["frames"]]
+    movie = tmp_path / "plate.mp4"
+    h, w = frames[0].shape[:2]
+    writer = imageio_ffmpeg.write_frames(str(movie), (w, h), fps=24, codec="libx264", pix_fmt_out="yuv444p",
+                                         output_params=["-qp", "0"], macro_block_size=8)
+    writer.send(None)
+    for f in frames:
+        writer.send(np.ascontiguousarray(f))
+    writer.close()
+    r = drive(built, "movie", tmp_path, SUNLIT_TEST_MOVIE=str(movie))
+    assert r["movie_source"] == "MOVIE" and r["movie_frames"] == len(frames)
+    assert r["run_sequence"] == {"result": ["FINISHED"]} and r["run_movie"] == {"result": ["FINISHED"]}, r
+    assert angular_error_deg(r["sun_movie"], r["sun_sequence"]) < 1.0
+
+
 def test_error_paths_report_and_change_nothing(built, tmp_path):
     r = drive(built, "errors", tmp_path)
     assert "no movie clip" in r["no_clip"]["error"]
@@ -164,3 +186,24 @@ def test_error_paths_report_and_change_nothing(built, tmp_path):
 def test_unregister_leaves_nothing(built, tmp_path):
     r = drive(built, "unregister", tmp_path)
     assert r["scene_prop"] is False and r["classes"] == [] and r["ops"] is False
+
+
+def test_wheels_come_from_the_cache_once_fetched(tmp_path, monkeypatch):
+    from importlib.metadata import version
+
+    from blender_addon import build
+
+    py = f"{sys.version_info.major}.{sys.version_info.minor}"
+    for pkg in build.WHEEL_PACKAGES:  # a cache as a first build leaves it
+        slot = tmp_path / "cache" / f"{py}-linux-x64" / f"{pkg}-{version(pkg)}"
+        slot.mkdir(parents=True)
+        (slot / f"{pkg.replace('-', '_')}-{version(pkg)}-py3-none-any.whl").write_bytes(b"wheel")
+
+    def no_pip(*a, **k):
+        raise AssertionError("pip was called although the cache holds every wheel")
+
+    monkeypatch.setattr(build.subprocess, "run", no_pip)
+    dest = tmp_path / "dest"
+    dest.mkdir()
+    names = build.download_wheels(dest, [py], ["linux-x64"], cache=tmp_path / "cache")
+    assert len(names) == len(build.WHEEL_PACKAGES) and sorted(p.name for p in dest.iterdir()) == names

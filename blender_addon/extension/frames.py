@@ -61,8 +61,7 @@ def _frame_path(clip, frame: int) -> str:
 def read_frame(clip, frame: int, work_width: int) -> np.ndarray:
     """Frame ``frame`` of the clip as uint8 sRGB (H, W, 3), row 0 at the top, downscaled to ``work_width``."""
     if clip.source == "MOVIE":
-        raise InputError(f"'{clip.name}' is a movie file: render it to an image sequence (File > Export or "
-                         "the Video Sequencer) and load that clip; movie decoding is not exposed to add-ons")
+        return _movie_frame(clip, frame, work_width)
     path = _frame_path(clip, frame)
     if not os.path.isfile(path):
         raise InputError(f"frame {frame} of '{clip.name}' is missing: {path}")
@@ -83,6 +82,29 @@ def read_frame(clip, frame: int, work_width: int) -> np.ndarray:
     finally:
         bpy.data.images.remove(img)
     return resize_to_width(np.ascontiguousarray(u8), work_width)
+
+
+_VIDEO_INFO: dict = {}
+
+
+def _movie_frame(clip, frame: int, work_width: int) -> np.ndarray:
+    """Frame ``frame`` of a movie clip, decoded by the bundled ffmpeg (imageio-ffmpeg) by seeking to it, as
+    ``sunlit estimate`` reads a video file: the same pixels."""
+    from .estimator.video import ffmpeg_message, video_frame, video_info
+
+    path = bpy.path.abspath(clip.filepath)
+    key = (path, os.path.getmtime(path) if os.path.isfile(path) else 0.0)
+    if key not in _VIDEO_INFO:
+        _VIDEO_INFO[key] = video_info(path)
+    info = _VIDEO_INFO[key]
+    index = frame - clip.frame_start + clip.frame_offset
+    try:
+        fr = video_frame(path, index, info.fps, work_width)
+    except Exception as exc:  # ffmpeg's own errors: one line
+        raise InputError(f"frame {frame} of '{clip.name}' is unreadable: {ffmpeg_message(exc)}") from exc
+    if fr is None:
+        raise InputError(f"frame {frame} of '{clip.name}' lies past the end of {os.path.basename(path)}")
+    return fr
 
 
 def clip_hfov_deg(clip, scene) -> float:
@@ -132,4 +154,6 @@ def frame_poses(context, clip, frames: list):
 
 
 def frame_name(clip, frame: int) -> str:
+    if clip.source == "MOVIE":
+        return f"{os.path.basename(clip.filepath)}#{frame - clip.frame_start + clip.frame_offset}"
     return os.path.basename(_frame_path(clip, frame))
