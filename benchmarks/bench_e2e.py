@@ -13,8 +13,8 @@ from common import timeit  # also puts the repository on sys.path and sets OPENB
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from estimator.e2e import tokens_for_frames  # noqa: E402
-from estimator.geometry import camera_pose  # noqa: E402
+from estimator.core.e2e import tokens_for_frames  # noqa: E402
+from estimator.core.geometry import camera_pose  # noqa: E402
 from estimator.models import build_e2e  # noqa: E402
 from estimator.models.e2e import align_mean  # noqa: E402
 from estimator.train_e2e import export_onnx, light_losses  # noqa: E402
@@ -67,7 +67,7 @@ def main():
     t = timeit(step, 3)
     print(f"training (compact, 8 sequences x 32 tokens, network only): {8 / t:.2f} sequences/s")
     if args.data:
-        from estimator.e2e import ParamCodec
+        from estimator.core.e2e import ParamCodec
         from estimator.train_e2e import discover, load_pixels, load_train_config, make_batch
 
         cfg = load_train_config()

@@ -45,10 +45,10 @@ def wall(seq: Path, method: str, reps: int = 3) -> float:
 
 
 def split(seq: Path) -> dict:
-    from estimator.e2e import load_e2e_model
+    from estimator.core.e2e import load_e2e_model
     from estimator.footage import load_footage
-    from estimator.fusion import plan_method, run_estimate
-    from estimator.inference import load_model
+    from estimator.core.fusion import plan_method, run_estimate
+    from estimator.core.inference import load_model
 
     out = {}
     t0 = time.perf_counter()

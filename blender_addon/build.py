@@ -1,4 +1,5 @@
-"""Pack the Blender extension: add-on code, the pure estimator core, the shipped model, and wheels."""
+"""Pack the Blender extension: add-on code, the pure estimator core (estimator/core, whole), the shipped
+models, and wheels."""
 
 from __future__ import annotations
 
@@ -10,14 +11,11 @@ import zipfile
 from importlib.metadata import version
 from pathlib import Path
 
-from estimator.errors import SunlitError
+from estimator.core.errors import SunlitError
 
 HERE = Path(__file__).parent
 ESTIMATOR = HERE.parent / "estimator"
 ADDON_ID = "sunlit"
-# The pure estimator modules the add-on runs (numpy + onnxruntime + scikit-learn, no torch, no PIL).
-CORE_MODULES = ("__init__", "errors", "geometry", "crops", "aggregate", "four_stage", "inference", "sky", "e2e",
-                "posenc", "cues", "fusion", "world", "video")
 WHEEL_PACKAGES = ("onnxruntime", "scikit-learn", "scipy", "joblib", "threadpoolctl", "imageio-ffmpeg")
 PLATFORM_TAGS = {
     "linux-x64": ["manylinux_2_28_x86_64", "manylinux_2_27_x86_64", "manylinux_2_17_x86_64", "manylinux2014_x86_64"],
@@ -102,8 +100,9 @@ def build_extension(out_dir, pythons=("3.11", "3.13"), platforms=("linux-x64",),
                 z.writestr("blender_manifest.toml", _manifest(wheel_names, list(platforms)))
                 for f in sorted((HERE / "extension").glob("*.py")):
                     z.write(f, f.name)
-                for m in CORE_MODULES:
-                    z.write(ESTIMATOR / f"{m}.py", f"estimator/{m}.py")
+                z.writestr("estimator/__init__.py", '"""The pure estimator core (estimator.core), as shipped in the add-on."""\n')
+                for f in sorted((ESTIMATOR / "core").glob("*.py")):  # the pure core, whole
+                    z.write(f, f"estimator/core/{f.name}")
                 for f in sorted((ESTIMATOR / "assets").iterdir()):
                     z.write(f, f"estimator/assets/{f.name}")
                 for w in wheel_names:

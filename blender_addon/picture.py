@@ -28,9 +28,9 @@ def main(argv=None) -> int:
 
     from datagen import blender_scene as bs
     from estimator.footage import load_footage
-    from estimator.four_stage import estimate_sequence
-    from estimator.geometry import angular_error_deg
-    from estimator.inference import load_model
+    from estimator.core.four_stage import estimate_sequence
+    from estimator.core.geometry import angular_error_deg
+    from estimator.core.inference import load_model
 
     seq = Path(a.sequence)
     poses = json.loads((seq / "poses.json").read_text())

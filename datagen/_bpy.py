@@ -7,7 +7,7 @@ import os
 import shutil
 import tempfile
 
-from estimator.errors import SunlitError
+from estimator.core.errors import SunlitError
 
 
 def import_bpy():

@@ -140,12 +140,12 @@ def bake_scattering_sky(sky_type: str, sun_world, width: int = 512, aerosol_dens
                         air_density: float = 1.0, ozone_density: float = 1.0, samples: int = 4) -> np.ndarray:
     """Blender's physically based sky (MULTIPLE_SCATTERING or SINGLE_SCATTERING) without its sun disc,
     rendered once to an equirectangular (W/2, W, 3) float32 image in the layout of
-    :func:`estimator.sky.equirect_directions`. The scattering skies cost about 1.5 s of scene sync per render
+    :func:`estimator.core.sky.equirect_directions`. The scattering skies cost about 1.5 s of scene sync per render
     (shared notes); a baked image costs nothing per later render and lets us measure the sky's irradiance.
     The lamp lights the scene and the camera sees the sun as the Lalonde-Matthews lobe, as for other skies."""
     import tempfile
 
-    from estimator.geometry import elevation_azimuth
+    from estimator.core.geometry import elevation_azimuth
 
     if sky_type not in SCATTERING_SKIES:
         raise ValueError(f"bake_scattering_sky: {sky_type} is not a scattering sky")
@@ -241,7 +241,7 @@ def set_camera_pose(obj, R_world_from_camera, location) -> None:
 
 def add_panorama_camera(scene, location=(0.0, 0.0, 1.7), name: str = "Panorama"):
     """Equirectangular camera looking east (+X), so that its renders have exactly the layout of a World
-    Environment Texture with default mapping (:func:`estimator.sky.equirect_directions`)."""
+    Environment Texture with default mapping (:func:`estimator.core.sky.equirect_directions`)."""
     cam = bpy.data.cameras.new(name)
     cam.type = "PANO"
     cam.panorama_type = "EQUIRECTANGULAR"

@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from estimator.errors import InputError
+from estimator.core.errors import InputError
 from estimator.exr import read_exr
-from estimator.geometry import angular_error_deg, check_rotation, world_to_camera
+from estimator.core.geometry import angular_error_deg, check_rotation, world_to_camera
 
 META_KEYS = ("sun_world", "sun_camera", "R_world_from_camera", "hfov_deg", "sky", "seed")
 PRODUCT_TOL = 1e-3  # relative, image vs albedo * shading

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from estimator.errors import InputError
+from estimator.core.errors import InputError
 
 from .config import preset_names
 

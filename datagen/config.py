@@ -10,7 +10,8 @@ from pathlib import Path
 from typing import Literal
 
 from estimator import config as _cfg
-from estimator.errors import InputError
+from estimator.core.camera_pipeline import PipelineConfig
+from estimator.core.errors import InputError
 
 Range = tuple[float, float]
 
@@ -82,23 +83,6 @@ class ImageConfig:
     filter_width_px: float = 0.01  # 0.01 keeps image = albedo * shading exact per pixel (no AA); 1.5 is Blender's
     normal: bool = True
     depth: bool = True
-
-
-@dataclass(frozen=True)
-class PipelineConfig:
-    """Camera pipeline of the sRGB preview (image.png). The EXR passes stay clean."""
-
-    enabled: bool = True
-    exposure_key: Range = (0.10, 0.22)  # mean log-luminance maps to this linear grey
-    white_balance: Range = (0.92, 1.08)  # per-channel gain jitter
-    tone: tuple[str, ...] = ("srgb", "filmic", "reinhard")  # also: gamma, log, aces
-    vignette: Range = (0.0, 0.0)  # light fall-off at the corners, as a fraction
-    bloom: Range = (0.0, 0.0)  # fraction of the light that lens glare spreads (0.005 to 0.03 is a real lens)
-    per_sequence: bool = False  # sequences: one camera response for all frames (each keeps its own noise)
-    blur_sigma_px: Range = (0.0, 0.8)
-    shot_noise: Range = (0.0, 0.01)
-    read_noise: Range = (0.0, 0.004)
-    jpeg_quality: tuple[int, int] = (60, 95)
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from estimator import config as _cfg
-from estimator.errors import InputError
+from estimator.core.errors import InputError
 
 DEVELOP_STREAM = 7919  # keeps the development's random stream apart from the render's
 
@@ -35,7 +35,7 @@ def develop_dataset(cfg, out_dir: str | Path, progress: bool = True) -> int:
 
     from estimator.exr import read_exr
 
-    from .camera_pipeline import apply, sample_params
+    from estimator.core.camera_pipeline import apply, sample_params
     from .render import SAMPLE_PREFIX
 
     out_dir = Path(out_dir)

@@ -12,8 +12,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from estimator.geometry import angular_error_deg, sun_vector
-from estimator.sky import (BLENDER_PREETHAM_SCALE, LMParams, lm_sun_solid_angle, luminance, preetham_radiance,
+from estimator.core.geometry import angular_error_deg, sun_vector
+from estimator.core.sky import (BLENDER_PREETHAM_SCALE, LMParams, lm_sun_solid_angle, luminance, preetham_radiance,
                            preetham_relative_luminance, sky_irradiance)
 
 
@@ -114,7 +114,7 @@ def sample_lighting(cfg, rng: np.random.Generator, avoid_sun=None) -> Lighting:
 
 def equirect_irradiance(img: np.ndarray) -> tuple[float, np.ndarray]:
     """(horizontal irradiance of the luminance, zenith RGB) of an equirectangular sky image laid out as
-    :func:`estimator.sky.equirect_directions`."""
+    :func:`estimator.core.sky.equirect_directions`."""
     h, w = img.shape[:2]
     el = (0.5 - (np.arange(h) + 0.5) / h) * np.pi
     weight = np.maximum(np.sin(el), 0) * np.cos(el) * (np.pi / h) * (2 * np.pi / w)

@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 
 from estimator import config as _cfg
-from estimator.errors import InputError
+from estimator.core.errors import InputError
 
 from .config import RenderConfig
 from .render import RenderReport, prepare_dataset, sample_name

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from estimator import config as _cfg
-from estimator.errors import InputError
+from estimator.core.errors import InputError
 
 from .config import RenderConfig
 
@@ -36,7 +36,7 @@ def sample_name(kind: str, index: int) -> str:
 
 
 def code_version() -> str:
-    from estimator.cli import _version
+    from estimator import package_version as _version
 
     v = _version()
     try:
@@ -115,7 +115,7 @@ class Renderer:
             bs.set_sky_image(scene, path, strength=1.0 if light.sky_strength > 0 else 0.0)
         elif light.sky_model == "lm":
             from estimator.exr import write_exr
-            from estimator.sky import preetham_relative_luminance, equirect_directions
+            from estimator.core.sky import preetham_relative_luminance, equirect_directions
 
             d = equirect_directions(256)
             img = preetham_relative_luminance(d, sun, light.turbidity)[..., None] * np.asarray(light.lm.w_sky)
@@ -166,9 +166,9 @@ class Renderer:
     def _write_view(self, folder: Path, passes: dict, cam, light, meta_extra: dict, pipeline_rng, panorama=False,
                     pipeline_params: dict | None = None):
         from estimator.exr import write_exr
-        from estimator.geometry import world_to_camera
+        from estimator.core.geometry import world_to_camera
 
-        from .camera_pipeline import apply as apply_pipeline, linear_to_srgb_u8, sample_params
+        from estimator.core.camera_pipeline import apply as apply_pipeline, linear_to_srgb_u8, sample_params
         from PIL import Image
 
         c = self.cfg
@@ -296,7 +296,7 @@ class Renderer:
         frames, timings = [], []
         shot = None
         if c.pipeline.per_sequence:
-            from .camera_pipeline import sample_params
+            from estimator.core.camera_pipeline import sample_params
 
             shot = sample_params(c.pipeline, g_cam)
         for k, cam in enumerate(cams):
@@ -312,7 +312,7 @@ class Renderer:
         return timings
 
     def _render_panorama(self, stage: Path, work: Path, seed: int, index: int) -> list:
-        from estimator.geometry import camera_pose
+        from estimator.core.geometry import camera_pose
 
         from .lighting import sample_lighting
         from .scenes import CameraSpec, sample_camera

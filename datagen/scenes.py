@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from estimator.crops import srgb_decode
-from estimator.geometry import camera_pose, rotation_z
+from estimator.core.crops import srgb_decode
+from estimator.core.geometry import camera_pose, rotation_z
 
 
 @dataclass(frozen=True)
@@ -618,7 +618,7 @@ def list_user_meshes(folder: str) -> list[Path]:
         return []
     p = Path(folder)
     if not p.is_dir():
-        from estimator.errors import InputError
+        from estimator.core.errors import InputError
 
         raise InputError(f"config key 'scene.user_meshes': {folder} is not a folder")
     return sorted(x for x in p.iterdir() if x.suffix.lower() in (".obj", ".glb", ".ply"))

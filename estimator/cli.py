@@ -15,20 +15,17 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import argparse  # noqa: E402
 import json  # noqa: E402
 import sys  # noqa: E402
-from importlib.metadata import PackageNotFoundError, version  # noqa: E402
 
-from .errors import SunlitError  # noqa: E402
+from . import package_version  # noqa: E402
+from .core.errors import SunlitError  # noqa: E402
 
-
-def _version() -> str:
-    try:
-        return version("sunlit")
-    except PackageNotFoundError:
-        return "0+unknown"
+# what a missing module means: the install profile (extra) that brings it
+EXTRAS = {"torch": "train", "torchvision": "train", "onnx": "train", "bpy": "render", "trimesh": "render",
+          "ray": "ray"}
 
 
 def _cmd_sun_position(args) -> int:
-    from .solar import solar_position
+    from .core.solar import solar_position
 
     pos = solar_position(args.lat, args.lon, args.time, args.elevation, args.pressure, args.temperature,
                          args.delta_t)
@@ -43,8 +40,8 @@ def _cmd_sun_position(args) -> int:
 
 def _cmd_sky(args) -> int:
     from .exr import write_exr
-    from .geometry import sun_vector
-    from .sky import LMParams, check_turbidity, render_lm, render_preetham
+    from .core.geometry import sun_vector
+    from .core.sky import LMParams, check_turbidity, render_lm, render_preetham
 
     if not str(args.out).lower().endswith(".exr"):
         raise SunlitError(f"--out: {args.out} must be an .exr file")
@@ -71,7 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "with Blender, and compute sun positions and skies. Angles are in degrees; the world "
                     "frame is Blender's (+Z up, +Y north, +X east).",
     )
-    p.add_argument("--version", action="version", version=f"sunlit {_version()}")
+    p.add_argument("--version", action="version", version=f"sunlit {package_version()}")
     p.add_argument("--debug", action="store_true",
                    help="show the full traceback of an error (also: environment variable SUNLIT_DEBUG=1)")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
@@ -109,25 +106,22 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-_OPTIONAL = ("estimator.demo", "datagen.cli", "estimator.cli_estimate", "intrinsic.cli", "blender_addon.cli")
+COMMAND_GROUP = "sunlit.commands"  # entry points: name "NN-what" (registered in NN order) -> module:register
 
 
 def _optional_commands() -> list:
-    """The ``register(sub, groups)`` of the subcommands that live in other packages, in this order (later
-    ones add to the groups of earlier ones); a package that is not installed is left out. Nothing is kept
-    between calls, so :func:`main` can run twice in one process."""
-    import importlib
+    """The ``register(sub, groups)`` of the subcommands that other packages declare as ``sunlit.commands``
+    entry points (pyproject.toml), in the order of their names (later ones add to the groups of earlier
+    ones). The root imports none of them by name, so no arrow runs from here to datagen or the add-on.
+    Nothing is kept between calls, so :func:`main` can run twice in one process."""
+    from importlib.metadata import entry_points
 
-    out = []
-    for mod in _OPTIONAL:
-        try:
-            m = importlib.import_module(mod)
-        except ModuleNotFoundError as exc:
-            if exc.name and exc.name.startswith(mod.split(".")[0]):
-                continue
-            raise
-        out.append(m.register)
-    return out
+    eps = sorted(entry_points(group=COMMAND_GROUP), key=lambda e: e.name)
+    if not eps:  # a source tree that was never installed: its own cli_estimate at least
+        from .cli_estimate import register
+
+        return [register]
+    return [e.load() for e in eps]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -143,6 +137,13 @@ def main(argv: list[str] | None = None) -> int:
         if debug:
             raise
         print(f"sunlit {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except ModuleNotFoundError as exc:
+        top = (exc.name or "").split(".")[0]
+        if top not in EXTRAS or debug:
+            raise
+        print(f"sunlit {args.command}: error: this needs {top}, which comes with the sunlit[{EXTRAS[top]}] extra: "
+              f"pip install 'sunlit[{EXTRAS[top]}]'", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         if debug:

@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 
-from .errors import InputError
+from .core.errors import InputError
 from .training import add_train_arguments
 
 def register(sub, groups: dict) -> None:
@@ -97,11 +97,11 @@ def register(sub, groups: dict) -> None:
 
 def cmd_estimate(args) -> int:
     from .footage import eprint, load_footage
-    from .inference import load_model
+    from .checkpoints import load_model, model_method
 
     import time
 
-    from .fusion import describe_cues, plan_method, run_estimate
+    from .core.fusion import describe_cues, plan_method, run_estimate
 
     from .outputs import PendingOutputs, check_output_file
 
@@ -109,9 +109,9 @@ def cmd_estimate(args) -> int:
     for path, flag in ((args.json_out, "--json"), (args.plot, "--plot")):  # before any work
         if path:
             check_output_file(path, flag)
-    network, fused = plan_method(args.method, args.model, args.network)
+    network, fused = plan_method(args.method, model_method(args.model) if args.model else None, args.network)
     if network == "e2e":
-        from .e2e import load_e2e_model
+        from .checkpoints import load_e2e_model
 
         model = load_e2e_model(args.model)
     else:
@@ -130,8 +130,8 @@ def cmd_estimate(args) -> int:
     print(f"sun_world: [{', '.join(f'{x:.4f}' for x in res.sun_world)}] ({res.method}"
           f"{' with ' + res.network_method if fused else ''}, {res.model})")
     if footage.static and all(np.allclose(R, np.eye(3)) for R in footage.poses):
-        from .cues import level_pose
-        from .geometry import elevation_azimuth
+        from .core.cues import level_pose
+        from .core.geometry import elevation_azimuth
 
         el, rel = elevation_azimuth(level_pose() @ np.asarray(res.sun_world))
         print(f"static camera, no poses: the world is the first frame's camera frame; if the camera is level, "

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import yaml
 
-from .errors import InputError
+from .core.errors import InputError
 
 
 def _coerce(tp, value, where: str):

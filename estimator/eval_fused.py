@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
-from .geometry import angular_error_deg, camera_to_world, elevation_azimuth, sun_vector
-from .inference import fusion_card, fusion_card_path
+from .core.errors import InputError
+from .core.geometry import angular_error_deg, camera_to_world, elevation_azimuth, sun_vector
+from .core.inference import fusion_card, fusion_card_path
 
 BANDS = ((0.0, 15.0, "el < 15"), (15.0, 35.0, "15 <= el < 35"), (35.0, 91.0, "el >= 35"))
 SIGMA_GRID = {"four-stage": (25.0, 40.0, 60.0, 90.0), "e2e": (20.0, 30.0, 45.0, 60.0, 90.0)}
@@ -41,10 +41,10 @@ def naive_rule(frames, poses, hfovs) -> np.ndarray:
 
 def _one(s: Path, fs_model, e2e_model, seed: int) -> dict:
     """Networks, cues and the naive rule on one sequence (the fusion is redone cheaply per calibration)."""
-    from .e2e import estimate_sequence_e2e
+    from .core.e2e import estimate_sequence_e2e
     from .evaluate import load_eval_sequence
-    from .four_stage import estimate_sequence
-    from .fusion import physical_cues
+    from .core.four_stage import estimate_sequence
+    from .core.fusion import physical_cues
 
     fo, truth, _, path_kind = load_eval_sequence(s, seed, 160)
     fo_e = fo if e2e_model.work_width == 160 else load_eval_sequence(s, seed, e2e_model.work_width)[0]
@@ -74,11 +74,11 @@ def _one(s: Path, fs_model, e2e_model, seed: int) -> dict:
 
 
 def _fuse_one(r: dict, net: str, sigma: float, temperature: float):
-    """The fusion of one sequence's cached network result and cues, as :func:`estimator.fusion.run_estimate`
-    makes it with this calibration (the same :meth:`estimator.cues.Cue.tempered` widening of the sky)."""
+    """The fusion of one sequence's cached network result and cues, as :func:`estimator.core.fusion.run_estimate`
+    makes it with this calibration (the same :meth:`estimator.core.cues.Cue.tempered` widening of the sky)."""
     import copy
 
-    from .fusion import apply_cues
+    from .core.fusion import apply_cues
 
     cues = [copy.copy(c.tempered(temperature) if c.name == "sky" else c) for c in r["cues"]]
     return apply_cues(copy.copy(r["nets"][net]), r["footage"], network_sigma_deg=sigma, cues=cues)
@@ -136,9 +136,9 @@ def evaluate_fused(
     """The report (see the module docstring). ``record``: ``validation`` (with ``calibrate``) or ``test``."""
     from tqdm import tqdm
 
-    from .e2e import load_e2e_model
+    from .core.e2e import load_e2e_model
     from .evaluate import find_sequences
-    from .inference import load_model
+    from .core.inference import load_model
     from .plots import save_figure
     from .stats import plot_cumulative
 
@@ -364,7 +364,7 @@ def record_network_cards(report: dict, split: str) -> None:
     """Each shipped network's figures on this split (overall and by group: elevation band, static or moving
     camera, sun in view) into its own model card under ``validation`` or ``test``; ``--method auto``
     compares the networks' test figures."""
-    from .inference import model_card, shipped_model
+    from .core.inference import model_card, shipped_model
 
     for method in ("four-stage", "e2e"):
         path = shipped_model(method)

@@ -13,13 +13,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .aggregate import aggregate
-from .crops import resize_to_width
-from .errors import InputError
+from .core.aggregate import aggregate
+from .core.crops import resize_to_width
+from .core.errors import InputError
 from .footage import load_footage
-from .four_stage import estimate_sequence
-from .geometry import angular_error_deg, camera_to_world, pixel_direction_camera
-from .inference import load_model
+from .core.four_stage import estimate_sequence
+from .core.geometry import angular_error_deg, camera_to_world, pixel_direction_camera
+from .checkpoints import load_model
 from .stats import error_stats, plot_cumulative
 
 
@@ -65,7 +65,7 @@ def panorama_sequence(pano_dir: Path, seed: int, frames: int = 8, size=(320, 240
 
 def load_eval_sequence(s: Path, seed: int, work_width: int):
     """(footage, truth sun_world, truth sky 9-vector or None, path kind) of a sequence folder or panorama."""
-    from .e2e import lm_vector
+    from .core.e2e import lm_vector
 
     if s.name.startswith("pano_"):
         fo, truth, meta = panorama_sequence(s, seed)
@@ -89,7 +89,7 @@ def _models(method: str, model_path):
     key = (method, str(model_path))
     if key not in _MODELS:
         if method == "e2e":
-            from .e2e import load_e2e_model
+            from .checkpoints import load_e2e_model
 
             _MODELS[key] = (load_e2e_model(model_path), load_model(None))
         else:
@@ -211,7 +211,7 @@ def plot_sky_pairs(pairs, out: Path, size: int = 96) -> Path:
     import matplotlib.pyplot as plt
 
     from .plots import save_figure
-    from .sky import render_lm_hemisphere
+    from .core.sky import render_lm_hemisphere
 
     fig, axes = plt.subplots(len(pairs), 2, figsize=(4.2, 2.1 * len(pairs)), squeeze=False)
     for row, (name, pred, true) in enumerate(pairs):
@@ -234,8 +234,8 @@ E2E_KEYS = ("e2e token", "e2e sequence", "four-stage crop", "four-stage sequence
 
 def _e2e_one(s: Path, model, baseline, seed: int) -> dict:
     """Everything the e2e report needs from one sequence, with the four-stage baseline on the same footage."""
-    from .e2e import estimate_sequence_e2e, sky_block
-    from .four_stage import estimate_sequence as estimate_four_stage
+    from .core.e2e import estimate_sequence_e2e, sky_block
+    from .core.four_stage import estimate_sequence as estimate_four_stage
 
     ang = angular_error_deg
     fo, truth, lm_true, path_kind = load_eval_sequence(s, seed, model.work_width)
@@ -268,7 +268,7 @@ def evaluate_sequences_e2e(data_dirs, model_path=None, out_dir="eval-estimator",
     """The end-to-end model on datagen sequences, next to the shipped four-stage estimator on the same footage:
     sun-direction statistics, the per-token spread (Fig. 4.13), the sky-parameter RMSE (Table 4.4) and
     predicted against true sky hemispheres (Fig. 4.16)."""
-    from .e2e import PARAM_GROUPS, lm_params, sky_block
+    from .core.e2e import PARAM_GROUPS, lm_params, sky_block
 
     model, baseline = _models("e2e", model_path)
     seqs = find_sequences(data_dirs, panorama_every)

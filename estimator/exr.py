@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
+from .core.errors import InputError
 
 
 def write_exr(path: str | Path, image: np.ndarray) -> Path:

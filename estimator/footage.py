@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, UnidentifiedImageError
 
-from .crops import resize_to_width
-from .errors import InputError
-from .geometry import check_rotation
-from .video import ffmpeg_message, video_frame, video_info
+from .core.crops import resize_to_width
+from .core.errors import InputError
+from .core.geometry import check_rotation
+from .core.video import ffmpeg_message, video_frame, video_info
 
 IMAGE_EXTS = {".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".webp"}
 VIDEO_EXTS = {".mp4", ".mov", ".avi", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg"}

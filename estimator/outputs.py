@@ -13,7 +13,7 @@ import os
 import tempfile
 from pathlib import Path
 
-from .errors import InputError
+from .core.errors import InputError
 
 PSEUDO_FS = ("/proc", "/sys", "/dev")
 

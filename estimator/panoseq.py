@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .crops import perspective_from_equirect
-from .geometry import camera_pose
+from .core.crops import perspective_from_equirect
+from .core.geometry import camera_pose
 
 
 def cut_sequence(pano: np.ndarray, rng: np.random.Generator, frames: int, size: tuple[int, int],
@@ -17,8 +17,8 @@ def cut_sequence(pano: np.ndarray, rng: np.random.Generator, frames: int, size: 
 
     Yaws are independent and uniform over the circle, or, with ``yaw_span_deg = (lo, hi)``, drawn within an
     arc of random width in [lo, hi] degrees, in order, like a camera that pans or drives."""
-    from datagen.camera_pipeline import apply, sample_params
-    from datagen.config import PipelineConfig
+    from estimator.core.camera_pipeline import apply, sample_params
+    from .core.camera_pipeline import PipelineConfig
 
     hfov = float(rng.uniform(*hfov_range))
     params = sample_params(pipeline or PipelineConfig(), rng)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .geometry import elevation_azimuth
+from .core.geometry import elevation_azimuth
 
 
 def save_figure(fig, out: str | Path) -> Path:

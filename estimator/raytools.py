@@ -9,7 +9,7 @@ environment (``pip install 'sunlit[ray]'``), as the tasks import it.
 
 from __future__ import annotations
 
-from .errors import InputError
+from .core.errors import InputError
 
 LOCAL = "local"  # the value argparse gives --ray without an address
 

@@ -17,11 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
-from datagen.config import PipelineConfig
+from .core.camera_pipeline import PipelineConfig
 from . import config as _cfg
-from .e2e import MAX_FRAMES, PARAM_GROUPS, ParamCodec, lm_vector, tokens_for_frames
-from .errors import InputError
-from .posenc import ENCODINGS
+from .core.e2e import MAX_FRAMES, PARAM_GROUPS, ParamCodec, lm_vector, tokens_for_frames
+from .core.errors import InputError
+from .core.posenc import ENCODINGS
 from .training import TrainTask, fit, split_by_index
 
 
@@ -130,7 +130,7 @@ def load_pixels(src: SeqSource) -> None:
 
 def make_sequence(src: SeqSource, cfg: TrainE2EConfig, rng: np.random.Generator, width: int, size: int):
     """One training sequence: crops (T,3,S,S), posenc (T,W), poses (T,3,3)."""
-    from .crops import resize_to_width
+    from .core.crops import resize_to_width
     from .panoseq import cut_sequence
 
     if src.kind == "panorama":

@@ -14,10 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from datagen.config import PipelineConfig
+from .core.camera_pipeline import PipelineConfig
 from . import config as _cfg
-from .crops import cut_crops, perspective_from_equirect, sample_crops, sample_view
-from .errors import InputError
+from .core.crops import cut_crops, perspective_from_equirect, sample_crops, sample_view
+from .core.errors import InputError
 from .exr import read_exr
 from .training import TrainTask, fit, split_by_index
 
@@ -118,8 +118,8 @@ def load_pixels(src: Source) -> None:
 
 def make_frame(src: Source, cfg: TrainSingleConfig, rng: np.random.Generator):
     """A training frame (uint8 sRGB), its hfov and R_world_from_camera."""
-    from datagen.camera_pipeline import apply, sample_params
-    from .crops import resize_to_width
+    from estimator.core.camera_pipeline import apply, sample_params
+    from .core.crops import resize_to_width
 
     if src.kind == "panorama":
         R, hfov = sample_view(rng, cfg.hfov_deg, cfg.pitch_deg)
@@ -243,7 +243,7 @@ class SingleTask(TrainTask):
                 f"{row['val_median_deg']:.1f} deg (best {best:.1f})")
 
     def finish(self, run_dir, summary):
-        from .inference import export_onnx
+        from .checkpoints import export_onnx
 
         cfg = self.cfg
         onnx_path = export_onnx(self.model, run_dir / "model.onnx", self.size)

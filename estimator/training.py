@@ -15,7 +15,7 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .errors import InputError
+from .core.errors import InputError
 
 
 def prepare_run_dir(run_dir: str | Path, resume: bool) -> Path:

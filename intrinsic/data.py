@@ -16,10 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from estimator.crops import resample
-from estimator.errors import InputError
+from estimator.core.crops import resample
+from estimator.core.errors import InputError
 from estimator.exr import read_exr
-from estimator.sky import luminance
+from estimator.core.sky import luminance
 
 VIEWS = ("ref", "same_albedo", "same_shading")
 

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from estimator.crops import srgb_decode, srgb_encode
-from estimator.errors import InputError
-from estimator.geometry import angular_error_deg
+from estimator.core.crops import srgb_decode, srgb_encode
+from estimator.core.errors import InputError
+from estimator.core.geometry import angular_error_deg
 from estimator.plots import plot_training_log
 from estimator.stats import error_stats, plot_cumulative
 
@@ -110,7 +110,7 @@ def decompose(images, checkpoint, out_dir) -> list[dict]:
     import torch
     from PIL import Image
 
-    from estimator.crops import resample
+    from estimator.core.crops import resample
     from estimator.exr import read_exr, write_exr
 
     from .train import load_model

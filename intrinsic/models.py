@@ -10,7 +10,7 @@ from dataclasses import dataclass, replace
 import torch
 from torch import nn
 
-from estimator.errors import InputError
+from estimator.core.errors import InputError
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,7 @@ from typing import Literal
 import numpy as np
 
 from estimator import config as _cfg
-from estimator.errors import InputError
+from estimator.core.errors import InputError
 from estimator.training import TrainTask, fit, load_checkpoint, split_by_index
 
 from .data import collate, find_triplets, load_triplet, mirror

@@ -10,11 +10,11 @@ import numpy as np
 import yaml
 from PIL import Image
 
-from datagen.camera_pipeline import linear_to_srgb_u8
-from estimator.crops import perspective_from_equirect
+from estimator.core.camera_pipeline import linear_to_srgb_u8
+from estimator.core.crops import perspective_from_equirect
 from estimator.exr import write_exr
-from estimator.geometry import camera_pose, sun_vector
-from estimator.sky import LMParams, equirect_directions, render_lm
+from estimator.core.geometry import camera_pose, sun_vector
+from estimator.core.sky import LMParams, equirect_directions, render_lm
 
 
 def panorama(width: int, el: float, az: float, seed: int = 0, params: LMParams | None = None) -> np.ndarray:

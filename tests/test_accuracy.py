@@ -10,11 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from estimator.e2e import load_e2e_model
+from estimator.core.e2e import load_e2e_model
 from estimator.footage import load_footage
-from estimator.fusion import plan_method, run_estimate
-from estimator.geometry import angular_error_deg
-from estimator.inference import load_model
+from estimator.core.fusion import plan_method, run_estimate
+from estimator.core.geometry import angular_error_deg
+from estimator.core.inference import load_model
 
 FOOTAGE = Path(__file__).with_name("data") / "footage"
 MARGIN_DEG = 10.0

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from synthetic import sequence
 
-from estimator.geometry import angular_error_deg
+from estimator.core.geometry import angular_error_deg
 
 DRIVER = Path(__file__).with_name("addon_driver.py")
 
@@ -74,7 +74,7 @@ def test_animated_camera_matches_cli_and_sets_sky(built, tmp_path):
     assert angular_error_deg(r["sky_dir"], r["lamp"]) < 1e-4
     assert r["catcher"]
     assert r["world"] == "Sunlit Sky" and r["old_world_kept"]  # a new world; the artist's stays in the file
-    from estimator.world import sun_lamp
+    from estimator.core.world import sun_lamp
 
     sky = cli.get("sky")  # the default method fuses the end-to-end network, whose sky sets the lamp
     want = sun_lamp(r["lamp"], sky["turbidity"] if sky else 3.0, sky)  # the estimate's, not a fixed 4.0
@@ -85,9 +85,9 @@ def test_animated_camera_matches_cli_and_sets_sky(built, tmp_path):
 
 def test_an_hdri_world_keeps_every_node_and_its_sun_turns_onto_the_estimate(built, tmp_path):
     from estimator.exr import write_exr
-    from estimator.geometry import elevation_azimuth, sun_vector
-    from estimator.sky import LMParams, render_lm
-    from estimator.world import euler_xyz_matrix
+    from estimator.core.geometry import elevation_azimuth, sun_vector
+    from estimator.core.sky import LMParams, render_lm
+    from estimator.core.world import euler_xyz_matrix
 
     texture_sun = sun_vector(25.0, 140.0)  # where the sun sits in the image itself
     hdri, overcast = tmp_path / "sky.exr", tmp_path / "overcast.exr"
@@ -106,7 +106,7 @@ def test_an_hdri_world_keeps_every_node_and_its_sun_turns_onto_the_estimate(buil
 
 
 def test_e2e_method_sets_lamp_and_sky_turbidity(built, tmp_path):
-    from estimator.inference import shipped_model
+    from estimator.core.inference import shipped_model
 
     r = drive(built, "e2e", tmp_path)
     if shipped_model("e2e") is None:  # this version ships no end-to-end model: a clear error, nothing changed

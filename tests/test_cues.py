@@ -4,9 +4,9 @@ confidence, on skies rendered with the project's own models through random poses
 import numpy as np
 import pytest
 
-from datagen.camera_pipeline import apply
-from estimator.crops import perspective_from_equirect, resize_to_width
-from estimator.cues import (
+from estimator.core.camera_pipeline import apply
+from estimator.core.crops import perspective_from_equirect, resize_to_width
+from estimator.core.cues import (
     Cue,
     detect_sun_blob,
     frame_directions,
@@ -15,9 +15,9 @@ from estimator.cues import (
     visible_sun_cue,
     vmf_loglik,
 )
-from estimator.fusion import fuse, network_cue
-from estimator.geometry import angular_error_deg, camera_pose, pixel_direction_camera, sun_vector
-from estimator.sky import LMParams, equirect_directions, render_lm, render_preetham
+from estimator.core.fusion import fuse, network_cue
+from estimator.core.geometry import angular_error_deg, camera_pose, pixel_direction_camera, sun_vector
+from estimator.core.sky import LMParams, equirect_directions, render_lm, render_preetham
 
 
 def _pipeline(rng, k, key=(0.1, 0.25), tone="srgb", bloom=0.01):

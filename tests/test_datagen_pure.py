@@ -3,13 +3,14 @@
 import numpy as np
 import pytest
 
-from datagen import camera_pipeline, scenes
+from datagen import scenes
+from estimator.core import camera_pipeline
 from datagen.config import RenderConfig, load_config, preset_names
 from datagen.lighting import sample_lighting
 from datagen.render import parse_shard, sample_rngs
 from estimator import config as cfgmod
-from estimator.errors import InputError
-from estimator.geometry import angular_error_deg, camera_yaw_deg, elevation_azimuth
+from estimator.core.errors import InputError
+from estimator.core.geometry import angular_error_deg, camera_yaw_deg, elevation_azimuth
 
 
 def test_presets_exist_and_resolve():
@@ -133,7 +134,7 @@ def test_develop_reapplies_a_camera_pipeline_deterministically(tmp_path):
     from datagen.config import load_config
     from datagen.develop import develop_dataset
     from datagen.render import prepare_dataset
-    from estimator.errors import InputError
+    from estimator.core.errors import InputError
     from estimator.exr import write_exr
 
     base = tmp_path / "base.yaml"

@@ -13,7 +13,7 @@ from datagen.check import check_dataset, geometry_mask
 from datagen.config import load_config
 from datagen.render import render_dataset
 from estimator.exr import read_exr
-from estimator.geometry import angular_error_deg
+from estimator.core.geometry import angular_error_deg
 
 TINY = "image: {width: 64, height: 64, samples: 4}\n"
 
@@ -243,10 +243,10 @@ def test_ctrl_c_stops_a_render_within_seconds_and_resume_completes_it(tmp_path):
 
 def test_scattering_sky_bake_puts_the_bright_sky_under_the_sun():
     """Blender's MULTIPLE_SCATTERING sky baked to an equirectangular image: the brightest sky lies at the sun's
-    azimuth (sun_rotation = atan2(dx, dy)), in the layout of estimator.sky.equirect_directions."""
+    azimuth (sun_rotation = atan2(dx, dy)), in the layout of estimator.core.sky.equirect_directions."""
     from datagen import blender_scene as bs
-    from estimator.geometry import elevation_azimuth, sun_vector
-    from estimator.sky import equirect_directions, luminance
+    from estimator.core.geometry import elevation_azimuth, sun_vector
+    from estimator.core.sky import equirect_directions, luminance
 
     d = equirect_directions(128)
     for el, az in ((20.0, 100.0), (8.0, 250.0), (45.0, 10.0)):

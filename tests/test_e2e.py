@@ -12,13 +12,13 @@ import pytest
 import torch
 from synthetic import pano_dataset, sequence
 
-from estimator.e2e import (PARAM_NAMES, ParamCodec, aggregate_tokens, frame_indices, lm_vector, sky_block,
+from estimator.core.e2e import (PARAM_NAMES, ParamCodec, aggregate_tokens, frame_indices, lm_vector, sky_block,
                            tokens_for_frames)
-from estimator.errors import InputError
-from estimator.geometry import angular_error_deg, camera_pose, sun_vector, world_to_camera
+from estimator.core.errors import InputError
+from estimator.core.geometry import angular_error_deg, camera_pose, sun_vector, world_to_camera
 from estimator.models import build_e2e
 from estimator.models.e2e import align_mean
-from estimator.posenc import stacked_encoding
+from estimator.core.posenc import stacked_encoding
 from estimator.train_e2e import light_losses, load_train_config, train
 
 
@@ -158,7 +158,8 @@ def test_train_writes_the_run_and_an_onnx_that_matches_torch(run):
     assert card["kind"] == "e2e" and card["onnx_max_abs_diff"] < 1e-4
     assert card["param_stats"]["names"] == list(PARAM_NAMES)
     # torch checkpoint and ONNX give the same estimate for 1 and 16 frames
-    from estimator.e2e import OnnxE2ENet, TorchE2ENet
+    from estimator.checkpoints import TorchE2ENet
+    from estimator.core.e2e import OnnxE2ENet
 
     onnx, pt = OnnxE2ENet(out / "model.onnx"), TorchE2ENet(out / "best.pt")
     rng = np.random.default_rng(1)
@@ -201,7 +202,7 @@ def test_estimate_e2e_fills_the_sky_block(run, tmp_path):
                         str(folder / "poses.json"), "--model", str(out / "best.pt")], capture_output=True, text=True)
     assert p.returncode == 0 and "(e2e," in p.stdout, p.stderr
     # a four-stage model is refused by --method e2e
-    from estimator.inference import DEFAULT_MODEL
+    from estimator.core.inference import DEFAULT_MODEL
 
     p = subprocess.run([sys.executable, "-m", "estimator.cli", "estimate", str(folder), "--method", "e2e", "--model",
                         str(DEFAULT_MODEL)], capture_output=True, text=True)
@@ -223,7 +224,7 @@ def test_eval_e2e_reports_spread_rmse_and_sky_pictures(run, panos, tmp_path):
 
 
 def test_hemisphere_render_puts_the_sun_where_it_is():
-    from estimator.sky import LMParams, hemisphere_directions, render_lm_hemisphere
+    from estimator.core.sky import LMParams, hemisphere_directions, render_lm_hemisphere
 
     d, inside = hemisphere_directions(65)
     assert np.allclose(d[32, 32], [0, 0, 1], atol=0.05)  # zenith at the centre
@@ -248,7 +249,7 @@ def test_token_loss_sees_spread_that_the_mean_hides():
 
 
 def test_panning_sequences_stay_within_their_arc(tmp_path):
-    from estimator.geometry import camera_yaw_deg
+    from estimator.core.geometry import camera_yaw_deg
     from estimator.panoseq import cut_sequence
     from synthetic import panorama
 
@@ -264,7 +265,7 @@ def test_panning_sequences_stay_within_their_arc(tmp_path):
 
 
 def test_auto_picks_the_shipped_network_with_the_lower_test_error(tmp_path, monkeypatch):
-    from estimator import inference
+    from estimator.core import inference
     from estimator.eval_fused import record_network_cards
 
     fs, e2e = tmp_path / "fs.onnx", tmp_path / "e2e.onnx"
@@ -294,7 +295,7 @@ def test_auto_picks_the_shipped_network_with_the_lower_test_error(tmp_path, monk
 
 
 def test_auto_picks_fused_only_where_its_test_figures_beat_both_networks(tmp_path, monkeypatch):
-    from estimator import inference
+    from estimator.core import inference
 
     monkeypatch.setattr(inference, "ASSETS", tmp_path)
     monkeypatch.setattr(inference, "SHIPPED", {"four-stage": tmp_path / "fs.onnx", "e2e": tmp_path / "e2e.onnx"})

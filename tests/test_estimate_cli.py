@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from synthetic import sequence
 
-from estimator.geometry import angular_error_deg
+from estimator.core.geometry import angular_error_deg
 
 CLI = [sys.executable, "-m", "estimator.cli", "estimate"]
 
@@ -17,7 +17,7 @@ CLI = [sys.executable, "-m", "estimator.cli", "estimate"]
 def tiny_model(tmp_path_factory):
     import torch
 
-    from estimator.inference import export_onnx
+    from estimator.checkpoints import export_onnx
     from estimator.models import build_sunnet
 
     d = tmp_path_factory.mktemp("model")
@@ -77,7 +77,7 @@ def test_shipped_model_is_the_default_and_plots(seq, tmp_path):
     r = run([folder, "--poses", folder / "poses.json", "--json", tmp_path / "d.json", "--plot", tmp_path / "d.png"])
     assert r.returncode == 0, r.stderr
     js = json.loads((tmp_path / "d.json").read_text())
-    from estimator.fusion import plan_method
+    from estimator.core.fusion import plan_method
 
     network, fused = plan_method("auto")  # what the shipped cards make the default
     assert js["method"] == ("fused" if fused else network)

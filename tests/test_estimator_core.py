@@ -4,13 +4,13 @@ import numpy as np
 import pytest
 import torch
 
-from estimator.aggregate import aggregate
-from estimator.crops import perspective_from_equirect, sample_crops
-from estimator.errors import InputError
-from estimator.geometry import angular_error_deg, camera_pose, camera_to_world, pixel_direction_camera
+from estimator.core.aggregate import aggregate
+from estimator.core.crops import perspective_from_equirect, sample_crops
+from estimator.core.errors import InputError
+from estimator.core.geometry import angular_error_deg, camera_pose, camera_to_world, pixel_direction_camera
 from estimator.losses import sun_losses
 from estimator.models import SUNNET_CONFIGS, build_sunnet
-from estimator.sky import equirect_directions
+from estimator.core.sky import equirect_directions
 
 
 def test_aggregation_rejects_outliers():
@@ -78,7 +78,8 @@ def test_registered_models_forward(name):
 
 
 def test_onnx_export_matches_torch(tmp_path):
-    from estimator.inference import OnnxSunNet, export_onnx
+    from estimator.checkpoints import export_onnx
+    from estimator.core.inference import OnnxSunNet
 
     torch.manual_seed(0)
     m = build_sunnet("compact").eval()
@@ -91,8 +92,8 @@ def test_onnx_export_matches_torch(tmp_path):
 
 
 def test_corrupt_model_is_a_clear_error(tmp_path):
-    from estimator.errors import ModelError
-    from estimator.inference import load_model
+    from estimator.core.errors import ModelError
+    from estimator.core.inference import load_model
 
     bad = tmp_path / "bad.onnx"
     bad.write_bytes(b"garbage")
@@ -103,7 +104,7 @@ def test_corrupt_model_is_a_clear_error(tmp_path):
 
 
 def test_shipped_model_loads_and_predicts_unit_vectors():
-    from estimator.inference import DEFAULT_MODEL, load_model
+    from estimator.core.inference import DEFAULT_MODEL, load_model
 
     assert DEFAULT_MODEL.is_file() and DEFAULT_MODEL.stat().st_size < 8e6
     m = load_model()

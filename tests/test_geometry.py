@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from estimator import geometry as g
-from estimator.errors import InputError
+from estimator.core import geometry as g
+from estimator.core.errors import InputError
 
 
 def test_sun_vector_contract_formula_and_inverse():

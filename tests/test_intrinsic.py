@@ -55,7 +55,7 @@ def test_models_forward(name):
 
 
 def test_input_size_switch():
-    from estimator.errors import InputError
+    from estimator.core.errors import InputError
 
     m = build("compact", 64).eval()
     with torch.no_grad():

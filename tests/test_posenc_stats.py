@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from estimator.errors import InputError
-from estimator.posenc import cyclic_encoding, stacked_encoding
+from estimator.core.errors import InputError
+from estimator.core.posenc import cyclic_encoding, stacked_encoding
 from estimator.stats import cumulative_curve, error_stats, plot_cumulative
 
 

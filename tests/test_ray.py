@@ -129,7 +129,7 @@ def test_eval_on_ray_gives_the_same_report(local_ray, tmp_path):
 def test_without_ray_the_error_says_how_to_install(monkeypatch):
     import sys
 
-    from estimator.errors import InputError
+    from estimator.core.errors import InputError
     from estimator.raytools import ray_module
 
     monkeypatch.setitem(sys.modules, "ray", None)

@@ -4,10 +4,10 @@ import sys
 import numpy as np
 import pytest
 
-from estimator import sky
-from estimator.errors import InputError
+from estimator.core import sky
+from estimator.core.errors import InputError
 from estimator.exr import read_exr
-from estimator.geometry import angular_error_deg, sun_vector
+from estimator.core.geometry import angular_error_deg, sun_vector
 
 
 def test_appendix_a_tables_verbatim():

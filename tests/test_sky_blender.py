@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from estimator import sky
+from estimator.core import sky
 from estimator.exr import read_multilayer_exr, write_exr
-from estimator.geometry import angular_error_deg, sun_vector
+from estimator.core.geometry import angular_error_deg, sun_vector
 
 W = 256
 

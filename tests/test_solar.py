@@ -4,8 +4,8 @@ import sys
 
 import pytest
 
-from estimator.errors import InputError
-from estimator.solar import parse_time, solar_position
+from estimator.core.errors import InputError
+from estimator.core.solar import parse_time, solar_position
 
 SPA = dict(latitude_deg=39.742476, longitude_deg=-105.1786, time="2003-10-17T12:30:30-07:00",
            elevation_m=1830.14, pressure_mbar=820, temperature_c=11, delta_t_s=67)

@@ -48,7 +48,7 @@ def test_train_reduces_loss_exports_and_resumes_exactly(panos, tmp_path):
 def test_checkpoint_reloads_to_identical_outputs(panos, tmp_path):
     from dataclasses import replace
 
-    from estimator.inference import TorchSunNet
+    from estimator.checkpoints import TorchSunNet
     from estimator.models import build_sunnet
 
     cfg = replace(load_train_config(preset="tiny"), epochs=1, steps_per_epoch=2)
@@ -121,7 +121,7 @@ def test_batch_producer_keeps_step_order_with_many_workers():
 def test_device_cpu_trains_exactly_as_auto_here_and_cuda_is_refused_without_a_gpu(panos, tmp_path):
     from dataclasses import replace
 
-    from estimator.errors import InputError
+    from estimator.core.errors import InputError
     from estimator.training import resolve_device
 
     cfg = replace(load_train_config(preset="tiny"), epochs=1, steps_per_epoch=3)
@@ -140,7 +140,7 @@ def test_device_cpu_trains_exactly_as_auto_here_and_cuda_is_refused_without_a_gp
 def test_resume_refuses_another_configuration(panos, tmp_path):
     from dataclasses import replace
 
-    from estimator.errors import InputError
+    from estimator.core.errors import InputError
 
     cfg = replace(load_train_config(preset="tiny"), epochs=2, steps_per_epoch=2)
     train(replace(cfg, max_minutes=1e-9), [panos], tmp_path / "r", progress=False, log=lambda m: None)

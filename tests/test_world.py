@@ -1,4 +1,4 @@
-"""Matching a World and a Sun lamp to an estimate (estimator.world): the HDRI's sun, the Mapping rotation,
+"""Matching a World and a Sun lamp to an estimate (estimator.core.world): the HDRI's sun, the Mapping rotation,
 the lamp's strength against pvlib's clear-sky model."""
 
 import math
@@ -6,9 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from estimator.geometry import angular_error_deg, elevation_azimuth, sun_vector
-from estimator.sky import LMParams, render_lm
-from estimator.world import (align_mapping, euler_xyz_matrix, find_image_sun, ineichen_clear_sky,
+from estimator.core.geometry import angular_error_deg, elevation_azimuth, sun_vector
+from estimator.core.sky import LMParams, render_lm
+from estimator.core.world import (align_mapping, euler_xyz_matrix, find_image_sun, ineichen_clear_sky,
                              matrix_euler_xyz, sun_lamp)
 
 
@@ -78,7 +78,7 @@ def test_sun_lamp_is_weaker_and_warmer_near_the_horizon_and_follows_the_e2e_sky(
 
 
 def test_image_sky_irradiance_leaves_the_sun_out():
-    from estimator.sky import luminance, preetham_relative_luminance, sky_irradiance
+    from estimator.core.sky import luminance, preetham_relative_luminance, sky_irradiance
 
     p = LMParams(40.0, 90.0, 3.0, (3e2, 2.8e2, 2.5e2), (0.5, 0.6, 0.8), 30.0, 0.08)  # a wide, resolved lobe
     img = render_lm(512, p)
@@ -86,7 +86,7 @@ def test_image_sky_irradiance_leaves_the_sun_out():
     s = sun_vector(40.0, 90.0)
     want = float(luminance(sky_irradiance(lambda d: preetham_relative_luminance(d, s, 3.0)[..., None]
                                           * np.asarray(p.w_sky), 48, 96)))
-    from estimator.world import image_sky_irradiance
+    from estimator.core.world import image_sky_irradiance
 
     got = image_sky_irradiance(img, sun)
     assert got == pytest.approx(want, rel=0.05)

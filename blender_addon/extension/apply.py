@@ -4,7 +4,7 @@ import bpy
 import numpy as np
 from mathutils import Vector
 
-from .estimator.errors import InputError
+from .estimator.core.errors import InputError
 
 SHADOW_CATCHER = "Sunlit Shadow Catcher"
 
@@ -110,7 +110,7 @@ def align_hdri(scene, sun_world):
     """Turn the world's environment image about the vertical, through its Mapping node (one is added if
     none), so that the image's own sun lands on the estimated azimuth. Nothing else in the node tree
     changes. Returns (world.Alignment, world.ImageSun, the image's sky irradiance without its sun)."""
-    from .estimator.world import align_mapping, euler_xyz_matrix, find_image_sun, image_sky_irradiance, matrix_euler_xyz
+    from .estimator.core.world import align_mapping, euler_xyz_matrix, find_image_sun, image_sky_irradiance, matrix_euler_xyz
 
     world = scene.world
     found = list(_environment_nodes(world.node_tree if world is not None else None))
@@ -141,11 +141,11 @@ def align_hdri(scene, sun_world):
 
 
 def match_lamp(lamp_obj, sun_world, turbidity: float, sky: dict | None, hdri_sky_irradiance: float | None = None):
-    """Strength, colour and angular size of the Sun lamp from the estimate (estimator.world.sun_lamp). With
+    """Strength, colour and angular size of the Sun lamp from the estimate (estimator.core.world.sun_lamp). With
     an HDRI world, the strength follows the image's own sky irradiance instead of Blender's Preetham sky."""
     import math
 
-    from .estimator.world import preetham_sky_irradiance, sun_lamp
+    from .estimator.core.world import preetham_sky_irradiance, sun_lamp
 
     lamp = sun_lamp(sun_world, turbidity, sky)
     strength = lamp.strength

@@ -7,12 +7,12 @@ import re
 import bpy
 import numpy as np
 
-from .estimator.crops import resize_to_width, srgb_encode
-from .estimator.errors import InputError
+from .estimator.core.crops import resize_to_width, srgb_encode
+from .estimator.core.errors import InputError
 
 
 class ClipFootage:
-    """Duck-types :class:`estimator.footage.Footage` for :func:`estimator.four_stage.estimate_sequence`."""
+    """Duck-types :class:`estimator.footage.Footage` for :func:`estimator.core.four_stage.estimate_sequence`."""
 
     def __init__(self, frames, names, poses, hfovs, static, frame_numbers):
         self.frames, self.names, self.poses, self.hfovs = frames, names, poses, hfovs
@@ -90,7 +90,7 @@ _VIDEO_INFO: dict = {}
 def _movie_frame(clip, frame: int, work_width: int) -> np.ndarray:
     """Frame ``frame`` of a movie clip, decoded by the bundled ffmpeg (imageio-ffmpeg) by seeking to it, as
     ``sunlit estimate`` reads a video file: the same pixels."""
-    from .estimator.video import ffmpeg_message, video_frame, video_info
+    from .estimator.core.video import ffmpeg_message, video_frame, video_info
 
     path = bpy.path.abspath(clip.filepath)
     key = (path, os.path.getmtime(path) if os.path.isfile(path) else 0.0)

@@ -13,10 +13,10 @@ import threading
 import bpy
 
 from . import frames, prefs
-from .estimator.e2e import load_e2e_model
-from .estimator.errors import SunlitError
-from .estimator.fusion import plan_method, run_estimate
-from .estimator.inference import OnnxSunNet
+from .estimator.core.e2e import load_e2e_model
+from .estimator.core.errors import SunlitError
+from .estimator.core.fusion import plan_method, run_estimate
+from .estimator.core.inference import OnnxSunNet, model_method
 
 READ_SHARE = 0.5  # of the progress bar, for reading the frames
 
@@ -30,7 +30,7 @@ def load_model(context, props):
     p = prefs.get(context)
     path = bpy.path.abspath(p.model_path) if p and p.model_path else None
     threads = p.threads if p else 0
-    network, fused = plan_method(props.method, path)
+    network, fused = plan_method(props.method, model_method(path) if path else None)
     if network == "e2e":
         return network, fused, load_e2e_model(path, threads)
     return network, fused, OnnxSunNet(path, threads=threads)

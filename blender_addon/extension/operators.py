@@ -10,7 +10,7 @@ import bpy
 from bpy.props import BoolProperty, StringProperty
 
 from . import apply
-from .estimator.errors import SunlitError
+from .estimator.core.errors import SunlitError
 from .job import EstimateJob
 
 _RUNNING: list = []  # running jobs (unregister cancels them)

@@ -4,11 +4,11 @@ added (Eq. 4.12), a Transformer encoder attends over all tokens, and a dense hea
 direction in that frame's camera frame and the 9 normalised Lalonde-Matthews sky parameters.
 
 Alignment (each token's sun vector to the world frame with its camera pose) and the mean over tokens are
-done outside the network, by :func:`estimator.e2e.aggregate_tokens` at inference and :func:`align_mean` in
+done outside the network, by :func:`estimator.core.e2e.aggregate_tokens` at inference and :func:`align_mean` in
 training, so the exported ONNX takes any number of tokens (frames x crops).
 
 Inputs: ``crops`` (B, T, 3, S, S) sRGB in [0, 1] and ``posenc`` (B, T, width) from
-:func:`estimator.posenc.stacked_encoding`. Output: (B, T, 12) = sun (3) + normalised parameters (9).
+:func:`estimator.core.posenc.stacked_encoding`. Output: (B, T, 12) = sun (3) + normalised parameters (9).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from estimator.errors import InputError
+from estimator.core.errors import InputError
 
 from .sunnet import SUNNET_CONFIGS, SunNet
 
@@ -130,7 +130,7 @@ class E2ENet(nn.Module):
 def align_mean(out: torch.Tensor, R_world_from_camera: torch.Tensor):
     """(B, T, 12) token outputs and (B, T, 3, 3) poses -> world sun vector (B, 3) and parameters (B, 9), the
     means over tokens after alignment (Sec. 4.2.2, Alignment), and every token's aligned sun (B, T, 3).
-    Training's copy of :func:`estimator.e2e.aggregate_tokens`, kept differentiable."""
+    Training's copy of :func:`estimator.core.e2e.aggregate_tokens`, kept differentiable."""
     sun = torch.einsum("btij,btj->bti", R_world_from_camera, out[..., :3])
     return sun.mean(dim=1), out[..., 3:].mean(dim=1), sun
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from estimator.errors import InputError
+from estimator.core.errors import InputError
 
 from .layers import BottleneckCBAM
 

@@ -1,7 +1,7 @@
 """Fusion of the sun cues (the network, the visible sun, the glare, the sky fit) and a confidence that ranks
 errors (docs/cues.md).
 
-Each cue is a log-likelihood over candidate sun directions (:class:`estimator.cues.Cue`), mixed with a
+Each cue is a log-likelihood over candidate sun directions (:class:`estimator.core.cues.Cue`), mixed with a
 uniform outlier. The network's estimate (four-stage or end-to-end) counts as a von Mises-Fisher vote whose
 width is calibrated on validation footage (the fusion card, ``assets/fusion.json``): the networks are
 confident and wrong on skies unlike their training renders, so their vote is broad and a physical cue that
@@ -145,7 +145,7 @@ def cue_poses(footage) -> tuple[list[np.ndarray], np.ndarray]:
 
 def physical_cues(footage, seed: int = 0, sky_temperature: float = 1.0) -> list[Cue]:
     """The visible-sun, glare and sky cues of a footage, in the fusion frame of :func:`cue_poses`; the sky
-    likelihood widened by ``sky_temperature`` (:meth:`estimator.cues.Cue.tempered`)."""
+    likelihood widened by ``sky_temperature`` (:meth:`estimator.core.cues.Cue.tempered`)."""
     from .cues import gather_sky, glare_cue, sky_cue, visible_sun_cue
 
     poses, _ = cue_poses(footage)
@@ -156,7 +156,7 @@ def physical_cues(footage, seed: int = 0, sky_temperature: float = 1.0) -> list[
 
 
 def apply_cues(result, footage, seed: int = 0, network_sigma_deg: float | None = None, cues=None):
-    """Fuse a network's :class:`estimator.four_stage.SequenceResult` with the physical cues (``cues`` from
+    """Fuse a network's :class:`estimator.core.four_stage.SequenceResult` with the physical cues (``cues`` from
     :func:`physical_cues`, computed here when not given); returns the same result, its sun replaced by the
     fused one and ``confidence``, ``uncertain`` and ``cues`` filled in."""
     import time
@@ -198,17 +198,18 @@ def fusion_settings() -> dict:
     }
 
 
-def plan_method(method: str, model_path=None, network: str | None = None) -> tuple[str, bool]:
-    """(network method, fused?) for ``--method`` (four-stage, e2e, fused or auto), ``--model`` and
-    ``--network``: ``auto`` reads the model file's kind or the shipped cards; ``fused`` takes its network
-    from ``--network``, else the model file's kind, else the fusion card."""
+def plan_method(method: str, model_kind: str | None = None, network: str | None = None) -> tuple[str, bool]:
+    """(network method, fused?) for ``--method`` (four-stage, e2e, fused or auto), the kind of a ``--model``
+    file (``e2e`` or ``four-stage``, from :func:`estimator.core.inference.model_method`; None for the shipped
+    models) and ``--network``: ``auto`` takes the model file's kind or reads the shipped cards; ``fused``
+    takes its network from ``--network``, else the model file's kind, else the fusion card."""
     from .errors import InputError
-    from .inference import auto_method, model_method
+    from .inference import auto_method
 
     if method == "auto":
-        method = model_method(model_path) if model_path else auto_method()
+        method = model_kind or auto_method()
     if method == "fused":
-        return network or (model_method(model_path) if model_path else fusion_settings()["network"]), True
+        return network or model_kind or fusion_settings()["network"], True
     if method not in ("four-stage", "e2e"):
         raise InputError(f"--method: unknown method {method!r}")
     if network:

@@ -4,7 +4,7 @@ gradient (docs/cues.md).
 All read the 8-bit frames that the estimators see, through the camera poses and fields of view, and work in
 the world frame (+Z up, +Y north, +X east). Each returns a :class:`Cue`: what it said (a unit world sun
 vector), whether it fired, its angular width and a log-likelihood over candidate sun directions that
-:mod:`estimator.fusion` adds up.
+:mod:`estimator.core.fusion` adds up.
 
 **Visible sun** (:func:`visible_sun_cue`). In every frame, the fully clipped blobs (all three channels at
 the top of the range) are labelled. A sun disc with its glare is *compact* (it fills most of its enclosing

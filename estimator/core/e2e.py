@@ -8,7 +8,7 @@
 - :func:`aggregate_tokens` aligns each token's sun vector to the world frame by its camera pose and averages
   all tokens' parameters (Sec. 4.2.2, Alignment).
 
-Pure numpy plus the model's ``predict``, like :mod:`estimator.four_stage`.
+Pure numpy plus the model's ``predict``, like :mod:`estimator.core.four_stage`.
 """
 
 from __future__ import annotations
@@ -170,36 +170,6 @@ class OnnxE2ENet:
         return self.session.run(None, feed)[0][0].astype(np.float64)
 
 
-class TorchE2ENet(OnnxE2ENet):
-    """A torch end-to-end model from a training checkpoint (``RUN_DIR/best.pt``)."""
-
-    def __init__(self, checkpoint: str | Path, threads: int = 0):
-        import torch
-
-        from .models import build_e2e
-
-        self.path = Path(checkpoint)
-        try:
-            ck = torch.load(self.path, map_location="cpu", weights_only=False)
-            self.card = ck["card"]
-        except Exception as exc:
-            raise ModelError(f"{self.path}: not a readable end-to-end checkpoint ({exc})") from exc
-        self.model = build_e2e(ck["model_config"])
-        self.model.load_state_dict(ck["model"])
-        self.model.eval()
-        if threads:
-            torch.set_num_threads(int(threads))
-        self._setup_from_card()
-        self.name = f"{self.path.parent.name}/{self.path.name}"
-
-    def predict(self, crops, posenc):
-        import torch
-
-        with torch.no_grad():
-            return self.model(torch.from_numpy(np.ascontiguousarray(crops[None], np.float32)),
-                              torch.from_numpy(np.ascontiguousarray(posenc[None], np.float32)))[0].double().numpy()
-
-
 def load_e2e_model(path: str | Path | None = None, threads: int = 0):
     from .inference import shipped_model
 
@@ -208,7 +178,8 @@ def load_e2e_model(path: str | Path | None = None, threads: int = 0):
         raise ModelError("--method e2e: no end-to-end model is shipped with this version; train one with "
                          "`sunlit train e2e` and pass --model RUN/model.onnx")
     if str(path).endswith(".pt"):
-        return TorchE2ENet(path, threads)
+        raise ModelError(f"{path}: a training checkpoint needs torch (the sunlit[train] extra); pass the run's "
+                         "model.onnx instead")
     return OnnxE2ENet(path, threads)
 
 
@@ -245,7 +216,7 @@ def estimate_sequence_e2e(footage, model, seed: int = 0, max_frames: int | None 
 
 
 def lm_params(sky: dict, sun_world) -> "LMParams":  # noqa: F821
-    """:class:`estimator.sky.LMParams` from a ``sky`` block and a world sun vector."""
+    """:class:`estimator.core.sky.LMParams` from a ``sky`` block and a world sun vector."""
     from .sky import LMParams
 
     el, az = elevation_azimuth(sun_world)

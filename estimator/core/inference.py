@@ -1,4 +1,4 @@
-"""Running the single-image network: ONNX Runtime (the default, what ships) or torch (optional).
+"""Running the shipped networks with ONNX Runtime, their cards, and ``--method auto``.
 
 The shipped default model lives in ``estimator/assets/`` with a JSON card beside it (input size, the recipe
 and the figures measured when it was trained).
@@ -13,7 +13,7 @@ import numpy as np
 
 from .errors import ModelError
 
-ASSETS = Path(__file__).with_name("assets")
+ASSETS = Path(__file__).resolve().parent.parent / "assets"  # estimator/assets
 DEFAULT_MODEL = ASSETS / "sunnet-compact.onnx"
 SHIPPED = {"four-stage": DEFAULT_MODEL, "e2e": ASSETS / "e2e-compact.onnx"}
 
@@ -67,16 +67,12 @@ def auto_network() -> str:
 
 
 def model_method(path: str | Path) -> str:
-    """``e2e`` or ``four-stage``: which estimator a model file (.onnx with its card, or a .pt checkpoint) is for."""
+    """``e2e`` or ``four-stage``: which estimator an .onnx model file is for (from its card). Training
+    checkpoints (.pt) need torch: :func:`estimator.checkpoints.model_method` reads those."""
     path = Path(path)
     if path.suffix == ".pt":
-        import torch
-
-        try:
-            ck = torch.load(path, map_location="cpu", weights_only=False)
-        except Exception as exc:
-            raise ModelError(f"{path}: not a readable checkpoint ({exc})") from exc
-        return "e2e" if (ck.get("card") or {}).get("kind") == "e2e" else "four-stage"
+        raise ModelError(f"{path}: a training checkpoint needs torch (the sunlit[train] extra); pass the run's "
+                         "model.onnx instead")
     return "e2e" if model_card(path).get("kind") == "e2e" else "four-stage"
 
 
@@ -126,48 +122,9 @@ class OnnxSunNet:
         return np.concatenate(out, axis=0).astype(np.float64)
 
 
-class TorchSunNet:
-    """A torch SunNet from a training checkpoint (``RUN_DIR/best.pt``)."""
-
-    def __init__(self, checkpoint: str | Path, threads: int = 0):
-        import torch
-
-        from .models import build_sunnet
-
-        self.path = Path(checkpoint)
-        try:
-            ck = torch.load(self.path, map_location="cpu", weights_only=False)
-        except Exception as exc:
-            raise ModelError(f"{self.path}: not a readable checkpoint ({exc})") from exc
-        self.model = build_sunnet(ck["model_config"])
-        self.model.load_state_dict(ck["model"])
-        self.model.eval()
-        self.input_size = self.model.cfg.input_size
-        self.name = f"{self.path.parent.name}/{self.path.name}"
-        self.card = {}
-        if threads:
-            torch.set_num_threads(int(threads))
-
-    def predict(self, batch: np.ndarray) -> np.ndarray:
-        import torch
-
-        with torch.no_grad():
-            return self.model(torch.from_numpy(np.ascontiguousarray(batch, np.float32))).double().numpy()
-
-
-def load_model(path: str | Path | None = None, threads: int = 0):
-    """ONNX for ``.onnx`` files (and the default), torch for ``.pt`` checkpoints."""
+def load_model(path: str | Path | None = None, threads: int = 0) -> OnnxSunNet:
+    """The four-stage network of an .onnx file, or the shipped one. Training checkpoints (.pt) load through
+    :func:`estimator.checkpoints.load_model`, which needs torch."""
     if path and str(path).endswith(".pt"):
-        return TorchSunNet(path, threads)
+        model_method(path)  # raises the one-line error
     return OnnxSunNet(path, threads)
-
-
-def export_onnx(model, path: str | Path, input_size: int) -> Path:
-    import torch
-
-    model.eval()
-    path = Path(path)
-    dummy = torch.rand(2, 3, input_size, input_size)
-    torch.onnx.export(model, dummy, str(path), input_names=["crops"], output_names=["sun"],
-                      dynamic_axes={"crops": {0: "n"}, "sun": {0: "n"}}, opset_version=17, dynamo=False)
-    return path

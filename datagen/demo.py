@@ -32,14 +32,14 @@ def register(sub, groups: dict) -> None:
 def run(args) -> int:
     import numpy as np
 
-    from datagen.config import load_config
-    from datagen.render import render_dataset
+    from .config import load_config
+    from .render import render_dataset
 
-    from .e2e import load_e2e_model
-    from .footage import load_footage
-    from .fusion import describe_cues, plan_method, run_estimate
-    from .geometry import angular_error_deg, elevation_azimuth
-    from .inference import load_model
+    from estimator.core.e2e import load_e2e_model
+    from estimator.footage import load_footage
+    from estimator.core.fusion import describe_cues, plan_method, run_estimate
+    from estimator.core.geometry import angular_error_deg, elevation_azimuth
+    from estimator.core.inference import load_model
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -84,7 +84,7 @@ def demo_picture(res, truth, seq: Path, poses: dict, path: Path, err: float) -> 
     import numpy as np
     from PIL import Image
 
-    from .plots import draw_sky_dome, save_figure
+    from estimator.plots import draw_sky_dome, save_figure
 
     fig = plt.figure(figsize=(12, 5.2), dpi=100)
     frames = poses["frames"][:8]

@@ -9,13 +9,32 @@ estimators can train on it (the domain gap is the main enemy).
 from __future__ import annotations
 
 import io
+from dataclasses import dataclass
 
 import numpy as np
-from PIL import Image
 from scipy.ndimage import gaussian_filter
 
-from estimator.crops import srgb_encode
-from estimator.sky import luminance
+from .crops import srgb_encode
+from .sky import luminance
+
+Range = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """Camera pipeline of the sRGB preview (image.png). The EXR passes stay clean."""
+
+    enabled: bool = True
+    exposure_key: Range = (0.10, 0.22)  # mean log-luminance maps to this linear grey
+    white_balance: Range = (0.92, 1.08)  # per-channel gain jitter
+    tone: tuple[str, ...] = ("srgb", "filmic", "reinhard")  # also: gamma, log, aces
+    vignette: Range = (0.0, 0.0)  # light fall-off at the corners, as a fraction
+    bloom: Range = (0.0, 0.0)  # fraction of the light that lens glare spreads (0.005 to 0.03 is a real lens)
+    per_sequence: bool = False  # sequences: one camera response for all frames (each keeps its own noise)
+    blur_sigma_px: Range = (0.0, 0.8)
+    shot_noise: Range = (0.0, 0.01)
+    read_noise: Range = (0.0, 0.004)
+    jpeg_quality: tuple[int, int] = (60, 95)
 
 
 def sample_params(cfg, rng: np.random.Generator) -> dict:
@@ -98,6 +117,8 @@ def apply(linear_rgb: np.ndarray, params: dict) -> np.ndarray:
     img = img + rng.normal(size=img.shape) * np.sqrt(var)
     out = TONES[params["tone"]](img)  # clips highlights at 1
     u8 = np.clip(np.round(out * 255.0), 0, 255).astype(np.uint8)
+    from PIL import Image  # the training side only; the add-on never develops frames
+
     buf = io.BytesIO()
     Image.fromarray(u8).save(buf, format="JPEG", quality=params["jpeg_quality"])
     buf.seek(0)

@@ -114,7 +114,7 @@ def cut_crops(frame: np.ndarray, crops: list[Crop], size: int) -> np.ndarray:
 def perspective_from_equirect(pano: np.ndarray, R_world_from_camera: np.ndarray, hfov_deg: float, width: int,
                               height: int) -> np.ndarray:
     """Pinhole view (H, W, C) of an equirectangular image in the Environment Texture layout
-    (:mod:`estimator.sky`), bilinear, wrapping horizontally."""
+    (:mod:`estimator.core.sky`), bilinear, wrapping horizontally."""
     from .geometry import pixel_direction_camera
 
     H, W = pano.shape[:2]

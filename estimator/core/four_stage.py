@@ -1,8 +1,8 @@
 """The four-stage spatio-temporal estimator (Sec. 4.2.1, Fig. 4.1):
 
-1. random sub-images of every frame, each with its angular position (:mod:`estimator.crops`);
+1. random sub-images of every frame, each with its angular position (:mod:`estimator.core.crops`);
 2. the single-image network on every crop, in the crop's own camera frame, brought back to the frame's camera;
-3. spatial aggregation per frame (IsolationForest + MeanShift, :mod:`estimator.aggregate`);
+3. spatial aggregation per frame (IsolationForest + MeanShift, :mod:`estimator.core.aggregate`);
 4. calibration: ``R_world_from_camera`` takes every frame's estimate to the world frame;
 5. temporal aggregation over the frames in the same way.
 
@@ -50,7 +50,7 @@ class SequenceResult:
     sky: dict | None = None  # the Lalonde-Matthews sky block, for methods that estimate it (e2e)
     params_normalised: np.ndarray | None = None
     token_std_deg: float | None = None  # e2e: RMS angular distance of the per-token estimates from the result
-    # filled by estimator.fusion.apply_cues (method "fused"):
+    # filled by estimator.core.fusion.apply_cues (method "fused"):
     confidence: float | None = None
     uncertain: bool | None = None
     uncertain_reasons: list = field(default_factory=list)

@@ -9,7 +9,7 @@
   Preetham sky, so that the lamp and a "Sunlit Sky" world agree as they do in the training renders.
 
 Directions are world-frame unit vectors (+Z up, +Y north, +X east); azimuth is clockwise from north.
-Environment images follow :mod:`estimator.sky`'s layout (Blender's Environment Texture, default mapping).
+Environment images follow :mod:`estimator.core.sky`'s layout (Blender's Environment Texture, default mapping).
 """
 
 from __future__ import annotations

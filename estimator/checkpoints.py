@@ -1,0 +1,116 @@
+"""Training checkpoints (``RUN_DIR/best.pt``) as estimators, and the ONNX export of a trained network: the
+torch side of :mod:`estimator.core.inference` and :mod:`estimator.core.e2e`, which never import torch.
+
+``sunlit estimate --model``, ``sunlit eval`` and the trainers come through here, so a ``.pt`` file works
+wherever an ``.onnx`` file does.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .core.e2e import OnnxE2ENet
+from .core.e2e import load_e2e_model as load_onnx_e2e_model
+from .core.errors import ModelError
+from .core.inference import load_model as load_onnx_model
+from .core.inference import model_method as onnx_model_method
+
+
+class TorchSunNet:
+    """A torch SunNet from a training checkpoint (``RUN_DIR/best.pt``)."""
+
+    def __init__(self, checkpoint: str | Path, threads: int = 0):
+        import torch
+
+        from .models import build_sunnet
+
+        self.path = Path(checkpoint)
+        try:
+            ck = torch.load(self.path, map_location="cpu", weights_only=False)
+        except Exception as exc:
+            raise ModelError(f"{self.path}: not a readable checkpoint ({exc})") from exc
+        self.model = build_sunnet(ck["model_config"])
+        self.model.load_state_dict(ck["model"])
+        self.model.eval()
+        self.input_size = self.model.cfg.input_size
+        self.name = f"{self.path.parent.name}/{self.path.name}"
+        self.card = {}
+        if threads:
+            torch.set_num_threads(int(threads))
+
+    def predict(self, batch: np.ndarray) -> np.ndarray:
+        import torch
+
+        with torch.no_grad():
+            return self.model(torch.from_numpy(np.ascontiguousarray(batch, np.float32))).double().numpy()
+
+
+class TorchE2ENet(OnnxE2ENet):
+    """A torch end-to-end model from a training checkpoint (``RUN_DIR/best.pt``)."""
+
+    def __init__(self, checkpoint: str | Path, threads: int = 0):
+        import torch
+
+        from .models import build_e2e
+
+        self.path = Path(checkpoint)
+        try:
+            ck = torch.load(self.path, map_location="cpu", weights_only=False)
+            self.card = ck["card"]
+        except Exception as exc:
+            raise ModelError(f"{self.path}: not a readable end-to-end checkpoint ({exc})") from exc
+        self.model = build_e2e(ck["model_config"])
+        self.model.load_state_dict(ck["model"])
+        self.model.eval()
+        if threads:
+            torch.set_num_threads(int(threads))
+        self._setup_from_card()
+        self.name = f"{self.path.parent.name}/{self.path.name}"
+
+    def predict(self, crops, posenc):
+        import torch
+
+        with torch.no_grad():
+            return self.model(torch.from_numpy(np.ascontiguousarray(crops[None], np.float32)),
+                              torch.from_numpy(np.ascontiguousarray(posenc[None], np.float32)))[0].double().numpy()
+
+
+def load_model(path: str | Path | None = None, threads: int = 0):
+    """The four-stage network: torch for a ``.pt`` checkpoint, ONNX Runtime otherwise (and the shipped one)."""
+    if path and str(path).endswith(".pt"):
+        return TorchSunNet(path, threads)
+    return load_onnx_model(path, threads)
+
+
+def load_e2e_model(path: str | Path | None = None, threads: int = 0):
+    """The end-to-end model: torch for a ``.pt`` checkpoint, ONNX Runtime otherwise (and the shipped one)."""
+    if path and str(path).endswith(".pt"):
+        return TorchE2ENet(path, threads)
+    return load_onnx_e2e_model(path, threads)
+
+
+def model_method(path: str | Path) -> str:
+    """``e2e`` or ``four-stage``: which estimator a model file (.onnx with its card, or a .pt checkpoint) is for."""
+    path = Path(path)
+    if path.suffix == ".pt":
+        import torch
+
+        try:
+            ck = torch.load(path, map_location="cpu", weights_only=False)
+        except Exception as exc:
+            raise ModelError(f"{path}: not a readable checkpoint ({exc})") from exc
+        return "e2e" if (ck.get("card") or {}).get("kind") == "e2e" else "four-stage"
+    return onnx_model_method(path)
+
+
+def export_onnx(model, path: str | Path, input_size: int) -> Path:
+    import torch
+
+    model.eval()
+    path = Path(path)
+    dummy = torch.rand(2, 3, input_size, input_size)
+    torch.onnx.export(model, dummy, str(path), input_names=["crops"], output_names=["sun"],
+                      dynamic_axes={"crops": {0: "n"}, "sun": {0: "n"}}, opset_version=17, dynamo=False)
+    return path
