@@ -27,6 +27,7 @@ def main(argv=None) -> int:
     from PIL import Image, ImageDraw
 
     from datagen import blender_scene as bs
+    from datagen._bpy import import_bpy
     from estimator.footage import load_footage
     from estimator.core.four_stage import estimate_sequence
     from estimator.core.geometry import angular_error_deg
@@ -58,7 +59,7 @@ def main(argv=None) -> int:
             bs.add_camera(scene, R, loc, cam["hfov_deg"])
             bs.set_sky_blender(scene, sun, 3.0, "PREETHAM", strength=0.5)
             bs.add_sun_lamp(scene, sun, strength=1.6, angle_deg=1.0)
-            import bpy
+            bpy = import_bpy()
 
             bpy.ops.mesh.primitive_monkey_add(size=1.4, location=(ahead[0], ahead[1], 0.75))
             monkey = bpy.context.active_object

@@ -16,6 +16,8 @@ from estimator.core.fusion import plan_method, run_estimate
 from estimator.core.geometry import angular_error_deg
 from estimator.core.inference import load_model
 
+pytestmark = pytest.mark.slow  # Blender, training or the add-on: left out of `make test-fast`
+
 FOOTAGE = Path(__file__).with_name("data") / "footage"
 MARGIN_DEG = 10.0
 # measured at the commit that shipped the fusion card (median, max over the four sequences), degrees

@@ -13,6 +13,8 @@ from synthetic import sequence
 
 from estimator.core.geometry import angular_error_deg
 
+pytestmark = pytest.mark.slow  # Blender, training or the add-on: left out of `make test-fast`
+
 DRIVER = Path(__file__).with_name("addon_driver.py")
 
 

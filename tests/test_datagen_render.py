@@ -15,6 +15,8 @@ from datagen.render import render_dataset
 from estimator.exr import read_exr
 from estimator.core.geometry import angular_error_deg
 
+pytestmark = pytest.mark.slow  # Blender, training or the add-on: left out of `make test-fast`
+
 TINY = "image: {width: 64, height: 64, samples: 4}\n"
 
 

@@ -21,6 +21,8 @@ from estimator.models.e2e import align_mean
 from estimator.core.posenc import stacked_encoding
 from estimator.train_e2e import light_losses, load_train_config, train
 
+pytestmark = pytest.mark.slow  # Blender, training or the add-on: left out of `make test-fast`
+
 
 @pytest.fixture(scope="module")
 def panos(tmp_path_factory):

@@ -89,6 +89,7 @@ def test_shipped_model_is_the_default_and_plots(seq, tmp_path):
     assert (tmp_path / "d.png").read_bytes()[:4] == b"\x89PNG"
 
 
+@pytest.mark.slow
 def test_demo_runs_on_defaults(tmp_path):
     """The README's main job: render a sequence, estimate, print estimate/truth/error, write the picture."""
     r = subprocess.run([sys.executable, "-m", "estimator.cli", "demo", "--out", str(tmp_path / "demo")],

@@ -11,6 +11,8 @@ import torch
 from intrinsic.losses import lighting_loss, recon_terms, si_mse
 from intrinsic.models import CONFIGS, build
 
+pytestmark = pytest.mark.slow  # Blender, training or the add-on: left out of `make test-fast`
+
 
 def _triplet(seed=0, n=2, s=16):
     g = torch.Generator().manual_seed(seed)

@@ -17,6 +17,8 @@ from datagen.config import load_config  # noqa: E402
 from datagen.render import render_dataset  # noqa: E402
 from estimator.exr import read_exr  # noqa: E402
 
+pytestmark = pytest.mark.slow  # Blender, training or the add-on: left out of `make test-fast`
+
 TINY = "scene: {kind: primitive, objects: [3, 5]}\nimage: {width: 48, height: 48, samples: 2}\n"
 
 

@@ -12,6 +12,8 @@ from synthetic import pano_dataset
 
 from estimator.train_single import load_train_config, train
 
+pytestmark = pytest.mark.slow  # Blender, training or the add-on: left out of `make test-fast`
+
 
 @pytest.fixture(scope="module")
 def panos(tmp_path_factory):
