@@ -39,11 +39,41 @@ def reset_scene() -> "bpy.types.Scene":
     return bpy.context.scene
 
 
+GPU_BACKENDS = ("OPTIX", "CUDA", "HIP", "ONEAPI", "METAL")
+
+
+def select_device(kind: str = "cpu") -> tuple[str, str, str | None]:
+    """Cycles' device for ``kind`` (cpu, gpu = the first of OptiX, CUDA, HIP, oneAPI, Metal that has a
+    device, or one of those by name): (scene.cycles.device, what was chosen in words, a warning or None).
+    Without such a device it falls back to the CPU with a warning."""
+    kind = kind.lower()
+    if kind == "cpu":
+        return "CPU", "cpu", None
+    backends = GPU_BACKENDS if kind == "gpu" else (kind.upper(),)
+    try:
+        prefs = bpy.context.preferences.addons["cycles"].preferences
+    except (KeyError, AttributeError):
+        return "CPU", "cpu", f"--device {kind}: this Blender has no Cycles GPU preferences; rendering on the CPU"
+    for backend in backends:
+        try:
+            prefs.compute_device_type = backend
+        except TypeError:  # not built into this Blender
+            continue
+        prefs.get_devices()
+        gpus = [d for d in prefs.devices if d.type == backend]
+        if gpus:
+            for d in prefs.devices:
+                d.use = d.type == backend
+            return "GPU", f"{backend.lower()}: " + ", ".join(d.name for d in gpus), None
+    return "CPU", "cpu", f"--device {kind}: no {'/'.join(b for b in backends)} device found; rendering on the CPU"
+
+
 def setup_render(scene, width: int, height: int, samples: int, passes: bool = True, denoise: bool = False,
-                 threads: int = 0, light_bounces: int = 3, filter_width_px: float = 1.5) -> None:
-    """Cycles on the CPU with the diffuse passes that datagen writes (see PASSES)."""
+                 threads: int = 0, light_bounces: int = 3, filter_width_px: float = 1.5, device: str = "CPU") -> None:
+    """Cycles on ``device`` (CPU or GPU, see select_device) with the diffuse passes that datagen writes (see
+    PASSES). The scene, its seed and the labels do not depend on the device; pixels differ within noise."""
     scene.render.engine = "CYCLES"
-    scene.cycles.device = "CPU"
+    scene.cycles.device = device
     scene.cycles.samples = int(samples)
     scene.cycles.use_adaptive_sampling = False
     scene.cycles.use_denoising = bool(denoise)

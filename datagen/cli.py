@@ -25,6 +25,11 @@ def register(sub, groups: dict) -> None:
     p.add_argument("--shard", metavar="K/N", help="render only samples i with i %% N == K")
     p.add_argument("--resume", action="store_true", help="continue a killed run; completed samples are kept")
     p.add_argument("--workers", type=int, default=1, help="Blender processes in parallel (default 1)")
+    p.add_argument("--device", default="cpu", choices=["cpu", "gpu", "optix", "cuda", "hip", "oneapi", "metal"],
+                   help="where Cycles renders: cpu (default), gpu (the first of OptiX, CUDA, HIP, oneAPI, Metal "
+                        "with a device) or one backend by name; without that device it warns and renders on the "
+                        "CPU. The same seed gives the same scene, sun and labels on any device (pixels differ "
+                        "within noise); the device used goes into each sample's timings.json")
     p.add_argument("--check", metavar="DIR", help="verify an existing dataset instead of rendering")
     p.add_argument("--develop", metavar="DIR", help="develop the linear renders of an existing dataset again "
                                                    "through CONFIG's camera pipeline (only 'pipeline' may differ; "
@@ -73,13 +78,15 @@ def run(args) -> int:
     if args.ray:
         if args.shard or args.workers != 1:
             raise InputError("--ray: shards and workers come from the Ray cluster; drop --shard and --workers")
+        if args.device != "cpu":
+            raise InputError("--device: Ray tasks render on their nodes' CPUs; drop --device or --ray")
         from .ray_render import render_dataset_ray
 
         rep = render_dataset_ray(cfg, args.out, args.count, args.seed, args.resume, args.preset, args.ray,
                                  args.ray_shards, args.ray_storage, args.ray_local_dir, args.ray_cpus_per_task)
     else:
         rep = render_dataset(cfg, args.out, args.count, args.seed, parse_shard(args.shard), args.resume,
-                             args.workers, preset=args.preset)
+                             args.workers, preset=args.preset, device=args.device)
     n = len(rep.rendered)
     if n:
         cyc = sum(r["cycles_total_s"] for r in rep.rendered)

@@ -79,12 +79,15 @@ def _write_json(path: Path, data) -> None:
 class Renderer:
     """Renders samples inside one warm Blender (bpy) process."""
 
-    def __init__(self, cfg: RenderConfig, threads: int = 0):
+    def __init__(self, cfg: RenderConfig, threads: int = 0, device: str = "cpu"):
         from . import blender_scene as bs  # imports bpy
 
         self.bs = bs
         self.cfg = cfg
         self.threads = threads
+        self.cycles_device, self.device, warning = bs.select_device(device)
+        if warning:
+            print(f"warning: {warning}", file=sys.stderr)
         from .scenes import list_user_meshes
 
         self.user_meshes = list_user_meshes(cfg.scene.user_meshes)
@@ -95,7 +98,7 @@ class Renderer:
         scene = bs.reset_scene()
         bs.setup_render(scene, width, height, c.image.samples, passes=passes, denoise=denoise,
                         threads=self.threads, light_bounces=c.image.light_bounces,
-                        filter_width_px=c.image.filter_width_px)
+                        filter_width_px=c.image.filter_width_px, device=self.cycles_device)
         return scene
 
     def _apply_lighting(self, scene, light, tmpdir: Path):
@@ -159,7 +162,7 @@ class Renderer:
             except ValueError:
                 return float("nan")
 
-        passes["__timing__"] = {"render_call_s": wall, "cycles_render_s": secs("render_time"),
+        passes["__timing__"] = {"device": self.device, "render_call_s": wall, "cycles_render_s": secs("render_time"),
                                 "cycles_sync_s": secs("synchronization_time"), "cycles_total_s": secs("total_time")}
         return passes
 
@@ -358,7 +361,7 @@ def _clean_sys_path() -> None:
         sys.path[:] = [p for p in sys.path if f"{os.sep}bpy{os.sep}" not in p]
 
 
-def _worker_init(cfg_dict: dict, threads: int) -> None:
+def _worker_init(cfg_dict: dict, threads: int, device: str = "cpu") -> None:
     """Start a worker's warm Blender. Never raises: a failing initializer makes multiprocessing respawn
     workers forever, so the error is kept and reported per sample instead."""
     global _WORKER, _WORKER_ERROR
@@ -368,7 +371,7 @@ def _worker_init(cfg_dict: dict, threads: int) -> None:
     try:
         from .config import RenderConfig as _RC
 
-        _WORKER = Renderer(_cfg.from_dict(_RC, cfg_dict), threads)
+        _WORKER = Renderer(_cfg.from_dict(_RC, cfg_dict), threads, device)
     except Exception as exc:
         _WORKER_ERROR = f"worker could not start Blender: {type(exc).__name__}: {exc}"
 
@@ -415,7 +418,7 @@ def prepare_dataset(cfg: RenderConfig, out_dir: Path, count: int, seed: int, res
 
 def render_dataset(cfg: RenderConfig, out_dir: str | Path, count: int, seed: int = 0, shard: tuple[int, int] = (0, 1),
                    resume: bool = False, workers: int = 1, preset: str | None = None, progress: bool = True,
-                   threads: int | None = None) -> RenderReport:
+                   threads: int | None = None, device: str = "cpu") -> RenderReport:
     from tqdm import tqdm
 
     if count < 1:
@@ -442,7 +445,7 @@ def render_dataset(cfg: RenderConfig, out_dir: str | Path, count: int, seed: int
     old_handler = signal.signal(signal.SIGINT, _on_sigint) if in_main and workers == 1 else None
     try:
         if workers == 1 or len(todo) <= 1:
-            _worker_init(_cfg.to_dict(cfg), threads)
+            _worker_init(_cfg.to_dict(cfg), threads, device)
             for job in jobs:
                 if _STOP.is_set():
                     raise KeyboardInterrupt
@@ -453,7 +456,7 @@ def render_dataset(cfg: RenderConfig, out_dir: str | Path, count: int, seed: int
             import multiprocessing as mp
 
             ctx = mp.get_context("spawn")
-            with ctx.Pool(workers, initializer=_worker_init, initargs=(_cfg.to_dict(cfg), threads)) as pool:
+            with ctx.Pool(workers, initializer=_worker_init, initargs=(_cfg.to_dict(cfg), threads, device)) as pool:
                 for r in pool.imap_unordered(_worker_render, jobs):
                     (failed if "error" in r else rendered).append(r)
                     bar.update(1)

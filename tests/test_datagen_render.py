@@ -292,3 +292,22 @@ def test_the_same_seed_gives_byte_identical_metadata(tmp_path):
         assert ma == (tmp_path / "b/triplet_000000" / view / "meta.json").read_bytes()
         t = json.loads((tmp_path / "a/triplet_000000" / view / "timings.json").read_text())
         assert t["cycles_total_s"] > 0
+
+
+def test_a_gpu_request_without_a_gpu_falls_back_and_renders_the_same_sample(primitive_ds, tmp_path, capfd):
+    """The device changes where Cycles runs, never the scene, the sun or the labels: here (no GPU) the gpu
+    request warns, renders on the CPU, and gives the same files as the CPU render of the same seed."""
+    from datagen import blender_scene as bs
+
+    if bs.select_device("gpu")[0] == "GPU":
+        pytest.skip("this machine has a GPU: the fallback cannot be shown here")
+    cfg, ref = primitive_ds
+    rep = render_dataset(cfg, tmp_path / "gpu", count=1, seed=11, progress=False, device="gpu")
+    assert not rep.failed
+    assert "no OPTIX/CUDA" in capfd.readouterr().err
+    a, b = ref / "triplet_000000", tmp_path / "gpu" / "triplet_000000"
+    for meta in sorted(a.rglob("meta.json")):
+        assert meta.read_bytes() == (b / meta.relative_to(a)).read_bytes()  # scene, sun, labels
+    assert json.loads(next(b.rglob("timings.json")).read_text())["device"] == "cpu"
+    x, y = read_exr(next(a.rglob("image.exr"))), read_exr(b / next(a.rglob("image.exr")).relative_to(a))
+    assert np.abs(x - y).mean() <= 0.02 * max(float(np.abs(x).mean()), 1e-6)  # within noise (identical on CPU)
