@@ -260,6 +260,15 @@ elif scenario == "movie":
     out["run_movie"] = run()
     out["sun_movie"] = list(scene.sunlit.sun_world)
     out["status"] = scene.sunlit.status
+    # where and when, filled from the movie's own metadata: the solar position fixes the elevation
+    scene.sunlit.use_place_time = True
+    out["run_placed"] = run()
+    out["placed"] = {k: getattr(scene.sunlit, k) for k in ("time_text", "latitude", "longitude", "north_deg",
+                                                           "solar_elevation_deg", "has_placement")}
+    out["lamp_placed"] = lamp_dir()
+    scene.sunlit.time_text = "2024-06-21T23:30:00+02:00"  # night in Paris: refused, nothing changes
+    out["run_night"] = run()
+    out["lamp_after_night"] = lamp_dir()
 elif scenario == "unregister":
     module = next(a.module for a in bpy.context.preferences.addons if a.module.endswith("sunlit"))
     bpy.ops.preferences.addon_disable(module=module)

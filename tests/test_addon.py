@@ -163,7 +163,9 @@ def test_a_movie_clip_gives_the_image_sequence_estimate(built, tmp_path):
     movie = tmp_path / "plate.mp4"
     h, w = frames[0].shape[:2]
     writer = imageio_ffmpeg.write_frames(str(movie), (w, h), fps=24, codec="libx264", pix_fmt_out="yuv444p",
-                                         output_params=["-qp", "0"], macro_block_size=8)
+                                         output_params=["-qp", "0", "-metadata", "location=+48.8584+002.2945/",
+                                                        "-metadata", "creation_time=2024-06-21T09:30:12Z"],
+                                         macro_block_size=8)
     writer.send(None)
     for f in frames:
         writer.send(np.ascontiguousarray(f))
@@ -172,6 +174,21 @@ def test_a_movie_clip_gives_the_image_sequence_estimate(built, tmp_path):
     assert r["movie_source"] == "MOVIE" and r["movie_frames"] == len(frames)
     assert r["run_sequence"] == {"result": ["FINISHED"]} and r["run_movie"] == {"result": ["FINISHED"]}, r
     assert angular_error_deg(r["sun_movie"], r["sun_sequence"]) < 1.0
+    # place and time from the movie's metadata: the solar elevation, the footage's azimuth, the scene's north
+    from estimator.core.geometry import elevation_azimuth
+    from estimator.core.solar import solar_position_noaa
+
+    p = r["placed"]
+    assert r["run_placed"] == {"result": ["FINISHED"]} and p["has_placement"]
+    assert p["time_text"].startswith("2024-06-21T09:30:12") and abs(p["latitude"] - 48.8584) < 1e-3
+    sol = solar_position_noaa(48.8584, 2.2945, "2024-06-21T09:30:12+00:00")
+    el, az = elevation_azimuth(np.asarray(r["lamp_placed"]))
+    est_az = elevation_azimuth(np.asarray(r["sun_movie"]))[1]
+    assert abs(el - sol.elevation_deg) < 0.05 and abs((az - est_az + 180) % 360 - 180) < 0.05
+    assert abs((p["north_deg"] - (est_az - sol.azimuth_deg)) % 360) < 0.05 or \
+        abs((p["north_deg"] - (est_az - sol.azimuth_deg)) % 360 - 360) < 0.05
+    assert "below the horizon" in r["run_night"]["error"]
+    assert angular_error_deg(r["lamp_after_night"], r["lamp_placed"]) < 1e-6
 
 
 def test_error_paths_report_and_change_nothing(built, tmp_path):

@@ -42,3 +42,23 @@ def test_cli_json_and_errors():
     assert abs(out["azimuth_deg"] - 194.34024) < 1e-3
     bad = subprocess.run(cmd[:4] + ["--lat", "95"] + cmd[6:], capture_output=True, text=True)
     assert bad.returncode == 2 and "--lat" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_the_add_ons_numpy_solar_position_agrees_with_spa():
+    import datetime as dt
+
+    import numpy as np
+
+    from estimator.core.geometry import angular_error_deg
+    from estimator.core.solar import solar_position, solar_position_noaa
+
+    rng = np.random.default_rng(0)
+    worst = 0.0
+    for _ in range(150):
+        lat, lon = rng.uniform(-70, 70), rng.uniform(-180, 180)
+        t = dt.datetime(int(rng.integers(1900, 2100)), int(rng.integers(1, 13)), int(rng.integers(1, 28)),
+                        int(rng.integers(0, 24)), int(rng.integers(0, 60)), tzinfo=dt.timezone(dt.timedelta(hours=-5)))
+        a, b = solar_position(lat, lon, t), solar_position_noaa(lat, lon, t)
+        if a.elevation_deg > 2:  # refraction models part ways at the horizon
+            worst = max(worst, float(angular_error_deg(a.sun_world, b.sun_world)))
+    assert worst < 0.03

@@ -91,3 +91,30 @@ def test_image_sky_irradiance_leaves_the_sun_out():
     got = image_sky_irradiance(img, sun)
     assert got == pytest.approx(want, rel=0.05)
     assert image_sky_irradiance(img) > 1.1 * got  # with the sun in, more light
+
+
+def test_place_and_time_fix_the_elevation_and_give_the_scene_north():
+    from estimator.core.world import place_sun
+
+    p = place_sun(sun_vector(30.0, 100.0), 42.0, 160.0)  # estimate at scene azimuth 100, true azimuth 160
+    el, az = elevation_azimuth(np.asarray(p.sun_world))
+    assert el == pytest.approx(42.0) and az == pytest.approx(100.0)
+    assert p.north_deg == pytest.approx(300.0) and p.elevation_difference_deg == pytest.approx(-12.0)
+    # turning the scene by its north makes the sun's true azimuth come out
+    assert (az - p.north_deg) % 360 == pytest.approx(160.0)
+
+
+def test_ffmpeg_place_and_time_tags_are_read():
+    from estimator.core.video import parse_ffmpeg_metadata
+
+    text = """Input #0, mov,mp4,m4a,3gp,3g2,mj2, from 'IMG_0001.MOV':
+  Metadata:
+    major_brand     : qt
+    creation_time   : 2024-06-21T09:30:12.000000Z
+    com.apple.quicktime.location.ISO6709: +48.8584+002.2945+035.000/
+    location        : +48.8584+002.2945/
+    location-eng    : +48.8584+002.2945/
+"""
+    m = parse_ffmpeg_metadata(text)
+    assert m == {"creation_time": "2024-06-21T09:30:12.000000+00:00", "latitude": 48.8584, "longitude": 2.2945}
+    assert parse_ffmpeg_metadata("Input #0, png_pipe") == {}

@@ -170,25 +170,53 @@ def add_shadow_catcher(scene, size: float = 40.0):
     return obj
 
 
+def place_by_time(props, sun_world):
+    """The solar position of the panel's place and time (numpy, estimator.core.solar) fixes the elevation;
+    the estimate keeps its azimuth and gives the scene's north."""
+    from .estimator.core.solar import solar_position_noaa
+    from .estimator.core.world import place_sun
+
+    if not props.time_text.strip():
+        raise InputError("'Place and time' is on but the time is empty: enter it (ISO 8601 with its UTC offset, "
+                         "e.g. 2024-06-21T09:30:00+02:00) or turn 'Place and time' off")
+    pos = solar_position_noaa(props.latitude, props.longitude, props.time_text)
+    if pos.elevation_deg <= 0:
+        raise InputError(f"at that place and time the sun is {pos.elevation_deg:.1f}° below the horizon: "
+                         "check the time and its UTC offset")
+    return place_sun(sun_world, pos.elevation_deg, pos.azimuth_deg)
+
+
 def apply_result(scene, props, result, static: bool) -> None:
-    """One place that changes the scene, so an estimate is a single undo step. The HDRI is turned first: it
-    is what can refuse (no image, no distinct sun), and then nothing else has changed."""
+    """One place that changes the scene, so an estimate is a single undo step. Place and time, then the HDRI,
+    come first: they are what can refuse (no time, the sun below the horizon, no image, no distinct sun),
+    and then nothing else has changed."""
     notes = []
+    placement = None
+    if props.use_place_time:
+        placement = place_by_time(props, result.sun_world)
+        notes.append(f"solar elevation {placement.solar_elevation_deg:.1f}° at the footage's azimuth; north "
+                     f"{placement.north_deg:.1f}° clockwise from +Y")
+    sun_world = placement.sun_world if placement else result.sun_world
     hdri_e = None
     if props.world_mode == "ALIGN":
-        a, img_sun, hdri_e = align_hdri(scene, result.sun_world)
+        a, img_sun, hdri_e = align_hdri(scene, sun_world)
         notes.append(f"HDRI turned {a.turn_deg:+.1f}° about Z; its sun lies {a.elevation_difference_deg:+.1f}° "
                      "from the estimate's elevation")
         props.hdri_elevation_difference_deg = float(a.elevation_difference_deg)
-    lamp = point_sun_lamp(scene, result.sun_world, props.sun_object)
+    lamp = point_sun_lamp(scene, sun_world, props.sun_object)
     props.sun_object = lamp.name
-    props.sun_world = tuple(float(x) for x in result.sun_world)
-    props.elevation_deg = float(result.elevation_deg)
+    props.sun_world = tuple(float(x) for x in sun_world)
+    props.elevation_deg = float(placement.solar_elevation_deg if placement else result.elevation_deg)
     props.azimuth_deg = float(result.azimuth_deg)
     props.spread_deg = float(result.spread_deg)
     props.frames_used = len(result.frames)
     props.static_camera = bool(static)
     props.has_result = True
+    props.has_placement = placement is not None
+    if placement:
+        props.north_deg = placement.north_deg
+        props.solar_elevation_deg = placement.solar_elevation_deg
+        props.place_elevation_difference_deg = placement.elevation_difference_deg
     conf = getattr(result, "confidence", None)
     props.confidence = -1.0 if conf is None else float(conf)
     props.uncertain = bool(getattr(result, "uncertain", False))
@@ -199,10 +227,10 @@ def apply_result(scene, props, result, static: bool) -> None:
     if sky:  # the end-to-end method estimates the Lalonde-Matthews sky too
         props.turbidity = float(sky["turbidity"])
     if props.world_mode == "NEW":
-        new_sky_world(scene, result.sun_world, props.turbidity)
+        new_sky_world(scene, sun_world, props.turbidity)
         notes.append(f"world '{SUNLIT_SKY}'")
     if props.match_lamp:
-        lamp_fit, energy = match_lamp(lamp, result.sun_world, props.turbidity, sky, hdri_e)
+        lamp_fit, energy = match_lamp(lamp, sun_world, props.turbidity, sky, hdri_e)
         notes.append(f"lamp {energy:.2f} W/m², {lamp_fit.angle_deg:.2f}° across, from {lamp_fit.source}")
     if props.add_shadow_catcher:
         add_shadow_catcher(scene)

@@ -107,6 +107,20 @@ def _movie_frame(clip, frame: int, work_width: int) -> np.ndarray:
     return fr
 
 
+def fill_place_time(clip, props) -> bool:
+    """Latitude, longitude and time from a movie file's metadata (phones record them), where it has them."""
+    if clip.source != "MOVIE":
+        return False
+    from .estimator.core.video import video_metadata
+
+    meta = video_metadata(bpy.path.abspath(clip.filepath))
+    if "creation_time" in meta:
+        props.time_text = meta["creation_time"]
+    if "latitude" in meta:
+        props.latitude, props.longitude = meta["latitude"], meta["longitude"]
+    return bool(meta)
+
+
 def clip_hfov_deg(clip, scene) -> float:
     cam = clip.tracking.camera
     if cam.focal_length > 0 and cam.sensor_width > 0:

@@ -48,6 +48,8 @@ class EstimateJob:
                                                          props.frame_end)
         self.poses, self.static, _ = frames.frame_poses(context, self.clip, self.frame_numbers)
         self.hfov = frames.clip_hfov_deg(self.clip, context.scene)
+        if props.use_place_time and not props.time_text:  # fill place and time from the file, where it has them
+            frames.fill_place_time(self.clip, props)
         self.images: list = []
         self.state = "reading"
         self.result = None

@@ -35,6 +35,17 @@ class SunlitSceneProps(bpy.types.PropertyGroup):
     turbidity: FloatProperty(name="Turbidity", default=3.0, min=1.7, max=10.0,
                              description="Sky turbidity for the Sunlit Sky and the lamp (the end-to-end method "
                                          "sets it from footage)")
+    # where and when (optional): the solar position fixes the elevation, the footage gives the azimuth
+    use_place_time: BoolProperty(name="Place and time", default=False,
+                                 description="Take the sun's elevation from the place and time of the footage "
+                                             "(solar position); the footage then gives its azimuth, i.e. the "
+                                             "scene's north. Movie files fill these in where they record them")
+    latitude: FloatProperty(name="Latitude", default=0.0, min=-90.0, max=90.0, precision=4,
+                            description="Degrees, north positive")
+    longitude: FloatProperty(name="Longitude", default=0.0, min=-180.0, max=180.0, precision=4,
+                             description="Degrees, east positive")
+    time_text: StringProperty(name="Time", default="",
+                              description="ISO 8601 with its UTC offset, e.g. 2024-06-21T09:30:00+02:00")
     add_shadow_catcher: BoolProperty(name="Shadow catcher", default=False,
                                      description="Add a shadow-catcher ground plane to judge the match")
     # results
@@ -53,6 +64,11 @@ class SunlitSceneProps(bpy.types.PropertyGroup):
     has_result: BoolProperty(default=False)
     static_camera: BoolProperty(name="Static camera", default=False)
     frames_used: IntProperty(name="Frames used", default=0)
+    north_deg: FloatProperty(name="North", default=0.0, precision=1,
+                             description="True north, clockwise from the scene's +Y (from place, time and footage)")
+    solar_elevation_deg: FloatProperty(name="Solar elevation", default=0.0, precision=2)
+    place_elevation_difference_deg: FloatProperty(name="Estimate - solar elevation", default=0.0, precision=1)
+    has_placement: BoolProperty(default=False)
     hdri_elevation_difference_deg: FloatProperty(name="HDRI elevation difference", default=0.0, precision=1,
                                                  description="The turned HDRI's sun elevation minus the estimate's")
     status: StringProperty(name="Status", default="")

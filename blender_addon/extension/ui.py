@@ -24,6 +24,12 @@ def draw_panel(layout, context):
     col.prop(props, "match_lamp")
     if props.world_mode == "NEW" or props.match_lamp:
         col.prop(props, "turbidity")
+    col.prop(props, "use_place_time")
+    if props.use_place_time:
+        box = col.box()
+        box.prop(props, "latitude")
+        box.prop(props, "longitude")
+        box.prop(props, "time_text")
     col.prop(props, "add_shadow_catcher")
     if props.add_shadow_catcher and context.scene.render.engine != "CYCLES":
         col.label(text="The shadow catcher needs Cycles:", icon="ERROR")
@@ -46,6 +52,10 @@ def draw_panel(layout, context):
         else:
             conf = "confident" if props.spread_deg < 20 else "uncertain" if props.spread_deg < 40 else "a guess"
             box.label(text=f"Spread {props.spread_deg:.1f}° ({conf})")
+        if props.has_placement:
+            box.label(text=f"Solar elevation {props.solar_elevation_deg:.1f}° (footage said "
+                           f"{props.solar_elevation_deg + props.place_elevation_difference_deg:.1f}°)")
+            box.label(text=f"North: {props.north_deg:.1f}° clockwise from the scene's +Y")
         if props.static_camera:
             box.label(text="Static camera: world = scene camera orientation", icon="INFO")
     if props.status:

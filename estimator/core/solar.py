@@ -93,3 +93,53 @@ def solar_position(
     el = 90.0 - zen
     v = sun_vector(el, az)
     return SolarPosition(zen, az, el, tuple(float(x) for x in np.asarray(v)))
+
+
+NOAA_YEARS = (1800, 2200)  # where the series below stay within a few hundredths of a degree of SPA
+
+
+def solar_position_noaa(latitude_deg: float, longitude_deg: float, time: _dt.datetime | str,
+                        pressure_mbar: float = 1013.25, temperature_c: float = 12.0) -> SolarPosition:
+    """The sun's position from NOAA's solar calculator equations (after Meeus, *Astronomical Algorithms*),
+    in numpy alone, for the Blender add-on, which cannot carry pvlib and pandas. Against SPA it agrees to
+    about 0.01 deg for years 1800 to 2200 (tests/test_solar.py checks it against pvlib). Refraction as
+    Bennett's formula with SPA's pressure and temperature correction."""
+    lat = _finite("latitude", latitude_deg, -90.0, 90.0)
+    lon = _finite("longitude", longitude_deg, -180.0, 180.0)
+    if isinstance(time, str):
+        time = parse_time(time)
+    if time.tzinfo is None:
+        raise InputError("time: has no UTC offset")
+    if not NOAA_YEARS[0] <= time.year <= NOAA_YEARS[1]:
+        raise InputError(f"time: year {time.year} is outside {NOAA_YEARS[0]} to {NOAA_YEARS[1]}")
+    utc = time.astimezone(_dt.timezone.utc).replace(tzinfo=None)
+    jd = (utc - _dt.datetime(2000, 1, 1, 12)).total_seconds() / 86400.0 + 2451545.0
+    T = (jd - 2451545.0) / 36525.0  # Julian centuries (UT; the ~1 min of delta T moves the sun 0.0001 deg)
+    L0 = (280.46646 + T * (36000.76983 + 0.0003032 * T)) % 360.0
+    M = 357.52911 + T * (35999.05029 - 0.0001537 * T)
+    e = 0.016708634 - T * (0.000042037 + 0.0000001267 * T)
+    Mr = math.radians(M)
+    C = (math.sin(Mr) * (1.914602 - T * (0.004817 + 0.000014 * T)) + math.sin(2 * Mr) * (0.019993 - 0.000101 * T)
+         + math.sin(3 * Mr) * 0.000289)
+    omega = 125.04 - 1934.136 * T
+    lam = L0 + C - 0.00569 - 0.00478 * math.sin(math.radians(omega))  # apparent longitude
+    eps0 = 23 + (26 + (21.448 - T * (46.815 + T * (0.00059 - T * 0.001813))) / 60) / 60
+    eps = math.radians(eps0 + 0.00256 * math.cos(math.radians(omega)))
+    decl = math.asin(math.sin(eps) * math.sin(math.radians(lam)))
+    y = math.tan(eps / 2) ** 2
+    L0r = math.radians(L0)
+    eq_time = 4 * math.degrees(y * math.sin(2 * L0r) - 2 * e * math.sin(Mr) + 4 * e * y * math.sin(Mr) * math.cos(2 * L0r)
+                               - 0.5 * y * y * math.sin(4 * L0r) - 1.25 * e * e * math.sin(2 * Mr))  # minutes
+    minutes = utc.hour * 60 + utc.minute + utc.second / 60 + utc.microsecond / 6e7
+    hour_angle = math.radians(((minutes + eq_time + 4 * lon) / 4) - 180)
+    latr = math.radians(lat)
+    cos_z = math.sin(latr) * math.sin(decl) + math.cos(latr) * math.cos(decl) * math.cos(hour_angle)
+    zen = math.acos(max(-1.0, min(1.0, cos_z)))
+    az = math.degrees(math.atan2(math.sin(hour_angle), math.cos(hour_angle) * math.sin(latr)
+                                 - math.tan(decl) * math.cos(latr))) + 180.0
+    el = 90.0 - math.degrees(zen)
+    if el > -1.0:  # Bennett (1982) refraction, corrected for pressure and temperature as SPA does
+        r = 1.02 / math.tan(math.radians(el + 10.3 / (el + 5.11))) / 60.0
+        el += r * (pressure_mbar / 1010.0) * (283.0 / (273.0 + temperature_c))
+    az %= 360.0
+    return SolarPosition(90.0 - el, az, el, tuple(float(x) for x in np.asarray(sun_vector(el, az))))

@@ -72,3 +72,36 @@ def video_frame(path: str | Path, index: int, fps: float, work_width: int) -> np
     asked for a quarter frame early, since it keeps the frames from the requested time on."""
     fr = frame_at_time(path, (index - 0.25) / fps, 2 * work_width)
     return None if fr is None else resize_to_width(fr, work_width)
+
+
+def parse_ffmpeg_metadata(text: str) -> dict:
+    """``creation_time`` (ISO 8601 with offset) and ``latitude``/``longitude`` (degrees, from an ISO 6709
+    ``location`` tag such as phones write, e.g. ``+48.8584+002.2945/``) from ffmpeg's description of a file;
+    keys are missing where the file has none."""
+    import re
+
+    out: dict = {}
+    m = re.search(r"^\s*creation_time\s*:\s*(\S+)", text, re.M)
+    if m:
+        out["creation_time"] = m.group(1).replace("Z", "+00:00")
+    m = re.search(r"^\s*location(?:-eng)?\s*:\s*([+-]\d+(?:\.\d+)?)([+-]\d+(?:\.\d+)?)", text, re.M)
+    if m:
+        lat, lon = float(m.group(1)), float(m.group(2))
+        if -90 <= lat <= 90 and -180 <= lon <= 180:
+            out["latitude"], out["longitude"] = lat, lon
+    return out
+
+
+def video_metadata(path: str | Path) -> dict:
+    """Place and time recorded in a video file (see :func:`parse_ffmpeg_metadata`), read by the bundled
+    ffmpeg; {} where there are none or the file cannot be read."""
+    import subprocess
+
+    import imageio_ffmpeg
+
+    try:
+        r = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-i", str(path)], capture_output=True,
+                           text=True, timeout=30)
+    except (OSError, subprocess.SubprocessError):
+        return {}
+    return parse_ffmpeg_metadata(r.stderr)

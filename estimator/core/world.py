@@ -251,3 +251,25 @@ def sun_rotation_for_scattering_sky(sun_world) -> tuple[float, float]:
 
 __all__ = ["ImageSun", "find_image_sun", "Alignment", "align_mapping", "SunLamp", "sun_lamp", "sun_vector",
            "ineichen_clear_sky", "euler_xyz_matrix", "matrix_euler_xyz"]
+
+
+# ------------------------------------------------------------------------------------ place and time
+
+
+@dataclass(frozen=True)
+class Placement:
+    sun_world: tuple[float, float, float]  # the solar position's elevation at the image estimate's azimuth
+    north_deg: float  # true north, clockwise from the scene's +Y (what Blender's Sun Position add-on needs)
+    elevation_difference_deg: float  # image estimate minus solar position
+    solar_elevation_deg: float
+    solar_azimuth_deg: float  # clockwise from true north
+
+
+def place_sun(estimate_sun_world, solar_elevation_deg: float, solar_azimuth_deg: float) -> Placement:
+    """Where and when fix the sun's elevation; the image estimate gives its azimuth in the scene, and so the
+    scene's north: true north lies at (scene azimuth of the sun) - (true azimuth of the sun)."""
+    el, az = elevation_azimuth(np.asarray(estimate_sun_world, dtype=np.float64))
+    north = float((az - solar_azimuth_deg) % 360.0)
+    sun = sun_vector(solar_elevation_deg, float(az))
+    return Placement(tuple(float(x) for x in np.asarray(sun)), north, float(el - solar_elevation_deg),
+                     float(solar_elevation_deg), float(solar_azimuth_deg))
