@@ -70,6 +70,10 @@ def run(args) -> int:
     check_output_dir(args.develop or args.out, "--develop" if args.develop else "--out")
 
     cfg = load_config(args.config, args.preset)
+    if not args.develop:
+        from ._bpy import require_render_extra
+
+        require_render_extra()
     if args.develop:
         from .develop import develop_dataset
 

@@ -32,15 +32,17 @@ def register(sub, groups: dict) -> None:
 def run(args) -> int:
     import numpy as np
 
-    from .config import load_config
-    from .render import render_dataset
-
     from estimator.core.e2e import load_e2e_model
-    from estimator.footage import load_footage
     from estimator.core.fusion import describe_cues, plan_method, run_estimate
     from estimator.core.geometry import angular_error_deg, elevation_azimuth
     from estimator.core.inference import load_model
+    from estimator.footage import load_footage
 
+    from ._bpy import require_render_extra
+    from .config import load_config
+    from .render import render_dataset
+
+    require_render_extra()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     cfg_path = out / "demo-sequence.yaml"

@@ -210,3 +210,24 @@ def test_the_cli_entry_point_runs_twice_in_one_process(capsys):
     args = ["sun-position", "--lat", "40", "--lon", "-105", "--time", "2020-06-01T12:00:00+00:00", "--json"]
     assert cli.main(args) == 0 and cli.main(args) == 0  # no "conflicting subparser" on the second build
     assert capsys.readouterr().out.count("zenith_deg") == 2
+
+
+def test_a_missing_extra_is_named_in_one_line(tmp_path):
+    """What `pip install sunlit` without extras meets: render and train name the extra that brings them."""
+    code = """
+import importlib.abc, sys
+class Block(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in ("torch", "bpy", "trimesh"):
+            raise ModuleNotFoundError("No module named " + repr(name), name=name)
+sys.meta_path.insert(0, Block())
+import importlib.util
+importlib.util.find_spec = (lambda f: (lambda n, *a: None if n in ("bpy", "trimesh") else f(n, *a)))(importlib.util.find_spec)
+from estimator.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+    run = lambda *a: subprocess.run([sys.executable, "-c", code, *a], capture_output=True, text=True)  # noqa: E731
+    r = run("render", "--preset", "panorama", "--out", str(tmp_path / "r"))
+    assert r.returncode == 2 and "sunlit[render]" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    r = run("train", "single", "--preset", "tiny", "--data", str(tmp_path), "--out", str(tmp_path / "t"))
+    assert r.returncode == 2 and "sunlit[train]" in r.stderr and len(r.stderr.strip().splitlines()) == 1
