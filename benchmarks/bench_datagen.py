@@ -15,10 +15,12 @@ import time
 os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp())
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-from datagen.config import load_config  # noqa: E402
+from datagen.config import (
+    RenderConfig,  # noqa: E402
+    load_config,  # noqa: E402
+)
 from datagen.render import Renderer  # noqa: E402
 from estimator import config as cfgmod  # noqa: E402
-from datagen.config import RenderConfig  # noqa: E402
 
 
 def rss_mb():

@@ -8,10 +8,9 @@ import os
 import tempfile
 from pathlib import Path
 
-from common import timeit  # also puts the repository on sys.path and sets OPENBLAS_NUM_THREADS
-
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
+from common import timeit  # also puts the repository on sys.path and sets OPENBLAS_NUM_THREADS
 
 from estimator.core.e2e import tokens_for_frames  # noqa: E402
 from estimator.core.geometry import camera_pose  # noqa: E402

@@ -46,9 +46,9 @@ def wall(seq: Path, method: str, reps: int = 3) -> float:
 
 def split(seq: Path) -> dict:
     from estimator.core.e2e import load_e2e_model
-    from estimator.footage import load_footage
     from estimator.core.fusion import plan_method, run_estimate
-    from estimator.core.inference import load_model
+    from estimator.core.inference import card_work_width, load_model
+    from estimator.footage import load_footage
 
     out = {}
     t0 = time.perf_counter()
@@ -56,7 +56,7 @@ def split(seq: Path) -> dict:
     model = load_e2e_model(None) if network == "e2e" else load_model(None)
     t1 = time.perf_counter()
     fo = load_footage(
-        seq, seq / "poses.json", work_width=int(model.card.get("work_width", 160)), warn=lambda m: None
+        seq, seq / "poses.json", work_width=card_work_width(model), warn=lambda m: None
     )
     t2 = time.perf_counter()
     res = run_estimate(fo, network, model, fused)

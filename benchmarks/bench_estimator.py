@@ -4,13 +4,12 @@ ONNX Runtime; aggregation time per sequence; training throughput in crops per se
 import os
 import tempfile
 
-from common import timeit  # also puts the repository on sys.path and sets OPENBLAS_NUM_THREADS
-
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
+from common import timeit  # also puts the repository on sys.path and sets OPENBLAS_NUM_THREADS
 
-from estimator.core.aggregate import aggregate  # noqa: E402
 from estimator.checkpoints import export_onnx  # noqa: E402
+from estimator.core.aggregate import aggregate  # noqa: E402
 from estimator.core.inference import DEFAULT_MODEL, OnnxSunNet  # noqa: E402
 from estimator.losses import sun_losses  # noqa: E402
 from estimator.models import build_sunnet  # noqa: E402

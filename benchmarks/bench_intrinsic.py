@@ -4,9 +4,8 @@ backward + AdamW) and milliseconds per image in inference, torch against ONNX Ru
 import os
 import tempfile
 
-from common import timeit  # also puts the repository on sys.path and sets OPENBLAS_NUM_THREADS
-
 import torch  # noqa: E402
+from common import timeit  # also puts the repository on sys.path and sets OPENBLAS_NUM_THREADS
 
 from intrinsic.losses import total_loss  # noqa: E402
 from intrinsic.models import build  # noqa: E402

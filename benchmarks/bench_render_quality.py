@@ -27,10 +27,10 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from estimator.core.camera_pipeline import apply  # noqa: E402
 from estimator.core.crops import perspective_from_equirect, sample_view  # noqa: E402
-from estimator.exr import read_exr  # noqa: E402
 from estimator.core.four_stage import predict_crops  # noqa: E402
 from estimator.core.geometry import angular_error_deg as angle_deg  # noqa: E402
 from estimator.core.inference import load_model  # noqa: E402
+from estimator.exr import read_exr  # noqa: E402
 
 RESPONSE = {"exposure_key": 0.16, "white_balance": [1.0, 1.0, 1.0], "tone": "srgb", "blur_sigma_px": 0.0,
             "shot_noise": 0.0, "read_noise": 0.0, "jpeg_quality": 95, "noise_seed": 0, "vignette": 0.0, "bloom": 0.0}

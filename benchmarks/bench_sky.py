@@ -12,8 +12,8 @@ import numpy as np  # noqa: E402
 
 from datagen import blender_scene as bs  # noqa: E402
 from estimator.core import sky  # noqa: E402
-from estimator.exr import read_multilayer_exr, write_exr  # noqa: E402
 from estimator.core.geometry import angular_error_deg, sun_vector  # noqa: E402
+from estimator.exr import read_multilayer_exr, write_exr  # noqa: E402
 
 W = 512
 

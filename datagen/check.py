@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from estimator.core.errors import InputError
-from estimator.exr import read_exr
 from estimator.core.geometry import angular_error_deg, check_rotation, world_to_camera
+from estimator.exr import read_exr
 
 META_KEYS = ("sun_world", "sun_camera", "R_world_from_camera", "hfov_deg", "sky", "seed")
 PRODUCT_TOL = 1e-3  # relative, image vs albedo * shading
@@ -133,8 +133,7 @@ def check_counts(root: Path, rep: CheckReport, shard: tuple[int, int] = (0, 1)) 
     """Against ``dataset.yaml``: every index of the recorded count (of this shard) present, nothing beyond it,
     every sample from the recorded seed, and no half-written samples left in ``.tmp/``."""
     from estimator.config import read_yaml
-
-    from .render import SAMPLE_PREFIX, sample_name
+    from estimator.dataset import SAMPLE_PREFIX, sample_name
 
     record = read_yaml(root / "dataset.yaml")
     kind, count, seed = record.get("kind"), int(record.get("count", 0)), record.get("seed")

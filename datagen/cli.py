@@ -52,7 +52,6 @@ def register(sub, groups: dict) -> None:
 def run(args) -> int:
     if args.check:
         from .check import check_dataset
-
         from .render import parse_shard
 
         report = check_dataset(Path(args.check), parse_shard(args.shard))

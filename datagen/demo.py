@@ -35,7 +35,7 @@ def run(args) -> int:
     from estimator.core.e2e import load_e2e_model
     from estimator.core.fusion import describe_cues, plan_method, run_estimate
     from estimator.core.geometry import angular_error_deg, elevation_azimuth
-    from estimator.core.inference import load_model
+    from estimator.core.inference import card_work_width, load_model
     from estimator.footage import load_footage
 
     from ._bpy import require_render_extra
@@ -57,7 +57,7 @@ def run(args) -> int:
     print(f"2/3 estimating the sun from the frames and camera poses ({'fused: ' if fused else ''}{network} "
           f"network, ONNX Runtime{', physical cues' if fused else ''})...")
     model = load_e2e_model(None) if network == "e2e" else load_model()
-    fo = load_footage(seq, seq / "poses.json", work_width=int(model.card.get("work_width", 160)), warn=lambda m: None)
+    fo = load_footage(seq, seq / "poses.json", work_width=card_work_width(model), warn=lambda m: None)
     res = run_estimate(fo, network, model, fused, seed=0)
     el_t, az_t = elevation_azimuth(truth)
     err = float(angular_error_deg(res.sun_world, truth))

@@ -33,10 +33,9 @@ def develop_dataset(cfg, out_dir: str | Path, progress: bool = True) -> int:
     from PIL import Image
     from tqdm import tqdm
 
-    from estimator.exr import read_exr
-
     from estimator.core.camera_pipeline import apply, sample_params
-    from .render import SAMPLE_PREFIX
+    from estimator.dataset import SAMPLE_PREFIX
+    from estimator.exr import read_exr
 
     out_dir = Path(out_dir)
     meta_path = out_dir / "dataset.yaml"

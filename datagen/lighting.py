@@ -13,8 +13,15 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from estimator.core.geometry import angular_error_deg, sun_vector
-from estimator.core.sky import (BLENDER_PREETHAM_SCALE, LMParams, lm_sun_solid_angle, luminance, preetham_radiance,
-                           preetham_relative_luminance, sky_irradiance)
+from estimator.core.sky import (
+    BLENDER_PREETHAM_SCALE,
+    LMParams,
+    lm_sun_solid_angle,
+    luminance,
+    preetham_radiance,
+    preetham_relative_luminance,
+    sky_irradiance,
+)
 
 
 @dataclass(frozen=True)

@@ -25,9 +25,10 @@ from pathlib import Path
 
 from estimator import config as _cfg
 from estimator.core.errors import InputError
+from estimator.dataset import sample_name
 
 from .config import RenderConfig
-from .render import RenderReport, prepare_dataset, sample_name
+from .render import RenderReport, prepare_dataset
 
 STORAGE = ("shared", "local")
 

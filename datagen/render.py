@@ -7,7 +7,6 @@ or a panorama) is written into ``DIR/.tmp/`` and renamed into place when complet
 
 from __future__ import annotations
 
-import json
 import multiprocessing
 import os
 import shutil
@@ -24,15 +23,10 @@ import numpy as np
 
 from estimator import config as _cfg
 from estimator.core.errors import InputError
+from estimator.dataset import SAMPLE_PREFIX, TRIPLET_VIEWS, sample_name  # noqa: F401  (the layout, as code)
+from estimator.dataset import write_json as _write_json
 
 from .config import RenderConfig
-
-SAMPLE_PREFIX = {"triplet": "triplet", "sequence": "seq", "panorama": "pano"}
-TRIPLET_VIEWS = ("ref", "same_albedo", "same_shading")
-
-
-def sample_name(kind: str, index: int) -> str:
-    return f"{SAMPLE_PREFIX[kind]}_{index:06d}"
 
 
 def code_version() -> str:
@@ -67,10 +61,6 @@ def parse_shard(text: str | None) -> tuple[int, int]:
     if n < 1 or not 0 <= k < n:
         raise InputError(f"--shard: need 0 <= K < N, got {text!r}")
     return k, n
-
-
-def _write_json(path: Path, data) -> None:
-    path.write_text(json.dumps(data, indent=2))
 
 
 # ------------------------------------------------------------------------------------------ the renderer
@@ -117,8 +107,8 @@ class Renderer:
             path = write_exr(tmpdir / f"sky_{os.getpid()}_{time.monotonic_ns()}.exr", img * light.sky_strength)
             bs.set_sky_image(scene, path, strength=1.0 if light.sky_strength > 0 else 0.0)
         elif light.sky_model == "lm":
+            from estimator.core.sky import equirect_directions, preetham_relative_luminance
             from estimator.exr import write_exr
-            from estimator.core.sky import preetham_relative_luminance, equirect_directions
 
             d = equirect_directions(256)
             img = preetham_relative_luminance(d, sun, light.turbidity)[..., None] * np.asarray(light.lm.w_sky)
@@ -168,11 +158,12 @@ class Renderer:
 
     def _write_view(self, folder: Path, passes: dict, cam, light, meta_extra: dict, pipeline_rng, panorama=False,
                     pipeline_params: dict | None = None):
-        from estimator.exr import write_exr
-        from estimator.core.geometry import world_to_camera
-
-        from estimator.core.camera_pipeline import apply as apply_pipeline, linear_to_srgb_u8, sample_params
         from PIL import Image
+
+        from estimator.core.camera_pipeline import apply as apply_pipeline
+        from estimator.core.camera_pipeline import linear_to_srgb_u8, sample_params
+        from estimator.core.geometry import world_to_camera
+        from estimator.exr import write_exr
 
         c = self.cfg
         folder.mkdir(parents=True, exist_ok=True)

@@ -39,9 +39,9 @@ def _cmd_sun_position(args) -> int:
 
 
 def _cmd_sky(args) -> int:
-    from .exr import write_exr
     from .core.geometry import sun_vector
     from .core.sky import LMParams, check_turbidity, render_lm, render_preetham
+    from .exr import write_exr
 
     if not str(args.out).lower().endswith(".exr"):
         raise SunlitError(f"--out: {args.out} must be an .exr file")

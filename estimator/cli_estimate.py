@@ -7,7 +7,9 @@ import json
 import numpy as np
 
 from .core.errors import InputError
+from .core.inference import card_work_width
 from .training import add_train_arguments
+
 
 def register(sub, groups: dict) -> None:
     """``estimate``, ``train`` and ``eval``; ``groups["train"]`` and ``groups["eval"]`` take the other packages'
@@ -96,13 +98,11 @@ def register(sub, groups: dict) -> None:
 
 
 def cmd_estimate(args) -> int:
-    from .footage import eprint, load_footage
-    from .checkpoints import load_model, model_method
-
     import time
 
+    from .checkpoints import load_model, model_method
     from .core.fusion import describe_cues, plan_method, run_estimate
-
+    from .footage import eprint, load_footage
     from .outputs import PendingOutputs, check_output_file
 
     t_start = time.perf_counter()
@@ -116,7 +116,7 @@ def cmd_estimate(args) -> int:
         model = load_e2e_model(args.model)
     else:
         model = load_model(args.model)
-    work_width = int(getattr(model, "card", {}).get("work_width", 160))
+    work_width = card_work_width(model)
     t_model = time.perf_counter()
     footage = load_footage(args.path, args.poses, args.hfov, work_width=work_width, max_frames=args.max_frames,
                            warn=eprint, allow_unposed=args.allow_unposed)

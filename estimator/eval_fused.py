@@ -42,9 +42,9 @@ def naive_rule(frames, poses, hfovs) -> np.ndarray:
 def _one(s: Path, fs_model, e2e_model, seed: int) -> dict:
     """Networks, cues and the naive rule on one sequence (the fusion is redone cheaply per calibration)."""
     from .core.e2e import estimate_sequence_e2e
-    from .evaluate import load_eval_sequence
     from .core.four_stage import estimate_sequence
     from .core.fusion import physical_cues
+    from .evaluate import load_eval_sequence
 
     fo, truth, _, path_kind = load_eval_sequence(s, seed, 160)
     fo_e = fo if e2e_model.work_width == 160 else load_eval_sequence(s, seed, e2e_model.work_width)[0]
@@ -137,8 +137,8 @@ def evaluate_fused(
     from tqdm import tqdm
 
     from .core.e2e import load_e2e_model
-    from .evaluate import find_sequences
     from .core.inference import load_model
+    from .evaluate import find_sequences
     from .plots import save_figure
     from .stats import plot_cumulative
 

@@ -13,13 +13,15 @@ from pathlib import Path
 
 import numpy as np
 
+from . import dataset
+from .checkpoints import load_model
 from .core.aggregate import aggregate
 from .core.crops import resize_to_width
 from .core.errors import InputError
-from .footage import load_footage
 from .core.four_stage import estimate_sequence
 from .core.geometry import angular_error_deg, camera_to_world, pixel_direction_camera
-from .checkpoints import load_model
+from .core.inference import card_work_width
+from .footage import load_footage
 from .stats import error_stats, plot_cumulative
 
 
@@ -40,9 +42,7 @@ def find_sequences(data_dirs, panorama_every: int = 1) -> list[Path]:
         d = Path(d)
         if not d.is_dir():
             raise InputError(f"--data: {d} is not a folder")
-        seqs += sorted(p for p in d.iterdir() if p.is_dir() and (p / "poses.json").is_file())
-        seqs += sorted(p for p in d.iterdir() if p.name.startswith("pano_") and (p / "image.exr").is_file()
-                       and int(p.name.split("_")[1]) % panorama_every == 0)
+        seqs += dataset.sequences(d) + dataset.panoramas(d, panorama_every)
     if not seqs:
         raise InputError(f"--data: no sequences or panoramas in {', '.join(map(str, data_dirs))}")
     return seqs
@@ -99,7 +99,7 @@ def _models(method: str, model_path):
 
 def _four_stage_one(s: Path, model, crops: int, seed: int) -> dict:
     """Everything the four-stage report needs from one sequence."""
-    work_width = int(getattr(model, "card", {}).get("work_width", 160))
+    work_width = card_work_width(model)
     fo, truth, _, path_kind = load_eval_sequence(s, seed, work_width)
     res = estimate_sequence(fo, model, crops, seed)
     err = {k: [] for k in FOUR_STAGE_KEYS}
@@ -210,8 +210,8 @@ def plot_sky_pairs(pairs, out: Path, size: int = 96) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .plots import save_figure
     from .core.sky import render_lm_hemisphere
+    from .plots import save_figure
 
     fig, axes = plt.subplots(len(pairs), 2, figsize=(4.2, 2.1 * len(pairs)), squeeze=False)
     for row, (name, pred, true) in enumerate(pairs):
@@ -242,7 +242,7 @@ def _e2e_one(s: Path, model, baseline, seed: int) -> dict:
     res = estimate_sequence_e2e(fo, model, seed)
     tok = np.concatenate([f.crops_world for f in res.frames])
     e = float(ang(res.sun_world, truth))
-    base_width = int(baseline.card.get("work_width", 160))
+    base_width = card_work_width(baseline)
     fo_b = fo if base_width == model.work_width else load_eval_sequence(s, seed, base_width)[0]
     rb = estimate_four_stage(fo_b, baseline, 32, seed)
     crops_b = np.concatenate([f.crops_world for f in rb.frames])

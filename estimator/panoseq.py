@@ -18,6 +18,7 @@ def cut_sequence(pano: np.ndarray, rng: np.random.Generator, frames: int, size: 
     Yaws are independent and uniform over the circle, or, with ``yaw_span_deg = (lo, hi)``, drawn within an
     arc of random width in [lo, hi] degrees, in order, like a camera that pans or drives."""
     from estimator.core.camera_pipeline import apply, sample_params
+
     from .core.camera_pipeline import PipelineConfig
 
     hfov = float(rng.uniform(*hfov_range))

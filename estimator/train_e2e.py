@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .core.camera_pipeline import PipelineConfig
 from . import config as _cfg
+from .core.camera_pipeline import PipelineConfig
 from .core.e2e import MAX_FRAMES, PARAM_GROUPS, ParamCodec, lm_vector, tokens_for_frames
 from .core.errors import InputError
 from .core.posenc import ENCODINGS

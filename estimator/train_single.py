@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .core.camera_pipeline import PipelineConfig
 from . import config as _cfg
+from .core.camera_pipeline import PipelineConfig
 from .core.crops import cut_crops, perspective_from_equirect, sample_crops, sample_view
 from .core.errors import InputError
 from .exr import read_exr
@@ -83,24 +83,20 @@ class Source:
 def discover(data_dirs) -> list[tuple[int, Source]]:
     """(sample index, source) for every panorama and sequence frame of the datasets; the caller splits
     train and validation by index, so all frames of a sequence fall on one side."""
+    from . import dataset
+
     out = []
     for d in data_dirs:
-        d = Path(d)
-        if not (d / "dataset.yaml").is_file():
-            raise InputError(f"--data: {d} is not a sunlit dataset (no dataset.yaml)")
-        for s in sorted(d.iterdir()):
-            if s.name.startswith("pano_") and (s / "meta.json").is_file():
-                m = json.loads((s / "meta.json").read_text())
-                out.append((int(m["index"]), Source("panorama", s / "image.exr", np.asarray(m["sun_world"]),
-                                                           sky=m.get("sky"))))
-            elif s.name.startswith("seq_") and (s / "poses.json").is_file():
-                p = json.loads((s / "poses.json").read_text())
-                idx = int(s.name.split("_")[1])
-                for fr in p["frames"]:
-                    m = json.loads(((s / fr["image"]).parent / "meta.json").read_text())
-                    out.append((idx, Source("frame", s / fr["image"], np.asarray(m["sun_world"]),
-                                            np.asarray(m["R_world_from_camera"]), float(m["hfov_deg"]),
-                                            sky=m.get("sky"))))
+        d = dataset.require_dataset(d)
+        for s in dataset.panoramas(d):
+            m = dataset.read_meta(s)
+            out.append((int(m["index"]), Source("panorama", s / "image.exr", np.asarray(m["sun_world"]),
+                                                sky=m.get("sky"))))
+        for s in dataset.sequences(d):
+            for image, m in dataset.sequence_frames(s):
+                out.append((dataset.sample_index(s), Source("frame", image, np.asarray(m["sun_world"]),
+                                                             np.asarray(m["R_world_from_camera"]),
+                                                             float(m["hfov_deg"]), sky=m.get("sky"))))
     if not out:
         raise InputError(f"--data: no panoramas or sequences found in {', '.join(map(str, data_dirs))}")
     return out
@@ -119,6 +115,7 @@ def load_pixels(src: Source) -> None:
 def make_frame(src: Source, cfg: TrainSingleConfig, rng: np.random.Generator):
     """A training frame (uint8 sRGB), its hfov and R_world_from_camera."""
     from estimator.core.camera_pipeline import apply, sample_params
+
     from .core.crops import resize_to_width
 
     if src.kind == "panorama":

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-
 from estimator.training import add_train_arguments
 
 

@@ -16,21 +16,19 @@ from pathlib import Path
 
 import numpy as np
 
+from estimator import dataset
 from estimator.core.crops import resample
 from estimator.core.errors import InputError
-from estimator.exr import read_exr
 from estimator.core.sky import luminance
+from estimator.exr import read_exr
 
-VIEWS = ("ref", "same_albedo", "same_shading")
+VIEWS = dataset.TRIPLET_VIEWS
 
 
 def find_triplets(data_dirs) -> list[Path]:
     out = []
     for d in data_dirs:
-        d = Path(d)
-        if not (d / "dataset.yaml").is_file():
-            raise InputError(f"--data: {d} is not a sunlit dataset (no dataset.yaml)")
-        out += sorted(p for p in d.iterdir() if p.name.startswith("triplet_") and (p / "ref" / "meta.json").is_file())
+        out += dataset.triplets(dataset.require_dataset(d))
     if not out:
         raise InputError(f"--data: no triplets in {', '.join(map(str, data_dirs))}")
     return out

@@ -12,9 +12,9 @@ from PIL import Image
 
 from estimator.core.camera_pipeline import linear_to_srgb_u8
 from estimator.core.crops import perspective_from_equirect
-from estimator.exr import write_exr
 from estimator.core.geometry import camera_pose, sun_vector
 from estimator.core.sky import LMParams, equirect_directions, render_lm
+from estimator.exr import write_exr
 
 
 def panorama(width: int, el: float, az: float, seed: int = 0, params: LMParams | None = None) -> np.ndarray:

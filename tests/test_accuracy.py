@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from estimator.core.e2e import load_e2e_model
-from estimator.footage import load_footage
 from estimator.core.fusion import plan_method, run_estimate
 from estimator.core.geometry import angular_error_deg
-from estimator.core.inference import load_model
+from estimator.core.inference import card_work_width, load_model
+from estimator.footage import load_footage
 
 pytestmark = pytest.mark.slow  # Blender, training or the add-on: left out of `make test-fast`
 
@@ -29,7 +29,7 @@ def _errors(network: str, fused: bool) -> list[float]:
     out = []
     for seq in sorted(FOOTAGE.glob("seq_*")):
         fo = load_footage(
-            seq, seq / "poses.json", work_width=int(model.card.get("work_width", 160)), warn=lambda m: None
+            seq, seq / "poses.json", work_width=card_work_width(model), warn=lambda m: None
         )
         truth = np.asarray(json.loads((seq / "poses.json").read_text())["sun_world"])
         res = run_estimate(fo, network, model, fused, seed=0)

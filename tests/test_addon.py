@@ -86,10 +86,10 @@ def test_animated_camera_matches_cli_and_sets_sky(built, tmp_path):
 
 
 def test_an_hdri_world_keeps_every_node_and_its_sun_turns_onto_the_estimate(built, tmp_path):
-    from estimator.exr import write_exr
     from estimator.core.geometry import elevation_azimuth, sun_vector
     from estimator.core.sky import LMParams, render_lm
     from estimator.core.world import euler_xyz_matrix
+    from estimator.exr import write_exr
 
     texture_sun = sun_vector(25.0, 140.0)  # where the sun sits in the image itself
     hdri, overcast = tmp_path / "sky.exr", tmp_path / "overcast.exr"

@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 
 from datagen import scenes
-from estimator.core import camera_pipeline
 from datagen.config import RenderConfig, load_config, preset_names
 from datagen.lighting import sample_lighting
 from datagen.render import parse_shard, sample_rngs
 from estimator import config as cfgmod
+from estimator.core import camera_pipeline
 from estimator.core.errors import InputError
 from estimator.core.geometry import angular_error_deg, camera_yaw_deg, elevation_azimuth
 

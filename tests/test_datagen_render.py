@@ -12,8 +12,8 @@ import yaml
 from datagen.check import check_dataset, geometry_mask
 from datagen.config import load_config
 from datagen.render import render_dataset
-from estimator.exr import read_exr
 from estimator.core.geometry import angular_error_deg
+from estimator.exr import read_exr
 
 pytestmark = pytest.mark.slow  # Blender, training or the add-on: left out of `make test-fast`
 

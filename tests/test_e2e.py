@@ -12,13 +12,20 @@ import pytest
 import torch
 from synthetic import pano_dataset, sequence
 
-from estimator.core.e2e import (PARAM_NAMES, ParamCodec, aggregate_tokens, frame_indices, lm_vector, sky_block,
-                           tokens_for_frames)
+from estimator.core.e2e import (
+    PARAM_NAMES,
+    ParamCodec,
+    aggregate_tokens,
+    frame_indices,
+    lm_vector,
+    sky_block,
+    tokens_for_frames,
+)
 from estimator.core.errors import InputError
 from estimator.core.geometry import angular_error_deg, camera_pose, sun_vector, world_to_camera
+from estimator.core.posenc import stacked_encoding
 from estimator.models import build_e2e
 from estimator.models.e2e import align_mean
-from estimator.core.posenc import stacked_encoding
 from estimator.train_e2e import light_losses, load_train_config, train
 
 pytestmark = pytest.mark.slow  # Blender, training or the add-on: left out of `make test-fast`
@@ -251,9 +258,10 @@ def test_token_loss_sees_spread_that_the_mean_hides():
 
 
 def test_panning_sequences_stay_within_their_arc(tmp_path):
+    from synthetic import panorama
+
     from estimator.core.geometry import camera_yaw_deg
     from estimator.panoseq import cut_sequence
-    from synthetic import panorama
 
     pano = panorama(64, 30, 100)
     for seed in range(3):

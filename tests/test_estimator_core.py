@@ -8,9 +8,9 @@ from estimator.core.aggregate import aggregate
 from estimator.core.crops import perspective_from_equirect, sample_crops
 from estimator.core.errors import InputError
 from estimator.core.geometry import angular_error_deg, camera_pose, camera_to_world, pixel_direction_camera
+from estimator.core.sky import equirect_directions
 from estimator.losses import sun_losses
 from estimator.models import SUNNET_CONFIGS, build_sunnet
-from estimator.core.sky import equirect_directions
 
 
 def test_aggregation_rejects_outliers():

@@ -6,8 +6,8 @@ import pytest
 
 from estimator.core import sky
 from estimator.core.errors import InputError
-from estimator.exr import read_exr
 from estimator.core.geometry import angular_error_deg, sun_vector
+from estimator.exr import read_exr
 
 
 def test_appendix_a_tables_verbatim():

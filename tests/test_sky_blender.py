@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from estimator.core import sky
-from estimator.exr import read_multilayer_exr, write_exr
 from estimator.core.geometry import angular_error_deg, sun_vector
+from estimator.exr import read_multilayer_exr, write_exr
 
 pytestmark = pytest.mark.slow  # Blender, training or the add-on: left out of `make test-fast`
 

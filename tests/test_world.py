@@ -8,8 +8,14 @@ import pytest
 
 from estimator.core.geometry import angular_error_deg, elevation_azimuth, sun_vector
 from estimator.core.sky import LMParams, render_lm
-from estimator.core.world import (align_mapping, euler_xyz_matrix, find_image_sun, ineichen_clear_sky,
-                             matrix_euler_xyz, sun_lamp)
+from estimator.core.world import (
+    align_mapping,
+    euler_xyz_matrix,
+    find_image_sun,
+    ineichen_clear_sky,
+    matrix_euler_xyz,
+    sun_lamp,
+)
 
 
 def _hdri(el, az, width=512, turbidity=3.0):

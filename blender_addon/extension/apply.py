@@ -110,7 +110,13 @@ def align_hdri(scene, sun_world):
     """Turn the world's environment image about the vertical, through its Mapping node (one is added if
     none), so that the image's own sun lands on the estimated azimuth. Nothing else in the node tree
     changes. Returns (world.Alignment, world.ImageSun, the image's sky irradiance without its sun)."""
-    from .estimator.core.world import align_mapping, euler_xyz_matrix, find_image_sun, image_sky_irradiance, matrix_euler_xyz
+    from .estimator.core.world import (
+        align_mapping,
+        euler_xyz_matrix,
+        find_image_sun,
+        image_sky_irradiance,
+        matrix_euler_xyz,
+    )
 
     world = scene.world
     found = list(_environment_nodes(world.node_tree if world is not None else None))

@@ -16,7 +16,7 @@ from . import frames, prefs
 from .estimator.core.e2e import load_e2e_model
 from .estimator.core.errors import SunlitError
 from .estimator.core.fusion import plan_method, run_estimate
-from .estimator.core.inference import OnnxSunNet, model_method
+from .estimator.core.inference import OnnxSunNet, card_work_width, model_method
 
 READ_SHARE = 0.5  # of the progress bar, for reading the frames
 
@@ -42,7 +42,7 @@ class EstimateJob:
         thread); raises SunlitError for anything the user must fix first."""
         self.props = props
         self.plan = load_model(context, props)
-        self.work_width = int(self.plan[2].card.get("work_width", 160))
+        self.work_width = card_work_width(self.plan[2])
         self.clip = frames.resolve_clip(context, props.clip_name)
         self.frame_numbers = frames.sample_frame_numbers(self.clip, props.frame_count, props.frame_start,
                                                          props.frame_end)

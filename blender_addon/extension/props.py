@@ -1,7 +1,14 @@
 """Scene settings and results of the add-on (``scene.sunlit``; formats in docs/formats.md)."""
 
 import bpy
-from bpy.props import BoolProperty, EnumProperty, FloatProperty, FloatVectorProperty, IntProperty, StringProperty
+from bpy.props import (
+    BoolProperty,
+    EnumProperty,
+    FloatProperty,
+    FloatVectorProperty,
+    IntProperty,
+    StringProperty,
+)
 
 
 class SunlitSceneProps(bpy.types.PropertyGroup):

@@ -76,6 +76,15 @@ def model_method(path: str | Path) -> str:
     return "e2e" if model_card(path).get("kind") == "e2e" else "four-stage"
 
 
+WORK_WIDTH = 160  # frames are downscaled to this width before cropping, unless a model's card says otherwise
+CROPS_PER_FRAME = 32  # the four-stage default
+
+
+def card_work_width(model) -> int:
+    """The width a model's frames are cut to (its card's ``work_width``; 160 for the shipped models)."""
+    return int((getattr(model, "card", None) or {}).get("work_width", WORK_WIDTH))
+
+
 def model_card(path: Path) -> dict:
     card = Path(path).with_suffix(".json")
     if card.is_file():

@@ -21,8 +21,15 @@ import numpy as np
 
 from .errors import InputError
 from .geometry import elevation_azimuth, rotation_z, sun_vector
-from .sky import (BLENDER_PREETHAM_SCALE, check_turbidity, equirect_directions, lm_sun_solid_angle, luminance,
-                  preetham_radiance, sky_irradiance)
+from .sky import (
+    BLENDER_PREETHAM_SCALE,
+    check_turbidity,
+    equirect_directions,
+    lm_sun_solid_angle,
+    luminance,
+    preetham_radiance,
+    sky_irradiance,
+)
 
 REAL_SUN_DIAMETER_DEG = 0.53
 

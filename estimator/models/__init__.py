@@ -4,5 +4,5 @@
 ``e2e``: the end-to-end spatio-temporal Transformer of Sec. 4.2.2 / Fig. 4.2.
 """
 
-from .sunnet import SUNNET_CONFIGS, SunNet, SunNetConfig, build_sunnet  # noqa: F401
 from .e2e import E2E_CONFIGS, E2EConfig, E2ENet, build_e2e  # noqa: F401,E402
+from .sunnet import SUNNET_CONFIGS, SunNet, SunNetConfig, build_sunnet  # noqa: F401
