@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-fast install model model-e2e intrinsic fusion clean
+.PHONY: demo test test-fast install models intrinsic fusion clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -28,26 +28,22 @@ test-fast: $(STAMP)
 clean:
 	rm -rf $(VENV) build *.egg-info
 
-# The shipped model's recipe: render the training panoramas, train the compact network, ship its ONNX.
+# The shipped networks' recipe (docs/results.md): render 1650 training panoramas (about 1.6 h here), train the
+# four-stage network (28 min) and then the end-to-end model from its trunk (28 min), ship both, then `make
+# fusion`: calibrate the fusion on the validation footage and report the test footage once, which writes
+# both splits' figures into the fusion card and each network's card (what --method auto compares).
 DATA ?= data
-RUN ?= runs/sunnet-compact
-model: $(STAMP)
-	$(BIN)/sunlit render estimator/recipes/train-panoramas.yaml --out $(DATA)/train-pano --count 131 --seed 1000 --resume
-	$(BIN)/sunlit render estimator/recipes/train-panoramas-clouds.yaml --out $(DATA)/train-pano-clouds --count 39 --seed 2000 --resume
-	$(BIN)/sunlit train single estimator/recipes/train-compact.yaml --data $(DATA)/train-pano $(DATA)/train-pano-clouds --out $(RUN)
+RUN ?= runs/sunnet-compact-v2
+E2E_RUN ?= runs/e2e-compact-v2
+models: $(STAMP)
+	$(BIN)/sunlit render estimator/recipes/train-panoramas-v2.yaml --out $(DATA)/train-pano-v2 --count 1650 --seed 2000 --workers 2 --resume
+	$(BIN)/sunlit train single estimator/recipes/train-compact-v2.yaml --data $(DATA)/train-pano-v2 --out $(RUN)
 	cp $(RUN)/model.onnx estimator/assets/sunnet-compact.onnx
 	cp $(RUN)/model.json estimator/assets/sunnet-compact.json
-
-# The end-to-end model's recipe (after `make model`, whose run it starts from): train on the same panoramas,
-# evaluate against the four-stage model on the 25 held-back sequences (7 rendered, 18 cut from held-back
-# panoramas), record both medians in the model cards (what --method auto compares), ship its ONNX.
-E2E_RUN ?= runs/e2e-compact
-model-e2e: $(STAMP)
-	$(BIN)/sunlit train e2e estimator/recipes/train-e2e-compact.yaml --data $(DATA)/train-pano $(DATA)/train-pano-clouds --out $(E2E_RUN)
-	$(BIN)/sunlit render estimator/recipes/eval-sequences.yaml --out $(DATA)/eval-seq --count 7 --seed 90000 --resume
-	$(BIN)/sunlit eval estimator --method e2e --model $(E2E_RUN)/model.onnx --data $(DATA)/eval-seq $(DATA)/train-pano $(DATA)/train-pano-clouds --panorama-every 10 --out $(E2E_RUN)/eval --record-cards
+	$(BIN)/sunlit train e2e estimator/recipes/train-e2e-compact-v2.yaml --data $(DATA)/train-pano-v2 --out $(E2E_RUN)
 	cp $(E2E_RUN)/model.onnx estimator/assets/e2e-compact.onnx
 	cp $(E2E_RUN)/model.json estimator/assets/e2e-compact.json
+	$(MAKE) fusion
 
 # The Chapter 3 experiment (docs/results.md): render primitive and realistic triplets at 128x128, train the
 # compact U-Net for 65 minutes, report Table 3.1's statistics and the decomposition errors per dataset and split.

@@ -2,15 +2,16 @@
 # 160-pixel-wide frames of the 1650 panoramas of train-panoramas-v2.yaml. Every 11th panorama (150) is the
 # validation split: early stopping and best epoch, nothing else. The camera response is widened to what real
 # cameras do: six tone curves (log and ACES included), vignetting, lens bloom around the sun, exposure from
-# dark to bright, stronger blur and JPEG. About 35 minutes on the 2-core CPU.
+# dark to bright, stronger blur and JPEG. 12 epochs of 200 steps, about 28 minutes on the 2-core CPU (the
+# one-cycle schedule is sized to finish, not cut by the time budget).
 model: compact
 batch_size: 64
 crops_per_frame: 4
 lr: 0.001
-epochs: 24
+epochs: 12
 steps_per_epoch: 200
 patience: 6
-max_minutes: 35
+max_minutes: 32
 val_every: 11
 pipeline:
   exposure_key: [0.07, 0.3]
