@@ -85,6 +85,16 @@ def loader_workers(requested: int = 0) -> int:
     return 1 if cores <= 4 else min(8, cores // 2)
 
 
+def split_name(index: int, val_every: int, test_every: int = 0) -> str:
+    """``validation`` for every ``val_every``-th index (it picks the best epoch), ``test`` for the indices
+    half-way between (``test_every`` > 0: reported once, never trained on nor chosen with), else ``train``."""
+    if index % val_every == 0:
+        return "validation"
+    if test_every and index % test_every == test_every // 2:
+        return "test"
+    return "train"
+
+
 def split_by_index(indexed: list, val_every: int) -> tuple[list, list]:
     """(train, validation) of ``(sample index, item)`` pairs: every ``val_every``-th index is held back."""
     train = [s for i, s in indexed if i % val_every != 0]

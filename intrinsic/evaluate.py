@@ -19,6 +19,8 @@ from estimator.core.geometry import angular_error_deg
 from estimator.plots import plot_training_log
 from estimator.stats import error_stats, plot_cumulative
 
+from estimator.training import split_name
+
 from .data import exposure_scale, find_triplets, input_white, load_triplet
 
 
@@ -40,13 +42,16 @@ def evaluate(checkpoint, data_dirs, out_dir="eval-intrinsic", grid_samples: int 
     model, ck = load_model(checkpoint)
     input_kind = ck["train_config"]["input"]
     val_every = ck["train_config"]["val_every"]
+    test_every = ck["train_config"].get("test_every", 0)
     size = model.cfg.input_size
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     report = {}
     lines = [f"intrinsic model {ck['model_config']} ({checkpoint}), input {input_kind}"]
-    splits = {d: {s: [f for f in find_triplets([d]) if (int(f.name.split("_")[1]) % val_every == 0) == (s == "held-back")]
-                  for s in ("held-back", "train")} for d in data_dirs}
+    # test: never trained on nor chosen with; validation: picked best.pt (a validation figure); train
+    reported = "test" if test_every else "validation"  # what the curves and the baseline report
+    splits = {d: {s: [f for f in find_triplets([d]) if split_name(int(f.name.split("_")[1]), val_every, test_every) == s]
+                  for s in ("test", "validation", "train")} for d in data_dirs}
     # The naive baseline: always answer the mean camera-frame sun of the training split of every dataset given.
     train_suns = [_ref_sun(f) for d in data_dirs for f in splits[d]["train"]]
     mean_sun = np.mean(train_suns, axis=0) if train_suns else np.array([0.0, 1.0, 0.0])
@@ -81,7 +86,7 @@ def evaluate(checkpoint, data_dirs, out_dir="eval-intrinsic", grid_samples: int 
             errs_by_key[key] = errs
             base_errs = angular_error_deg(np.array(truths), mean_sun)
             base = error_stats(base_errs)
-            if split == "held-back":
+            if split == reported:
                 base_held_back.append(base_errs)
             report[key] = {"sun": st.as_dict(), "sun_mean_baseline": base.as_dict(),
                            **{k: float(np.mean(v)) for k, v in m.items()}, "triplets": len(fs)}
@@ -91,10 +96,10 @@ def evaluate(checkpoint, data_dirs, out_dir="eval-intrinsic", grid_samples: int 
                 png = out / f"grid_{Path(d).name}_{split}.png"
                 Image.fromarray(np.concatenate(grid, axis=0)).save(png)
                 lines.append(f"  grid (image | albedo | shading | GT albedo | GT shading): {png}")
-    curves = {key: np.asarray(e) for key, e in errs_by_key.items() if key.endswith("held-back")}
+    curves = {key: np.asarray(e) for key, e in errs_by_key.items() if key.endswith("/" + reported)}
     if base_held_back:
-        curves["mean-sun baseline, held back"] = np.concatenate(base_held_back)
-    lines.append(f"  cumulative error: {plot_cumulative(curves, out / 'cumulative_error.png', 'Sun direction, held-back triplets', 180.0)}")
+        curves[f"mean-sun baseline, {reported}"] = np.concatenate(base_held_back)
+    lines.append(f"  cumulative error: {plot_cumulative(curves, out / 'cumulative_error.png', f'Sun direction, {reported} triplets', 180.0)}")
     log_csv = Path(checkpoint).parent / "log.csv"
     if log_csv.is_file():
         png = plot_training_log(log_csv, out / "training_curves.png",

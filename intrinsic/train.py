@@ -11,7 +11,7 @@ import numpy as np
 
 from estimator import config as _cfg
 from estimator.core.errors import InputError
-from estimator.training import TrainTask, fit, load_checkpoint, split_by_index
+from estimator.training import TrainTask, fit, load_checkpoint, split_name
 
 from .data import collate, find_triplets, load_triplet, mirror
 
@@ -29,7 +29,8 @@ class TrainIntrinsicConfig:
     w_recon: float = 1.0
     w_light: float = 1.0
     w_supervised: float = 0.0  # > 0 adds MSE against the ground-truth albedo and shading passes
-    val_every: int = 10
+    val_every: int = 10  # every 10th triplet (by index) picks best.pt: the validation split
+    test_every: int = 10  # indices 5, 15, ...: the test split, never trained on nor chosen with (0: none)
     clip: float = 4.0  # white point of inputs and reconstruction targets (scaled linear); <= 0: targets unclipped
     flip: float = 0.0  # probability of training on a triplet's mirror image (sun x negated)
     seed: int = 0
@@ -87,7 +88,11 @@ class IntrinsicTask(TrainTask):
 
         cfg = self.cfg
         folders = find_triplets(self.data_dirs)
-        self.train_f, self.val_f = split_by_index([(int(f.name.split("_")[1]), f) for f in folders], cfg.val_every)
+        split = {f: split_name(int(f.name.split("_")[1]), cfg.val_every, cfg.test_every) for f in folders}
+        self.train_f = [f for f in folders if split[f] == "train"]
+        self.val_f = [f for f in folders if split[f] == "validation"]
+        if not self.train_f or not self.val_f:
+            raise InputError(f"--data: need triplets for a train and a validation split (found {len(folders)})")
         self.model = build(cfg.model, cfg.input_size)
         size = self.model.cfg.input_size
         self.data = {f: load_triplet(f, size, cfg.input, cfg.clip)

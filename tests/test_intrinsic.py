@@ -149,15 +149,17 @@ def test_train_resume_eval_decompose(triplets, tmp_path):
                                "--out", str(tmp_path / "ev")], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     rep = json.loads((tmp_path / "ev/report.json").read_text())
-    assert rep["ds/held-back"]["triplets"] == 2 and "albedo_si_mse" in rep["ds/train"]
-    assert 0 <= rep["ds/held-back"]["sun_mean_baseline"]["median"] <= 180 and "mean-sun baseline" in r.stdout
+    # three disjoint splits: indices 0 and 10 validate (they pick best.pt), 5 tests, the rest train
+    assert rep["ds/validation"]["triplets"] == 2 and rep["ds/test"]["triplets"] == 1
+    assert "albedo_si_mse" in rep["ds/train"] and summary["train_triplets"] == rep["ds/train"]["triplets"]
+    assert 0 <= rep["ds/test"]["sun_mean_baseline"]["median"] <= 180 and "mean-sun baseline" in r.stdout
     suns = {int(f.parent.parent.name.split("_")[1]): json.loads(f.read_text())["sun_camera"]
             for f in triplets.glob("triplet_*/ref/meta.json")}
-    mean = np.mean([v for i, v in suns.items() if i % 10], axis=0)
-    cos = [np.dot(v, mean) / np.linalg.norm(mean) for i, v in suns.items() if i % 10 == 0]
+    mean = np.mean([v for i, v in suns.items() if i % 10 not in (0, 5)], axis=0)
+    cos = [np.dot(v, mean) / np.linalg.norm(mean) for i, v in suns.items() if i % 10 == 5]
     expected = np.median(np.degrees(np.arccos(np.clip(cos, -1, 1))))
-    assert rep["ds/held-back"]["sun_mean_baseline"]["median"] == pytest.approx(expected, abs=1e-3)
-    assert (tmp_path / "ev/grid_ds_held-back.png").is_file()
+    assert rep["ds/test"]["sun_mean_baseline"]["median"] == pytest.approx(expected, abs=1e-3)
+    assert (tmp_path / "ev/grid_ds_test.png").is_file()
     assert (tmp_path / "ev/cumulative_error.png").is_file() and (tmp_path / "ev/training_curves.png").is_file()
     img = next(triplets.glob("triplet_*/ref/image.png"))
     r = subprocess.run(base + ["decompose", str(img), "--checkpoint", str(run / "best.pt"), "--out", str(tmp_path / "d")],
