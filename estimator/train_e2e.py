@@ -239,10 +239,6 @@ class E2ETask(TrainTask):
     columns = ["sun", "param", "val_median_deg", "val_mean_deg", "val_param_rmse"]
     unit = "sequence"
 
-    def __init__(self, cfg: TrainE2EConfig, data_dirs, progress: bool = True, log=print):
-        self.cfg, self.data_dirs, self.progress, self.log = cfg, data_dirs, progress, log
-        self.items_per_step = cfg.batch_size
-
     def setup(self, resume, log):
         import torch
         from tqdm import tqdm

@@ -178,10 +178,6 @@ class SingleTask(TrainTask):
     unit = "crop"
     queue_size = 6
 
-    def __init__(self, cfg: TrainSingleConfig, data_dirs, progress: bool = True, log=print):
-        self.cfg, self.data_dirs, self.progress, self.log = cfg, data_dirs, progress, log
-        self.items_per_step = cfg.batch_size
-
     def setup(self, resume, log):
         import torch
         from tqdm import tqdm

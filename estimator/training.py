@@ -271,6 +271,10 @@ class TrainTask:
     device = None
     state: dict = {}
 
+    def __init__(self, cfg, data_dirs, progress: bool = True, log=print):
+        self.cfg, self.data_dirs, self.progress, self.log = cfg, data_dirs, progress, log
+        self.items_per_step = int(getattr(cfg, "batch_size", 1))
+
     def setup(self, resume: bool, log) -> None:
         raise NotImplementedError
 

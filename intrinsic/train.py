@@ -76,10 +76,6 @@ class IntrinsicTask(TrainTask):
     unit = "triplet"
     queue_size = 2
 
-    def __init__(self, cfg: TrainIntrinsicConfig, data_dirs, progress: bool = True, log=print):
-        self.cfg, self.data_dirs, self.progress, self.log = cfg, data_dirs, progress, log
-        self.items_per_step = cfg.batch_size
-
     def setup(self, resume, log):
         import torch
         from tqdm import tqdm

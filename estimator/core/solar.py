@@ -48,6 +48,17 @@ def parse_time(text: str) -> _dt.datetime:
     return t
 
 
+def _place_time(latitude_deg, longitude_deg, time, flag: str) -> tuple[float, float, _dt.datetime]:
+    """Checked latitude, longitude and an aware time; ``flag`` "--" names them as the CLI's options."""
+    lat = _finite(f"{flag}lat" if flag else "latitude", latitude_deg, -90.0, 90.0)
+    lon = _finite(f"{flag}lon" if flag else "longitude", longitude_deg, -180.0, 180.0)
+    if isinstance(time, str):
+        time = parse_time(time)
+    if time.tzinfo is None:
+        raise InputError(f"{flag}time: has no UTC offset")
+    return lat, lon, time
+
+
 def _finite(name: str, value: float, lo: float | None = None, hi: float | None = None) -> float:
     try:
         value = float(value)
@@ -73,16 +84,11 @@ def solar_position(
     import pandas as pd
     from pvlib import solarposition
 
-    lat = _finite("--lat", latitude_deg, -90.0, 90.0)
-    lon = _finite("--lon", longitude_deg, -180.0, 180.0)
+    lat, lon, time = _place_time(latitude_deg, longitude_deg, time, "--")
     elev = _finite("--elevation", elevation_m, -500.0, 10000.0)
     pres = _finite("--pressure", pressure_mbar, 1.0, 2000.0)
     temp = _finite("--temperature", temperature_c, -100.0, 100.0)
     dt = _finite("--delta-t", delta_t_s, -8000.0, 8000.0)
-    if isinstance(time, str):
-        time = parse_time(time)
-    if time.tzinfo is None:
-        raise InputError("--time: has no UTC offset")
     index = pd.DatetimeIndex([pd.Timestamp(time)])
     res = solarposition.spa_python(
         index, lat, lon, altitude=elev, pressure=pres * 100.0, temperature=temp, delta_t=dt,
@@ -104,12 +110,7 @@ def solar_position_noaa(latitude_deg: float, longitude_deg: float, time: _dt.dat
     in numpy alone, for the Blender add-on, which cannot carry pvlib and pandas. Against SPA it agrees to
     about 0.01 deg for years 1800 to 2200 (tests/test_solar.py checks it against pvlib). Refraction as
     Bennett's formula with SPA's pressure and temperature correction."""
-    lat = _finite("latitude", latitude_deg, -90.0, 90.0)
-    lon = _finite("longitude", longitude_deg, -180.0, 180.0)
-    if isinstance(time, str):
-        time = parse_time(time)
-    if time.tzinfo is None:
-        raise InputError("time: has no UTC offset")
+    lat, lon, time = _place_time(latitude_deg, longitude_deg, time, "")
     if not NOAA_YEARS[0] <= time.year <= NOAA_YEARS[1]:
         raise InputError(f"time: year {time.year} is outside {NOAA_YEARS[0]} to {NOAA_YEARS[1]}")
     utc = time.astimezone(_dt.timezone.utc).replace(tzinfo=None)
