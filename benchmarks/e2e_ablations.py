@@ -1,10 +1,10 @@
 """Ablations of the end-to-end model (Tables 4.5 to 4.7 analogues) at a fixed, short budget: loss terms,
 positional encoding (cyclic, standard sinusoidal, none) and the number of frames and crops. Each variant is
 the compact recipe with one switch changed, trained for the same number of steps (``--steps``, of 8
-sequences each) from the same start, then evaluated on the held-back panoramas (every 10th, cut into
+sequences each) from the same start, then evaluated on the validation panoramas (every val_every-th, cut into
 sequences as for evaluation). Prints a table and writes it to ``--out``/ablations.md.
 
-    python benchmarks/e2e_ablations.py --data data/train-pano data/train-pano-clouds --steps 120
+    python benchmarks/e2e_ablations.py --data data/train-pano-v2 --steps 120
 """
 
 import argparse
@@ -34,7 +34,7 @@ VARIANTS = {
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--data", nargs="+", required=True)
-    ap.add_argument("--recipe", default="estimator/recipes/train-e2e-compact.yaml")
+    ap.add_argument("--recipe", default="estimator/recipes/train-e2e-compact-v2.yaml")
     ap.add_argument("--steps", type=int, default=120, help="training steps per variant (default 120)")
     ap.add_argument("--out", default="runs/e2e-ablations")
     ap.add_argument("--only", nargs="*", help="variant names (substrings) to run")
@@ -53,7 +53,7 @@ def main():
         if not (run / "model.onnx").is_file():
             train(cfg, args.data, run, progress=False, log=lambda m: print(f"  [{slug}] {m}", file=sys.stderr))
         rep = evaluate_sequences(args.data, run / "model.onnx", run / "eval", seed=0, progress=False,
-                                 panorama_every=10, method="e2e")
+                                 panorama_every=base.val_every, method="e2e")
         st = rep["stats"]["e2e sequence"]
         rmse = rep["sky_rmse"].get("normalised", {})
         rows.append((name, st["median"], st["mean"], rep["token_std_deg"], sum(rmse.values()) / max(len(rmse), 1),

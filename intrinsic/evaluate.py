@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from estimator import dataset
 from estimator.core.crops import srgb_decode, srgb_encode
 from estimator.core.errors import InputError
 from estimator.core.geometry import angular_error_deg
@@ -30,6 +31,9 @@ def _to_u8(chw: np.ndarray, scale: float = 1.0) -> np.ndarray:
 
 def _ref_sun(folder: Path) -> np.ndarray:
     return np.asarray(json.loads((folder / "ref" / "meta.json").read_text())["sun_camera"], dtype=np.float64)
+
+
+ELEVATION_BANDS = {"el < 15": (-90.0, 15.0), "15 <= el < 35": (15.0, 35.0), "el >= 35": (35.0, 91.0)}
 
 
 def evaluate(checkpoint, data_dirs, out_dir="eval-intrinsic", grid_samples: int = 4) -> dict:
@@ -61,7 +65,7 @@ def evaluate(checkpoint, data_dirs, out_dir="eval-intrinsic", grid_samples: int 
         for split, fs in splits[d].items():
             if not fs:
                 continue
-            errs, truths = [], []
+            errs, truths, elevations = [], [], []
             m = {"albedo_si_mse": [], "shading_si_mse": [], "albedo_lmse": [], "shading_lmse": []}
             grid = []
             for f in fs:
@@ -77,6 +81,8 @@ def evaluate(checkpoint, data_dirs, out_dir="eval-intrinsic", grid_samples: int 
                 m["shading_lmse"].append(float(local_mse(S, gS, max(size // 14, 4), mask)))
                 errs.append(float(angular_error_deg(v[0].numpy(), t["sun"][0])))
                 truths.append(t["sun"][0])
+                sw = np.asarray(dataset.read_meta(f / dataset.TRIPLET_VIEWS[0])["sun_world"], dtype=np.float64)
+                elevations.append(float(np.degrees(np.arcsin(np.clip(sw[2] / np.linalg.norm(sw), -1, 1)))))
                 if len(grid) < grid_samples:
                     row = [_to_u8(t["I"][0]), _to_u8(A[0].numpy()), _to_u8(S[0].numpy(), 0.5), _to_u8(gA[0].numpy()),
                            _to_u8(gS[0].numpy(), 0.5)]
@@ -88,10 +94,17 @@ def evaluate(checkpoint, data_dirs, out_dir="eval-intrinsic", grid_samples: int 
             base = error_stats(base_errs)
             if split == reported:
                 base_held_back.append(base_errs)
+            el = np.asarray(elevations)
+            bands = {name: np.asarray(errs)[(el >= lo) & (el < hi)] for name, (lo, hi) in ELEVATION_BANDS.items()}
             report[key] = {"sun": st.as_dict(), "sun_mean_baseline": base.as_dict(),
+                           "sun_by_elevation": {b: {"n": int(len(e)), "median": float(np.median(e)) if len(e) else None}
+                                                for b, e in bands.items()},
                            **{k: float(np.mean(v)) for k, v in m.items()}, "triplets": len(fs)}
             lines.append(st.row(key) + f"  (mean-sun baseline median {base.median:.2f})   "
                          + "  ".join(f"{k} {np.mean(v):.4f}" for k, v in m.items()))
+            lines.append("    sun by elevation (median, n): " + ", ".join(
+                f"{b} {v['median']:.1f} ({v['n']})" if v["n"] else f"{b} - (0)"
+                for b, v in report[key]["sun_by_elevation"].items()))
             if grid:
                 png = out / f"grid_{Path(d).name}_{split}.png"
                 Image.fromarray(np.concatenate(grid, axis=0)).save(png)

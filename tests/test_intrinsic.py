@@ -160,6 +160,8 @@ def test_train_resume_eval_decompose(triplets, tmp_path):
     expected = np.median(np.degrees(np.arccos(np.clip(cos, -1, 1))))
     assert rep["ds/test"]["sun_mean_baseline"]["median"] == pytest.approx(expected, abs=1e-3)
     assert (tmp_path / "ev/grid_ds_test.png").is_file()
+    bands = rep["ds/train"]["sun_by_elevation"]
+    assert sum(b["n"] for b in bands.values()) == rep["ds/train"]["triplets"] and "sun by elevation" in r.stdout
     assert (tmp_path / "ev/cumulative_error.png").is_file() and (tmp_path / "ev/training_curves.png").is_file()
     img = next(triplets.glob("triplet_*/ref/image.png"))
     r = subprocess.run(base + ["decompose", str(img), "--checkpoint", str(run / "best.pt"), "--out", str(tmp_path / "d")],
