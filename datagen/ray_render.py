@@ -67,7 +67,16 @@ class Collector:
         self.workers.append((shard, pid))
 
     def is_done(self, index: int) -> bool:
-        return index in self.results or (self.out_dir / sample_name(self.kind, index)).exists()
+        if index in self.results:
+            return True
+        if (self.out_dir / sample_name(self.kind, index)).exists():
+            # whole on disk (samples are renamed into place when complete) from a worker that was killed
+            # before it reported: count it once, or its retry would skip it and it would never be reported
+            self.results[index] = {"index": index, "recovered": True, "wall_s": 0.0, "cycles_render_s": 0.0,
+                                   "cycles_total_s": 0.0, "renders": 0}
+            self.deliveries[index] = self.deliveries.get(index, 0) + 1
+            return True
+        return False
 
     def deliver(self, index: int, result: dict, archive: bytes | None = None) -> bool:
         self.deliveries[index] = self.deliveries.get(index, 0) + 1
