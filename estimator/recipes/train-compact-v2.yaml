@@ -2,13 +2,13 @@
 # 160-pixel-wide frames of the 1650 panoramas of train-panoramas-v2.yaml. Every 11th panorama (150) is the
 # validation split: early stopping and best epoch, nothing else. The camera response is widened to what real
 # cameras do: six tone curves (log and ACES included), vignetting, lens bloom around the sun, exposure from
-# dark to bright, stronger blur and JPEG. 12 epochs of 200 steps, about 28 minutes on the 2-core CPU (the
+# dark to bright, stronger blur and JPEG. 20 epochs of 200 steps, about 28 minutes on the 2-core CPU (the
 # one-cycle schedule is sized to finish, not cut by the time budget).
 model: compact
 batch_size: 64
 crops_per_frame: 4
 lr: 0.001
-epochs: 12
+epochs: 20
 steps_per_epoch: 200
 patience: 6
 max_minutes: 32

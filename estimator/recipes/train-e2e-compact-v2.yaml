@@ -2,7 +2,7 @@
 # best.pt starts its trunk): the compact config, 8 frames x 4 crops per sequence cut from the 1650 panoramas
 # of train-panoramas-v2.yaml, every 11th panorama (150) held back for validation (early stopping, best epoch),
 # panning over arcs of 30 to 360 deg, L_light = L_sun + L_param plus 0.3 x L_sun on every token, and the same
-# widened camera response as train-compact-v2.yaml. 12 epochs of 60 steps, about 28 minutes on the 2-core
+# widened camera response as train-compact-v2.yaml. 16 epochs of 60 steps, about 28 minutes on the 2-core
 # CPU.
 model: compact
 frames: 8
@@ -10,7 +10,7 @@ crops_per_frame: 4
 batch_size: 8
 lr: 0.0005
 backbone_lr: 0.0001
-epochs: 12
+epochs: 16
 steps_per_epoch: 60
 patience: 6
 max_minutes: 32
