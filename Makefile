@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-fast install models intrinsic fusion clean
+.PHONY: demo test test-fast install model model-e2e models-v2 intrinsic fusion clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -28,22 +28,32 @@ test-fast: $(STAMP)
 clean:
 	rm -rf $(VENV) build *.egg-info
 
-# The shipped networks' recipe (docs/results.md): render 1650 training panoramas (about 1.6 h here), train the
-# four-stage network (28 min) and then the end-to-end model from its trunk (28 min), ship both, then `make
-# fusion`: calibrate the fusion on the validation footage and report the test footage once, which writes
-# both splits' figures into the fusion card and each network's card (what --method auto compares).
+# The shipped networks' recipes: 170 training panoramas, the four-stage network (45 min here), then the
+# end-to-end model from its run (42 min). `make fusion` then records both networks' validation and test
+# figures into their cards (what --method auto compares).
 DATA ?= data
-RUN ?= runs/sunnet-compact-v2
-E2E_RUN ?= runs/e2e-compact-v2
-models: $(STAMP)
-	$(BIN)/sunlit render estimator/recipes/train-panoramas-v2.yaml --out $(DATA)/train-pano-v2 --count 1650 --seed 2000 --workers 2 --resume
-	$(BIN)/sunlit train single estimator/recipes/train-compact-v2.yaml --data $(DATA)/train-pano-v2 --out $(RUN)
+RUN ?= runs/sunnet-compact
+E2E_RUN ?= runs/e2e-compact
+model: $(STAMP)
+	$(BIN)/sunlit render estimator/recipes/train-panoramas.yaml --out $(DATA)/train-pano --count 131 --seed 1000 --resume
+	$(BIN)/sunlit render estimator/recipes/train-panoramas-clouds.yaml --out $(DATA)/train-pano-clouds --count 39 --seed 2000 --resume
+	$(BIN)/sunlit train single estimator/recipes/train-compact.yaml --data $(DATA)/train-pano $(DATA)/train-pano-clouds --out $(RUN)
 	cp $(RUN)/model.onnx estimator/assets/sunnet-compact.onnx
 	cp $(RUN)/model.json estimator/assets/sunnet-compact.json
-	$(BIN)/sunlit train e2e estimator/recipes/train-e2e-compact-v2.yaml --data $(DATA)/train-pano-v2 --out $(E2E_RUN)
+
+model-e2e: $(STAMP)
+	$(BIN)/sunlit train e2e estimator/recipes/train-e2e-compact.yaml --data $(DATA)/train-pano $(DATA)/train-pano-clouds --out $(E2E_RUN)
 	cp $(E2E_RUN)/model.onnx estimator/assets/e2e-compact.onnx
 	cp $(E2E_RUN)/model.json estimator/assets/e2e-compact.json
-	$(MAKE) fusion
+
+# The second-generation candidates (docs/results.md): 1650 realistic training panoramas (86 min here), the
+# four-stage network (28 min), the end-to-end model from its trunk (28 min), into runs/ only. They ship (copy
+# into estimator/assets/, then `make fusion`) only where the validation footage says they beat the shipped
+# ones; on the first run it did not, so the test footage was not spent on them.
+models-v2: $(STAMP)
+	$(BIN)/sunlit render estimator/recipes/train-panoramas-v2.yaml --out $(DATA)/train-pano-v2 --count 1650 --seed 2000 --workers 2 --resume
+	$(BIN)/sunlit train single estimator/recipes/train-compact-v2.yaml --data $(DATA)/train-pano-v2 --out runs/sunnet-compact-v2
+	$(BIN)/sunlit train e2e estimator/recipes/train-e2e-compact-v2.yaml --data $(DATA)/train-pano-v2 --out runs/e2e-compact-v2
 
 # The Chapter 3 experiment (docs/results.md): render primitive and realistic triplets at 128x128, train the
 # compact U-Net for 65 minutes, report Table 3.1's statistics and the decomposition errors per dataset and split.
@@ -64,5 +74,5 @@ fusion: $(STAMP)
 	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --develop $(DATA)/val-seq
 	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --out $(DATA)/test-seq --count 40 --seed 81000 --resume
 	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --develop $(DATA)/test-seq
-	$(BIN)/sunlit eval estimator --method fused --data $(DATA)/val-seq --out docs/eval/fused-validation --calibrate --record-fusion-card validation
-	$(BIN)/sunlit eval estimator --method fused --data $(DATA)/test-seq --out docs/eval/fused-test --record-fusion-card test
+	$(BIN)/sunlit eval estimator --method fused --data $(DATA)/val-seq --out docs/eval/fused-validation-models-v1 --calibrate --record-fusion-card validation
+	$(BIN)/sunlit eval estimator --method fused --data $(DATA)/test-seq --out docs/eval/fused-test-models-v1 --record-fusion-card test
