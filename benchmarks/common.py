@@ -15,3 +15,15 @@ def timeit(fn, reps: int) -> float:
     for _ in range(reps):
         fn()
     return (time.perf_counter() - t) / reps
+
+
+def ablation_runs(variants: dict, only, out):
+    """(name, change, run folder) of each ablation variant that ``--only`` (substrings) keeps, one folder
+    per variant under ``out``."""
+    from pathlib import Path
+
+    for name, change in variants.items():
+        if only and not any(s in name for s in only):
+            continue
+        slug = "".join(c if c.isalnum() else "-" for c in name).strip("-")[:40]
+        yield name, change, Path(out) / slug

@@ -14,8 +14,8 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from common import ablation_runs  # noqa: E402  (also: repository root on the path, single-threaded OpenBLAS)
 
 from estimator.evaluate import evaluate_sequences  # noqa: E402
 from estimator.train_e2e import load_train_config, train  # noqa: E402
@@ -43,11 +43,8 @@ def main():
     out.mkdir(parents=True, exist_ok=True)
     base = load_train_config(args.recipe)
     rows = []
-    for name, change in VARIANTS.items():
-        if args.only and not any(s in name for s in args.only):
-            continue
-        slug = "".join(c if c.isalnum() else "-" for c in name).strip("-")[:40]
-        run = out / slug
+    for name, change, run in ablation_runs(VARIANTS, args.only, out):
+        slug = run.name
         cfg = replace(base, **change, max_minutes=0.0, epochs=max(1, args.steps // 20), steps_per_epoch=20,
                       patience=100)
         if not (run / "model.onnx").is_file():

@@ -250,16 +250,6 @@ def sun_lamp(sun_world, turbidity: float, sky: dict | None = None) -> SunLamp:
                    f"a clear sky's sun-to-sky ratio at {el:.0f} deg and turbidity {T:.1f} (Ineichen-Perez)")
 
 
-def sun_rotation_for_scattering_sky(sun_world) -> tuple[float, float]:
-    """(sun_elevation, sun_rotation) in radians for Blender's scattering skies: rotation = atan2(dx, dy)."""
-    s = np.asarray(sun_world, dtype=np.float64)
-    return math.asin(float(np.clip(s[2] / np.linalg.norm(s), -1, 1))), math.atan2(float(s[0]), float(s[1]))
-
-
-__all__ = ["ImageSun", "find_image_sun", "Alignment", "align_mapping", "SunLamp", "sun_lamp", "sun_vector",
-           "ineichen_clear_sky", "euler_xyz_matrix", "matrix_euler_xyz"]
-
-
 # ------------------------------------------------------------------------------------ place and time
 
 
