@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-fast install model model-e2e models-v2 intrinsic fusion clean
+.PHONY: demo test test-fast install model model-e2e models-v2 triplets intrinsic ablations fusion clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -55,14 +55,24 @@ models-v2: $(STAMP)
 	$(BIN)/sunlit train single estimator/recipes/train-compact-v2.yaml --data $(DATA)/train-pano-v2 --out runs/sunnet-compact-v2
 	$(BIN)/sunlit train e2e estimator/recipes/train-e2e-compact-v2.yaml --data $(DATA)/train-pano-v2 --out runs/e2e-compact-v2
 
-# The Chapter 3 experiment (docs/results.md): render primitive and realistic triplets at 128x128, train the
-# compact U-Net for 65 minutes, report Table 3.1's statistics and the decomposition errors per dataset and split.
+# The Chapter 3 experiment and the shipped intrinsic model (docs/results.md): 480 primitive and 240 realistic
+# triplets at 128x128 (about 55 min here with 2 workers), the compact U-Net for 30 minutes, Table 3.1's
+# statistics per dataset and split, recorded into the card; the model ships as intrinsic/assets/intrinsic-compact.*
 INTRINSIC_RUN ?= runs/intrinsic-compact
-intrinsic: $(STAMP)
-	$(BIN)/sunlit render intrinsic/recipes/primitive-128.yaml --out $(DATA)/tri-prim --count 800 --seed 300 --resume
-	$(BIN)/sunlit render intrinsic/recipes/realistic-128.yaml --out $(DATA)/tri-real --count 500 --seed 400 --resume
-	$(BIN)/sunlit train intrinsic intrinsic/recipes/train-compact.yaml --data $(DATA)/tri-prim $(DATA)/tri-real --out $(INTRINSIC_RUN)
-	$(BIN)/sunlit eval intrinsic --checkpoint $(INTRINSIC_RUN)/best.pt --data $(DATA)/tri-prim $(DATA)/tri-real --out $(INTRINSIC_RUN)/eval
+TRIPLETS := $(DATA)/tri-prim $(DATA)/tri-real
+triplets: $(STAMP)
+	$(BIN)/sunlit render intrinsic/recipes/primitive-128.yaml --out $(DATA)/tri-prim --count 480 --seed 300 --workers 2 --resume
+	$(BIN)/sunlit render intrinsic/recipes/realistic-128.yaml --out $(DATA)/tri-real --count 240 --seed 400 --workers 2 --resume
+
+intrinsic: triplets
+	$(BIN)/sunlit train intrinsic intrinsic/recipes/train-compact.yaml --data $(TRIPLETS) --out $(INTRINSIC_RUN) $(if $(wildcard $(INTRINSIC_RUN)/last.pt),--resume)
+	$(BIN)/sunlit eval intrinsic --checkpoint $(INTRINSIC_RUN)/best.pt --data $(TRIPLETS) --out docs/eval/intrinsic --record-card
+	cp $(INTRINSIC_RUN)/model.onnx intrinsic/assets/intrinsic-compact.onnx
+	cp $(INTRINSIC_RUN)/model.json intrinsic/assets/intrinsic-compact.json
+
+# Section 3.5's ablations (docs/results.md): four variants of the recipe, 10 minutes of training each.
+ablations: triplets
+	$(BIN)/python benchmarks/intrinsic_ablations.py --data $(TRIPLETS) --minutes 10 --out runs/intrinsic-ablations
 
 # The fusion's calibration (docs/cues.md): render the validation and test footage (a scene family, sky and
 # camera responses that no training recipe uses; about 25 + 20 minutes here), calibrate on validation, report

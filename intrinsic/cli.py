@@ -19,11 +19,16 @@ def register(sub, groups: dict) -> None:
     e.add_argument("--checkpoint", required=True)
     e.add_argument("--data", nargs="+", required=True)
     e.add_argument("--out", default="eval-intrinsic")
+    e.add_argument("--record-card", action="store_true",
+                   help="write the validation and test figures into the card beside the checkpoint (model.json)")
     e.set_defaults(func=cmd_eval)
     d = sub.add_parser("decompose", help="albedo, shading and sun estimate for images (Chapter 3 model)",
-                       description="Write <name>_albedo/_shading (.exr and .png) and decompose.json.")
-    d.add_argument("images", nargs="+")
-    d.add_argument("--checkpoint", required=True)
+                       description="Write <name>_albedo/_shading (.exr and .png) and decompose.json (the sun in "
+                                   "each image's camera frame). Uses the shipped compact model unless --checkpoint "
+                                   "names another.")
+    d.add_argument("images", nargs="+", help="sRGB images (.png, .jpg) or linear .exr")
+    d.add_argument("--checkpoint", help="a run's model.onnx (beside its model.json) or best.pt (needs sunlit[train]); "
+                                        "default: the shipped intrinsic-compact model")
     d.add_argument("--out", required=True)
     d.set_defaults(func=cmd_decompose)
 
@@ -37,12 +42,19 @@ def cmd_train(args) -> int:
 
 
 def cmd_eval(args) -> int:
+    from pathlib import Path
+
     from estimator.outputs import check_output_dir
 
     check_output_dir(args.out, "--out")
-    from .evaluate import evaluate
+    from .evaluate import evaluate, record_card
 
-    print(evaluate(args.checkpoint, args.data, args.out)["text"])
+    report = evaluate(args.checkpoint, args.data, args.out)
+    print(report["text"])
+    if args.record_card:
+        card = Path(args.checkpoint).parent / "model.json"
+        record_card(report, card)
+        print(f"recorded the validation and test figures in {card}")
     return 0
 
 
@@ -52,7 +64,8 @@ def cmd_decompose(args) -> int:
     check_output_dir(args.out, "--out")
     from .evaluate import decompose
 
-    for r in decompose(args.images, args.checkpoint, args.out):
+    results = decompose(args.images, args.checkpoint, args.out)
+    for r in results:
         print(f"{r['image']}: sun_camera {[round(x, 4) for x in r['sun_camera']]}")
-    print(f"wrote {args.out}")
+    print(f"wrote {args.out} (model: {results[0]['model']})")
     return 0

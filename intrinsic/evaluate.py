@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from estimator import dataset
-from estimator.core.crops import srgb_decode, srgb_encode
+from estimator.core.crops import srgb_encode
 from estimator.core.errors import InputError
 from estimator.core.geometry import angular_error_deg
 from estimator.plots import plot_training_log
@@ -22,7 +22,7 @@ from estimator.stats import error_stats, plot_cumulative
 
 from estimator.training import split_name
 
-from .data import exposure_scale, find_triplets, input_white, load_triplet
+from .data import find_triplets, load_triplet
 
 
 def _to_u8(chw: np.ndarray, scale: float = 1.0) -> np.ndarray:
@@ -123,24 +123,35 @@ def evaluate(checkpoint, data_dirs, out_dir="eval-intrinsic", grid_samples: int 
     return report
 
 
+def record_card(report: dict, card_path: Path) -> dict:
+    """Write the report's validation and test figures (per dataset: sun statistics, sun by elevation band,
+    decomposition errors) into the card ``card_path`` (a run's model.json, written by training)."""
+    card_path = Path(card_path)
+    if not card_path.is_file():
+        raise InputError(f"--record-card: no card {card_path} (train the run to its end first)")
+    card = json.loads(card_path.read_text())
+    for split in ("validation", "test"):
+        block = {key.split("/")[0]: {"triplets": r["triplets"], "sun": r["sun"], "sun_by_elevation": r["sun_by_elevation"],
+                                     **{k: r[k] for k in ("albedo_si_mse", "shading_si_mse", "albedo_lmse", "shading_lmse")}}
+                 for key, r in report.items() if isinstance(r, dict) and key.endswith("/" + split)}
+        if block:
+            card[split] = block
+    tmp = card_path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(card, indent=2))
+    tmp.replace(card_path)
+    return card
+
+
 def decompose(images, checkpoint, out_dir) -> list[dict]:
-    """Albedo and shading images plus the sun estimate (camera frame) for any sRGB or EXR image."""
-    import torch
+    """Albedo and shading images plus the sun estimate (camera frame) for any sRGB or EXR image, with the
+    shipped model (``checkpoint`` None), an exported ``model.onnx`` or a ``.pt`` checkpoint."""
     from PIL import Image
 
-    from estimator.core.crops import resample
     from estimator.exr import read_exr, write_exr
 
-    from .train import load_model
+    from .infer import load
 
-    model, ck = load_model(checkpoint)
-    size = model.cfg.input_size
-    srgb_model = ck["train_config"]["input"] == "srgb"
-    white = input_white(ck["train_config"].get("clip", 0.0))
-
-    def exposed(lin):  # as in training (data.py), without a geometry mask: the whole image's mean
-        return np.clip(lin * exposure_scale(lin), 0, white).astype(np.float32)
-
+    model = load(checkpoint)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     results = []
@@ -148,26 +159,20 @@ def decompose(images, checkpoint, out_dir) -> list[dict]:
         if not path.is_file():
             raise InputError(f"{path}: no such image")
         if path.suffix.lower() == ".exr":
-            lin = read_exr(path)[..., :3]
-            x = exposed(lin)
-            if srgb_model:
-                x = srgb_encode(x).astype(np.float32)
+            x = model.prepare(read_exr(path), linear=True)
         else:
             try:
-                x = np.asarray(Image.open(path).convert("RGB"), dtype=np.float32) / 255.0
+                img = np.asarray(Image.open(path).convert("RGB"), dtype=np.float32) / 255.0
             except OSError as exc:
                 raise InputError(f"{path}: unreadable image ({exc})") from exc
-            if not srgb_model:
-                x = exposed(srgb_decode(x))
-        xt = torch.from_numpy(resample(x, size, size).transpose(2, 0, 1).copy())[None].float()
-        with torch.no_grad():
-            A, S, v = model(xt)
+            x = model.prepare(img, linear=False)
+        A, S, v = model.predict(x[None])
         stem = out / path.stem
-        write_exr(f"{stem}_albedo.exr", A[0].numpy().transpose(1, 2, 0))
-        write_exr(f"{stem}_shading.exr", S[0].numpy().transpose(1, 2, 0))
-        Image.fromarray(_to_u8(A[0].numpy())).save(f"{stem}_albedo.png")
-        Image.fromarray(_to_u8(S[0].numpy(), 0.5)).save(f"{stem}_shading.png")
-        sun = v[0].numpy() / max(float(np.linalg.norm(v[0].numpy())), 1e-9)
-        results.append({"image": str(path), "sun_camera": [float(s) for s in sun]})
+        write_exr(f"{stem}_albedo.exr", A[0].transpose(1, 2, 0))
+        write_exr(f"{stem}_shading.exr", S[0].transpose(1, 2, 0))
+        Image.fromarray(_to_u8(A[0])).save(f"{stem}_albedo.png")
+        Image.fromarray(_to_u8(S[0], 0.5)).save(f"{stem}_shading.png")
+        sun = v[0] / max(float(np.linalg.norm(v[0])), 1e-9)
+        results.append({"image": str(path), "sun_camera": [float(s) for s in sun], "model": model.source})
     (out / "decompose.json").write_text(json.dumps(results, indent=2))
     return results

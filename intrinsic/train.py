@@ -149,8 +149,12 @@ class IntrinsicTask(TrainTask):
                "train_seconds": summary["train_seconds"], "device": summary["device"],
                "throughput": summary["throughput"]}
         if (run_dir / "best.pt").is_file():
-            best, _ = load_model(run_dir / "best.pt")
+            best, ck = load_model(run_dir / "best.pt")
             out["onnx_max_abs_diff"] = export_onnx(best, run_dir / "model.onnx")
+            card = card_of(best, ck["train_config"])
+            card["training"] = {**out, "best_epoch": ck["state"]["epoch"], "data": [Path(d).name for d in self.data_dirs],
+                                "config": ck["train_config"]}
+            (run_dir / "model.json").write_text(json.dumps(card, indent=2))
         (run_dir / "summary.json").write_text(json.dumps(out, indent=2))
         self.log(f"{summary['stop']}; best validation loss {summary['best']:.4f}")
         return out
@@ -162,8 +166,10 @@ def train(cfg: TrainIntrinsicConfig, data_dirs, run_dir, resume=False, progress=
 
 
 def export_onnx(model, path: Path, batches=(1, 3)) -> float:
-    """Export (inputs ``image`` N x 3 x S x S; outputs ``albedo``, ``shading``, ``sun``) with a dynamic batch
-    axis; returns the largest |torch - ONNX Runtime| over random batches of the sizes in ``batches``."""
+    """Export (inputs ``image`` N x 3 x H x W; outputs ``albedo``, ``shading``, ``sun``) with dynamic batch,
+    height and width (the network is fully convolutional up to its mean-pooled sun head: H and W multiples of
+    2**depth); returns the largest |torch - ONNX Runtime| over random batches of the sizes in ``batches``, the
+    first square, the others twice as wide as high."""
     import onnxruntime as ort
     import torch
 
@@ -171,18 +177,29 @@ def export_onnx(model, path: Path, batches=(1, 3)) -> float:
     size = model.cfg.input_size
     torch.onnx.export(model, torch.rand(1, 3, size, size), str(path), input_names=["image"],
                       output_names=["albedo", "shading", "sun"],
-                      dynamic_axes={k: {0: "batch"} for k in ("image", "albedo", "shading", "sun")},
+                      dynamic_axes={"image": {0: "batch", 2: "height", 3: "width"}, "sun": {0: "batch"},
+                                    **{k: {0: "batch", 2: "height", 3: "width"} for k in ("albedo", "shading")}},
                       opset_version=17, dynamo=False)
     sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     g = torch.Generator().manual_seed(0)
     worst = 0.0
-    for n in batches:
-        x = torch.rand(n, 3, size, size, generator=g)
+    for i, n in enumerate(batches):
+        x = torch.rand(n, 3, size, size * (1 if i == 0 else 2), generator=g)
         with torch.no_grad():
             ref = [t.numpy() for t in model(x)]
         got = sess.run(None, {"image": x.numpy()})
         worst = max(worst, max(float(np.abs(a - b).max()) for a, b in zip(ref, got)))
     return worst
+
+
+def card_of(model, train_config: dict) -> dict:
+    """What inference needs to know of a model (``infer.IntrinsicModel``): its input kind, size and white point."""
+    return {"name": "intrinsic-" + train_config["model"], "model": train_config["model"],
+            "input": train_config["input"], "input_size": int(model.cfg.input_size),
+            "clip": float(train_config.get("clip", 0.0)),
+            "parameters": int(sum(p.numel() for p in model.parameters())),
+            "outputs": {"albedo": "N x 3 x S x S", "shading": "N x 3 x S x S (scaled linear)",
+                        "sun": "N x 3, camera frame (+X right, +Y up, -Z forward), unnormalised"}}
 
 
 def load_model(checkpoint: str | Path):

@@ -145,8 +145,11 @@ def test_train_resume_eval_decompose(triplets, tmp_path):
     x = torch.rand(1, 3, 32, 32)
     with torch.no_grad():
         assert all(torch.equal(a, b) for a, b in zip(m1(x), m2(x)))  # reloads to identical outputs
+    card = json.loads((run / "model.json").read_text())
+    assert card["input_size"] == m1.cfg.input_size and card["training"]["train_triplets"] == summary["train_triplets"]
+    assert "validation" not in card
     r = subprocess.run(base + ["eval", "intrinsic", "--checkpoint", str(run / "best.pt"), "--data", str(triplets),
-                               "--out", str(tmp_path / "ev")], capture_output=True, text=True)
+                               "--out", str(tmp_path / "ev"), "--record-card"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     rep = json.loads((tmp_path / "ev/report.json").read_text())
     # three disjoint splits: indices 0 and 10 validate (they pick best.pt), 5 tests, the rest train
@@ -168,3 +171,17 @@ def test_train_resume_eval_decompose(triplets, tmp_path):
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "d/image_albedo.exr").is_file() and (tmp_path / "d/image_shading.png").is_file()
+    card = json.loads((run / "model.json").read_text())  # the eval's figures, recorded
+    assert card["test"]["ds"]["sun"]["median"] == rep["ds/test"]["sun"]["median"]
+    assert card["validation"]["ds"]["triplets"] == 2 and card["input"] == "linear"
+    # the exported model.onnx (beside its card) decomposes as best.pt does
+    r = subprocess.run(base + ["decompose", str(img), "--checkpoint", str(run / "model.onnx"), "--out", str(tmp_path / "o")],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    from estimator.exr import read_exr
+
+    for name in ("image_albedo.exr", "image_shading.exr"):
+        np.testing.assert_allclose(read_exr(tmp_path / "o" / name), read_exr(tmp_path / "d" / name), atol=1e-4)
+    sun_pt = json.loads((tmp_path / "d/decompose.json").read_text())[0]["sun_camera"]
+    sun_onnx = json.loads((tmp_path / "o/decompose.json").read_text())[0]["sun_camera"]
+    np.testing.assert_allclose(sun_onnx, sun_pt, atol=1e-4)
