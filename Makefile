@@ -56,7 +56,7 @@ models-v2: $(STAMP)
 	$(BIN)/sunlit train e2e estimator/recipes/train-e2e-compact-v2.yaml --data $(DATA)/train-pano-v2 --out runs/e2e-compact-v2
 
 # The Chapter 3 experiment and the shipped intrinsic model (docs/results.md): 480 primitive and 240 realistic
-# triplets at 128x128 (about 55 min here with 2 workers), the compact U-Net for 30 minutes, Table 3.1's
+# triplets at 128x128 (about 67 min here with 2 workers), the compact U-Net for 20 minutes, Table 3.1's
 # statistics per dataset and split, recorded into the card; the model ships as intrinsic/assets/intrinsic-compact.*
 INTRINSIC_RUN ?= runs/intrinsic-compact
 TRIPLETS := $(DATA)/tri-prim $(DATA)/tri-real

@@ -5,7 +5,11 @@ the sequence median / mean in degrees and the share within 15 and 30 deg, overal
     python benchmarks/results_tables.py "old models=docs/eval/fused-test-models-v1/report.json:four-stage,e2e" \\
         "new models=docs/eval/fused-test/report.json:four-stage,e2e,fused (e2e)"
 
-Each argument is LABEL=REPORT[:METHOD,METHOD...] (all methods when none are named).
+Each argument is LABEL=REPORT[:METHOD,METHOD...] (all methods when none are named). ``--intrinsic
+REPORT`` instead prints Table 3.1's analogue from a ``sunlit eval intrinsic`` report, one row per dataset
+and split, test first:
+
+    python benchmarks/results_tables.py --intrinsic docs/eval/intrinsic/report.json
 """
 
 import argparse
@@ -30,11 +34,36 @@ def cell(g: dict | None) -> str:
     return f"{g['median']:.1f} / {g['mean']:.1f}, {g['within_15']:.0f} / {g['within_30']:.0f}"
 
 
+def intrinsic_table(path: str) -> str:
+    rep = json.loads(Path(path).read_text())
+    order = {"test": 0, "validation": 1, "train": 2}
+    keys = sorted((k for k, v in rep.items() if isinstance(v, dict) and "sun" in v),
+                  key=lambda k: (order.get(k.split("/")[1], 3), k))
+    bands = ["el < 15", "15 <= el < 35", "el >= 35"]
+    out = ["| dataset / split | triplets | median | mean | min | max | mean-sun baseline median | "
+           + " | ".join(f"median, {b}" for b in bands) + " | albedo si-MSE | albedo LMSE | shading si-MSE |",
+           "|---|---|---|---|---|---|---|" + "---|" * (len(bands) + 3)]
+    for k in keys:
+        r, s = rep[k], rep[k]["sun"]
+        by = r["sun_by_elevation"]
+        band = [f"{by[b]['median']:.1f} ({by[b]['n']})" if by[b]["n"] else "-" for b in bands]
+        out.append(f"| {k} | {r['triplets']} | {s['median']:.2f} | {s['mean']:.2f} | {s['min']:.2f} | {s['max']:.2f} | "
+                   f"{r['sun_mean_baseline']['median']:.2f} | " + " | ".join(band)
+                   + f" | {r['albedo_si_mse']:.4f} | {r['albedo_lmse']:.4f} | {r['shading_si_mse']:.2f} |")
+    return "\n".join(out)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("specs", nargs="+", help="LABEL=REPORT[:METHOD,...]")
+    ap.add_argument("specs", nargs="*", help="LABEL=REPORT[:METHOD,...]")
     ap.add_argument("--groups", nargs="*", default=GROUPS)
+    ap.add_argument("--intrinsic", metavar="REPORT", help="Table 3.1's analogue from a sunlit eval intrinsic report")
     a = ap.parse_args()
+    if a.intrinsic:
+        print(intrinsic_table(a.intrinsic))
+        return
+    if not a.specs:
+        ap.error("give LABEL=REPORT specs or --intrinsic REPORT")
     table = [r for s in a.specs for r in rows(s)]
     print("Sequence error: median / mean (deg), % within 15 / 30 deg; n per group in the header.\n")
     first = table[0][2]

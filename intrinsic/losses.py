@@ -23,6 +23,15 @@ def lighting_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     return (1.0 - (pred * target).sum(dim=1) / pred.norm(dim=1).clamp_min(1e-8)).mean()
 
 
+def supervised_shading_target(gt_shading: torch.Tensor, gt_albedo: torch.Tensor, white: float) -> torch.Tensor:
+    """The shading that direct supervision asks for: the ground truth, capped where albedo x shading would pass
+    the white point ``white`` (> 0) of the clipped reconstruction target, so that A x S_target is that target.
+    Unclipped, a few sunlit shading peaks (up to 165 where the image's mean is 0.18) make up nearly all of the MSE."""
+    if white <= 0:
+        return gt_shading
+    return torch.minimum(gt_shading, white / gt_albedo.clamp_min(1e-3))
+
+
 def total_loss(A, S, I, suns, sun_gt, w_recon=1.0, w_light=1.0, gt_albedo=None, gt_shading=None,
                w_supervised=0.0) -> dict[str, torch.Tensor]:
     terms = recon_terms(A, S, I)

@@ -57,14 +57,15 @@ def masked(t, mask):
 
 
 def step_losses(model, batch, cfg: TrainIntrinsicConfig):
-    from .losses import total_loss
+    from .losses import supervised_shading_target, total_loss
 
     outs = [model(x) for x in batch["x"]]  # shared weights: the Siamese branches are one network
     m = batch["mask"]
     A = masked([o[0] for o in outs], m)
     S = masked([o[1] for o in outs], m)
+    gt_S = [supervised_shading_target(s, a, cfg.clip) for s, a in zip(batch["S"], batch["A"])]
     return total_loss(A, S, masked(batch["I"], m), [o[2] for o in outs], batch["sun"], cfg.w_recon, cfg.w_light,
-                      masked(batch["A"], m), masked(batch["S"], m), cfg.w_supervised), outs
+                      masked(batch["A"], m), masked(gt_S, m), cfg.w_supervised), outs
 
 
 class IntrinsicTask(TrainTask):

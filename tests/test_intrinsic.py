@@ -32,6 +32,17 @@ def test_losses_zero_for_perfect_and_grow_for_wrong():
     assert float(si_mse(A[0] * 4, A[0]).max()) < 1e-10  # scale-invariant
 
 
+def test_supervised_shading_target_matches_the_clipped_reconstruction_target():
+    from intrinsic.losses import supervised_shading_target
+
+    g = torch.Generator().manual_seed(1)
+    A, S = torch.rand(2, 3, 8, 8, generator=g), torch.rand(2, 3, 8, 8, generator=g) * 40  # sunlit peaks
+    t = supervised_shading_target(S, A, 4.0)
+    torch.testing.assert_close(A * t, torch.clamp(A * S, max=4.0))  # A x S_target is the clipped image
+    assert torch.equal(t[A * S <= 4.0], S[A * S <= 4.0])  # below the white point nothing changes
+    assert torch.equal(supervised_shading_target(S, A, 0.0), S)  # unclipped recipes keep the raw passes
+
+
 def test_local_mse_is_the_mean_of_windowed_scale_invariant_errors():
     from intrinsic.losses import local_mse
 
