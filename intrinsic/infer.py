@@ -25,10 +25,10 @@ SHIPPED = ASSETS / "intrinsic-compact.onnx"
 
 
 class IntrinsicModel:
-    """``predict(x)`` on N x 3 x S x S network inputs gives (albedo, shading, sun) as numpy arrays."""
+    """``predict(x)`` on N x 3 x H x W network inputs gives (albedo, shading, sun) as numpy arrays."""
 
     def __init__(self, card: dict, run, source: str):
-        self.card, self._run, self.source = card, run, source
+        self._run, self.source = run, source
         self.input_size = int(card["input_size"])
         self.input = card["input"]
         self.clip = float(card.get("clip", 0.0))
@@ -37,7 +37,8 @@ class IntrinsicModel:
         return self._run(np.ascontiguousarray(x, dtype=np.float32))
 
     def prepare(self, image: np.ndarray, linear: bool) -> np.ndarray:
-        """The 3 x S x S network input for an H x W x 3 image (linear radiance, or sRGB in 0..1)."""
+        """The 3 x h x w network input (``network_shape``) for an H x W x 3 image (linear radiance, or sRGB in
+        0..1)."""
         white = input_white(self.clip)
 
         def exposed(lin):  # without a geometry mask: the whole image's mean

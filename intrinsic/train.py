@@ -178,8 +178,8 @@ def export_onnx(model, path: Path, batches=(1, 3)) -> float:
     size = model.cfg.input_size
     torch.onnx.export(model, torch.rand(1, 3, size, size), str(path), input_names=["image"],
                       output_names=["albedo", "shading", "sun"],
-                      dynamic_axes={"image": {0: "batch", 2: "height", 3: "width"}, "sun": {0: "batch"},
-                                    **{k: {0: "batch", 2: "height", 3: "width"} for k in ("albedo", "shading")}},
+                      dynamic_axes={"sun": {0: "batch"},
+                                    **{k: {0: "batch", 2: "height", 3: "width"} for k in ("image", "albedo", "shading")}},
                       opset_version=17, dynamo=False)
     sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     g = torch.Generator().manual_seed(0)
@@ -199,7 +199,7 @@ def card_of(model, train_config: dict) -> dict:
             "input": train_config["input"], "input_size": int(model.cfg.input_size),
             "clip": float(train_config.get("clip", 0.0)),
             "parameters": int(sum(p.numel() for p in model.parameters())),
-            "outputs": {"albedo": "N x 3 x S x S", "shading": "N x 3 x S x S (scaled linear)",
+            "outputs": {"albedo": "N x 3 x H x W", "shading": "N x 3 x H x W (scaled linear)",
                         "sun": "N x 3, camera frame (+X right, +Y up, -Z forward), unnormalised"}}
 
 
