@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-fast install model model-e2e models-v2 triplets intrinsic ablations fusion clean
+.PHONY: demo test test-fast install model model-e2e models-v2 finetune-v2 triplets intrinsic ablations fusion clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -54,6 +54,15 @@ models-v2: $(STAMP)
 	$(BIN)/sunlit render estimator/recipes/train-panoramas-v2.yaml --out $(DATA)/train-pano-v2 --count 1650 --seed 2000 --workers 2 --resume
 	$(BIN)/sunlit train single estimator/recipes/train-compact-v2.yaml --data $(DATA)/train-pano-v2 --out runs/sunnet-compact-v2
 	$(BIN)/sunlit train e2e estimator/recipes/train-e2e-compact-v2.yaml --data $(DATA)/train-pano-v2 --out runs/e2e-compact-v2
+
+# The second-generation networks by fine-tuning (docs/results.md): the same 1650 panoramas, then the first
+# shipped networks (estimator/assets/v1/, rebuilt in torch from their ONNX files) trained on them, the
+# four-stage network for about 16 min and the end-to-end model for about 18 min, into runs/ only; they ship as
+# models-v2 says.
+finetune-v2: $(STAMP)
+	$(BIN)/sunlit render estimator/recipes/train-panoramas-v2.yaml --out $(DATA)/train-pano-v2 --count 1650 --seed 2000 --workers 2 --resume
+	$(BIN)/sunlit train single estimator/recipes/finetune-compact-v2.yaml --data $(DATA)/train-pano-v2 --out runs/sunnet-finetune-v2
+	$(BIN)/sunlit train e2e estimator/recipes/finetune-e2e-compact-v2.yaml --data $(DATA)/train-pano-v2 --out runs/e2e-finetune-v2
 
 # The Chapter 3 experiment and the shipped intrinsic model (docs/results.md): 480 primitive and 240 realistic
 # triplets at 128x128 (about 67 min here with 2 workers), the compact U-Net for 20 minutes, Table 3.1's

@@ -186,6 +186,7 @@ def bake_scattering_sky(sky_type: str, sun_world, width: int = 512, aerosol_dens
         world = bpy.data.worlds.new("sunlit_sky_bake")
         bake.world = world
         world.use_nodes = True
+        world.cycles.sampling_method = "NONE"  # nothing in the bake scene is lit; the camera sees the sky itself
         nt = world.node_tree
         bg = next(n for n in nt.nodes if n.bl_idname == "ShaderNodeBackground")
         sky = nt.nodes.new("ShaderNodeTexSky")
@@ -211,6 +212,18 @@ def bake_scattering_sky(sky_type: str, sun_world, width: int = 512, aerosol_dens
             data = cam.data
             bpy.data.objects.remove(cam)
             bpy.data.cameras.remove(data)
+
+
+def set_world_sampling(world, map_resolution: int = 0) -> None:
+    """How Cycles importance-samples the world light: Blender's automatic map (0), or a square map of
+    ``map_resolution`` pixels a side. Automatic spends 7-20 s of scene sync on an image or scattering sky with
+    a cloud deck at 384 px and 8 samples here; a 256 map costs 0.1-0.2 s and moves the pixels by 52 dB PSNR
+    (benchmarks/bench_render_quality.py), far less than halving the samples does."""
+    if map_resolution:
+        world.cycles.sampling_method = "MANUAL"
+        world.cycles.sample_map_resolution = int(map_resolution)
+    else:
+        world.cycles.sampling_method = "AUTOMATIC"
 
 
 def set_sky_image(scene, exr_path: str | Path, strength: float = 1.0):

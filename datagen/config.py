@@ -83,6 +83,7 @@ class ImageConfig:
     filter_width_px: float = 0.01  # 0.01 keeps image = albedo * shading exact per pixel (no AA); 1.5 is Blender's
     normal: bool = True
     depth: bool = True
+    world_map_resolution: int = 0  # Cycles' world importance map: 0 automatic, else N x N (256: much faster sync)
 
 
 @dataclass(frozen=True)

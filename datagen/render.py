@@ -123,6 +123,7 @@ class Renderer:
             occluder = bs.add_clouds(scene.world, c["coverage"], c["scale"], c["brightness"], c["offset"])
         if light.sun_visible:
             bs.add_camera_sun(scene.world, sun, light.lm.w_sun, light.lm.beta, light.lm.kappa, occluder)
+        bs.set_world_sampling(scene.world, self.cfg.image.world_map_resolution)
         lamp = scene.objects.get("Sun")
         if lamp is None:
             lamp = bs.add_sun_lamp(scene, sun, light.sun_strength, light.angle_deg, "Sun")
@@ -394,7 +395,11 @@ def prepare_dataset(cfg: RenderConfig, out_dir: Path, count: int, seed: int, res
               "kind": cfg.output.kind, "config": _cfg.to_dict(cfg)}
     if meta_path.exists():
         old = _cfg.read_yaml(meta_path)
-        if old.get("config") != record["config"] or old.get("seed") != seed:
+        try:  # settings added since the dataset was started compare at their defaults
+            old_config = _cfg.to_dict(_cfg.from_dict(RenderConfig, old.get("config") or {}))
+        except (TypeError, ValueError, InputError):
+            old_config = None
+        if old_config != record["config"] or old.get("seed") != seed:
             raise InputError(f"{out_dir}: holds a dataset with another configuration or seed; use a new --out")
         if not resume and any(p.name.startswith(SAMPLE_PREFIX[cfg.output.kind]) for p in out_dir.iterdir()):
             raise InputError(f"{out_dir}: already holds samples; pass --resume to continue it")

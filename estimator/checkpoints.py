@@ -114,3 +114,49 @@ def export_onnx(model, path: str | Path, input_size: int) -> Path:
     torch.onnx.export(model, dummy, str(path), input_names=["crops"], output_names=["sun"],
                       dynamic_axes={"crops": {0: "n"}, "sun": {0: "n"}}, opset_version=17, dynamo=False)
     return path
+
+
+def init_weights(model, path: str | Path, expect: str, example_inputs: tuple, calibration_batches=()) -> dict:
+    """Start ``model`` from a trained network of the same config (a trainer's ``init_from``): a run's ``.pt``
+    checkpoint, or an exported ``.onnx`` file with its card beside it (a shipped model, which exists only as
+    ONNX: its weights are rebuilt by :func:`estimator.models.from_onnx.load_onnx_weights` and its BatchNorms
+    given the statistics of ``calibration_batches``). ``expect`` is the card name the model must have
+    (``sunnet-compact``, ``e2e-compact``). Returns {"init_from": record for the new card, "card": the source's
+    card}; a file that is not such a network is a one-line ModelError."""
+    import hashlib
+    import json
+
+    import torch
+
+    path = Path(path)
+    if not path.is_file():
+        raise ModelError(f"init_from: {path} does not exist")
+    record = {"path": str(path), "sha256": hashlib.sha256(path.read_bytes()).hexdigest()}
+    if path.suffix == ".pt":
+        try:
+            ck = torch.load(path, map_location="cpu", weights_only=False)
+            state, card = ck["model"], dict(ck.get("card") or {})
+            name = card.get("name") or f"sunnet-{ck['model_config']}"
+        except Exception as exc:
+            raise ModelError(f"init_from: {path} is not a readable training checkpoint ({exc})") from exc
+        if name != expect:
+            raise ModelError(f"init_from: {path} holds {name}, this run trains {expect}")
+        try:
+            model.load_state_dict(state)
+        except RuntimeError as exc:
+            raise ModelError(f"init_from: {path} does not fit {expect} ({str(exc).splitlines()[0]})") from exc
+        return {"init_from": record, "card": card}
+    if path.suffix != ".onnx":
+        raise ModelError(f"init_from: {path} is neither a .pt checkpoint nor an .onnx model")
+    card_path = path.with_suffix(".json")
+    if not card_path.is_file():
+        raise ModelError(f"init_from: {path} has no card ({card_path.name}) beside it")
+    card = json.loads(card_path.read_text())
+    if card.get("name") != expect:
+        raise ModelError(f"init_from: {path} holds {card.get('name')}, this run trains {expect}")
+    from .models.from_onnx import calibrate_batchnorm, load_onnx_weights
+
+    check = load_onnx_weights(model, path, example_inputs)
+    record.update(onnx_max_abs_diff=check["max_abs_diff"],
+                  batchnorms_calibrated=calibrate_batchnorm(model, calibration_batches))
+    return {"init_from": record, "card": card}

@@ -53,6 +53,7 @@ class TrainE2EConfig:
     loss: str = "light"  # light: L_sun + L_param | sun: L_sun only
     token_loss: float = 0.0  # weight of L_sun on every token's own aligned estimate (0: on the mean only)
     init_backbone: str = ""  # a `sunlit train single` run's best.pt with the same trunk
+    init_from: str = ""  # fine-tune: start the whole model from an end-to-end network (best.pt, or .onnx + card)
     freeze_backbone_epochs: int = 0
     val_every: int = 10  # every val_every-th panorama / sequence (by index) is held back
     val_sequences: int = 3  # sequences cut from each held-back panorama
@@ -256,9 +257,13 @@ class E2ETask(TrainTask):
             load_pixels(s)
         self.model = model = build_e2e(cfg.model)
         self.size, self.width = model.cfg.input_size, model.cfg.width
+        if cfg.init_backbone and cfg.init_from:
+            raise InputError("config: init_backbone and init_from both start the trunk; give one")
         if cfg.init_backbone and not resume:
             n = model.load_backbone(load_checkpoint(Path(cfg.init_backbone))["model"])
             log(f"backbone: {n} tensors from {cfg.init_backbone}")
+        if cfg.init_from and not resume:
+            self._init_from(cfg, log)
         self.bb = list(model.backbone.net.parameters())
         bb_ids = {id(p) for p in self.bb}
         rest = [p for p in model.parameters() if id(p) not in bb_ids]
@@ -272,10 +277,33 @@ class E2ETask(TrainTask):
                      "yaw_span_deg": list(cfg.yaw_span_deg), "work_width": cfg.work_width,
                      "param_stats": self.codec.as_dict(), "data": [str(d) for d in self.data_dirs],
                      "train_sources": len(self.train_src), "val_sources": len(self.val_src)}
+        if self.init_record:
+            self.card["init_from"] = self.init_record
         self._val = None
+
+    def _init_from(self, cfg, log):
+        """Fine-tuning: the whole model from ``init_from``, whose parameter normalisation the heads keep."""
+        import torch
+
+        from .checkpoints import init_weights
+
+        batches = [tuple(torch.from_numpy(a) for a in make_batch(
+            self.train_src, cfg, self.codec, np.random.SeedSequence([cfg.seed, 10**6, i]), self.width, self.size)[:2])
+            for i in range(4)]
+        got = init_weights(self.model, cfg.init_from, f"e2e-{cfg.model}", tuple(b[:1] for b in batches[0]), batches)
+        card = got["card"]
+        for key in ("posenc", "alpha"):
+            if key in card and card[key] != getattr(cfg, key):
+                raise InputError(f"init_from: {cfg.init_from} was trained with {key} {card[key]!r}, the config "
+                                 f"says {getattr(cfg, key)!r}")
+        if card.get("param_stats"):
+            self.codec = ParamCodec.from_dict(card["param_stats"])
+        self.init_record = got["init_from"]
+        log(f"init_from: {cfg.init_from}")
 
     def restore(self, checkpoint):
         self.card = checkpoint["card"]
+        self.init_record = self.card.get("init_from")
         self.codec = ParamCodec.from_dict(self.card["param_stats"])
 
     def checkpoint_extra(self):
@@ -350,6 +378,8 @@ class E2ETask(TrainTask):
     def finish(self, run_dir, summary):
         cfg = self.cfg
         diff = export_onnx(self.model, run_dir / "model.onnx", self.size, self.width, crops=cfg.crops_per_frame)
+        if self.card.get("init_from"):
+            self.card["init_from"]["val_median_deg"] = summary.get("initial_score")
         self.card.update({"val_median_deg": summary["best"], "epochs": summary["epochs"],
                           "train_seconds": summary["train_seconds"], "sequences_seen": summary["seen"],
                           "stop": summary["stop"], "device": summary["device"], "throughput": summary["throughput"],

@@ -45,6 +45,7 @@ class TrainSingleConfig:
     flip: bool = True
     val_every: int = 10  # every val_every-th panorama / sequence (by index) is held back for validation
     val_frames: int = 8
+    init_from: str = ""  # fine-tune: start from this four-stage network (a run's best.pt, or an .onnx with its card)
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
 
 
@@ -190,10 +191,24 @@ class SingleTask(TrainTask):
             load_pixels(s)
         self.model = build_sunnet(cfg.model)
         self.size = self.model.cfg.input_size
+        if cfg.init_from and not resume:
+            from .checkpoints import init_weights
+
+            batches = [(torch.from_numpy(make_batch(self.train_src, cfg, np.random.SeedSequence([cfg.seed, 10**6, i]),
+                                                    self.size)[0]),) for i in range(4)]
+            self.init_record = init_weights(self.model, cfg.init_from, f"sunnet-{cfg.model}", (batches[0][0][:8],),
+                                            batches)["init_from"]
+            log(f"init_from: {cfg.init_from}")
         self.optimizer = torch.optim.AdamW(self.model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
         self.scheduler = torch.optim.lr_scheduler.OneCycleLR(self.optimizer, max_lr=cfg.lr,
                                                              total_steps=cfg.epochs * cfg.steps_per_epoch, pct_start=0.1)
         self.xv, self.yv = validation_set(self.val_src, cfg, self.size)
+
+    def checkpoint_extra(self):
+        return {"init_from": self.init_record}
+
+    def restore(self, checkpoint):
+        self.init_record = checkpoint.get("init_from")
 
     def steps(self, epoch):
         return self.cfg.steps_per_epoch
@@ -246,6 +261,8 @@ class SingleTask(TrainTask):
                 "train_sources": len(self.train_src), "val_sources": len(self.val_src), "stop": summary["stop"],
                 "device": summary["device"], "throughput": summary["throughput"],
                 "data": [str(d) for d in self.data_dirs]}
+        if self.init_record:
+            card["init_from"] = {**self.init_record, "val_median_deg": summary.get("initial_score")}
         (run_dir / "model.json").write_text(json.dumps(card, indent=2))
         self.log(f"{summary['stop']}; best validation median {summary['best']:.2f} deg; exported {onnx_path}")
         return card

@@ -270,6 +270,7 @@ class TrainTask:
     model = optimizer = scheduler = None
     device = None
     state: dict = {}
+    init_record: dict | None = None  # set by a fine-tuning setup (init_from): fit validates before the first epoch
 
     def __init__(self, cfg, data_dirs, progress: bool = True, log=print):
         self.cfg, self.data_dirs, self.progress, self.log = cfg, data_dirs, progress, log
@@ -347,6 +348,10 @@ def fit(task: TrainTask, cfg, data_dirs, run_dir: str | Path, resume: bool = Fal
     task.setup(resume, log)
     task.model.to(task.device)
     task.state = {"epoch": 0, "train_seconds": 0.0, "seen": 0}
+    if task.init_record and not resume:  # fine-tuning: where the starting network stands on the validation split
+        task.state["initial_score"] = task.validate()["score"]
+        task.model.train()
+        log(f"before training: validation {task.state['initial_score']:.4g} (the init_from network)")
     stopper = EarlyStopping(cfg.patience)
     if resume:
         ck = load_checkpoint(run_dir / "last.pt")
@@ -414,6 +419,7 @@ def fit(task: TrainTask, cfg, data_dirs, run_dir: str | Path, resume: bool = Fal
     task.model.cpu().eval()
     summary = {"stop": stop_reason, "best": stopper.best, "epochs": task.state["epoch"],
                "train_seconds": task.state["train_seconds"], "seen": task.state.get("seen", 0),
+               "initial_score": task.state.get("initial_score"),
                "device": torch.cuda.get_device_name(task.device) if task.device.type == "cuda" else "cpu",
                "throughput": f"{rate:.3g} {task.unit}s/s (last epoch)"}
     return task.finish(run_dir, summary)

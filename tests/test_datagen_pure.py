@@ -166,3 +166,24 @@ def test_develop_reapplies_a_camera_pipeline_deterministically(tmp_path):
     bad.write_text("output: {kind: sequence, frames: 3}\n")
     with pytest.raises(InputError, match="output"):
         develop_dataset(load_config(bad), ds, progress=False)
+
+
+def test_resume_takes_a_dataset_started_before_a_setting_existed_and_refuses_one_that_differs(tmp_path):
+    import yaml
+
+    from datagen.config import load_config
+    from datagen.render import prepare_dataset
+    from estimator.core.errors import InputError
+
+    cfg = load_config(preset="panorama")
+    ds = tmp_path / "ds"
+    prepare_dataset(cfg, ds, 4, 7, False, None)
+    rec = yaml.safe_load((ds / "dataset.yaml").read_text())
+    del rec["config"]["image"]["world_map_resolution"]  # as written before the setting existed
+    (ds / "dataset.yaml").write_text(yaml.safe_dump(rec))
+    prepare_dataset(cfg, ds, 8, 7, True, None)  # the default it now has is what rendered it
+    assert yaml.safe_load((ds / "dataset.yaml").read_text())["count"] == 8
+    rec["config"]["image"]["world_map_resolution"] = 256
+    (ds / "dataset.yaml").write_text(yaml.safe_dump(rec))
+    with pytest.raises(InputError, match="another configuration"):
+        prepare_dataset(cfg, ds, 8, 7, True, None)
