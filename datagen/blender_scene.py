@@ -69,7 +69,8 @@ def select_device(kind: str = "cpu") -> tuple[str, str, str | None]:
 
 
 def setup_render(scene, width: int, height: int, samples: int, passes: bool = True, denoise: bool = False,
-                 threads: int = 0, light_bounces: int = 3, filter_width_px: float = 1.5, device: str = "CPU") -> None:
+                 threads: int = 0, light_bounces: int = 3, filter_width_px: float = 1.5, device: str = "CPU",
+                 denoise_quality: str = "high") -> None:
     """Cycles on ``device`` (CPU or GPU, see select_device) with the diffuse passes that datagen writes (see
     PASSES). The scene, its seed and the labels do not depend on the device; pixels differ within noise."""
     scene.render.engine = "CYCLES"
@@ -77,6 +78,8 @@ def setup_render(scene, width: int, height: int, samples: int, passes: bool = Tr
     scene.cycles.samples = int(samples)
     scene.cycles.use_adaptive_sampling = False
     scene.cycles.use_denoising = bool(denoise)
+    scene.cycles.denoising_prefilter = "ACCURATE" if denoise_quality == "high" else "FAST"
+    scene.cycles.denoising_quality = denoise_quality.upper()
     scene.cycles.max_bounces = light_bounces
     scene.cycles.diffuse_bounces = light_bounces
     scene.cycles.glossy_bounces = 0

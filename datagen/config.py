@@ -84,6 +84,9 @@ class ImageConfig:
     normal: bool = True
     depth: bool = True
     world_map_resolution: int = 0  # Cycles' world importance map: 0 automatic, else N x N (256: much faster sync)
+    # OpenImageDenoise: high is Blender's default (accurate prefilter); fast (fast prefilter and quality) costs
+    # 28 % less per 384-px panorama at 8 samples here, frames within 38.5 dB PSNR of high's
+    denoise_quality: Literal["high", "balanced", "fast"] = "high"
 
 
 @dataclass(frozen=True)

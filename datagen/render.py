@@ -88,7 +88,8 @@ class Renderer:
         scene = bs.reset_scene()
         bs.setup_render(scene, width, height, c.image.samples, passes=passes, denoise=denoise,
                         threads=self.threads, light_bounces=c.image.light_bounces,
-                        filter_width_px=c.image.filter_width_px, device=self.cycles_device)
+                        filter_width_px=c.image.filter_width_px, device=self.cycles_device,
+                        denoise_quality=c.image.denoise_quality)
         return scene
 
     def _apply_lighting(self, scene, light, tmpdir: Path):
@@ -199,7 +200,8 @@ class Renderer:
             "camera": cam.as_dict(),
             "sky": light.meta(),
             "camera_pipeline": params,
-            "render": {"denoised": bool(c.image.denoise), "samples": int(c.image.samples)},
+            "render": {"denoised": bool(c.image.denoise), "samples": int(c.image.samples),
+                       **({"denoise_quality": c.image.denoise_quality} if c.image.denoise else {})},
             **meta_extra,
         }
         _write_json(folder / "meta.json", meta)  # the same seed gives the same bytes
