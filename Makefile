@@ -55,14 +55,17 @@ models-v2: $(STAMP)
 	$(BIN)/sunlit train single estimator/recipes/train-compact-v2.yaml --data $(DATA)/train-pano-v2 --out runs/sunnet-compact-v2
 	$(BIN)/sunlit train e2e estimator/recipes/train-e2e-compact-v2.yaml --data $(DATA)/train-pano-v2 --out runs/e2e-compact-v2
 
-# The second-generation networks by fine-tuning (docs/results.md): the same 1650 panoramas, then the first
-# shipped networks (estimator/assets/v1/, rebuilt in torch from their ONNX files) trained on them, the
-# four-stage network for about 16 min and the end-to-end model for about 18 min, into runs/ only; they ship as
-# models-v2 says.
+# The second-generation networks by fine-tuning (docs/results.md): the same 1650 panoramas (105 min here on
+# 2026-12-16 with the recipe's 256 world map and fast denoiser), then the first shipped networks
+# (estimator/assets/v1/, rebuilt in torch from their ONNX files) trained on them into runs/ only: about 16 +
+# 18 min at this CPU's earlier speed, 3x that on a slow day; a cut run continues where it stopped. They ship
+# as models-v2 says.
+FT_RUN ?= runs/sunnet-finetune-v2
+FT_E2E_RUN ?= runs/e2e-finetune-v2
 finetune-v2: $(STAMP)
 	$(BIN)/sunlit render estimator/recipes/train-panoramas-v2.yaml --out $(DATA)/train-pano-v2 --count 1650 --seed 2000 --workers 2 --resume
-	$(BIN)/sunlit train single estimator/recipes/finetune-compact-v2.yaml --data $(DATA)/train-pano-v2 --out runs/sunnet-finetune-v2
-	$(BIN)/sunlit train e2e estimator/recipes/finetune-e2e-compact-v2.yaml --data $(DATA)/train-pano-v2 --out runs/e2e-finetune-v2
+	$(BIN)/sunlit train e2e estimator/recipes/finetune-e2e-compact-v2.yaml --data $(DATA)/train-pano-v2 --out $(FT_E2E_RUN) $(if $(wildcard $(FT_E2E_RUN)/last.pt),--resume)
+	$(BIN)/sunlit train single estimator/recipes/finetune-compact-v2.yaml --data $(DATA)/train-pano-v2 --out $(FT_RUN) $(if $(wildcard $(FT_RUN)/last.pt),--resume)
 
 # The Chapter 3 experiment and the shipped intrinsic model (docs/results.md): 480 primitive and 240 realistic
 # triplets at 128x128 (about 67 min here with 2 workers), the compact U-Net for 20 minutes, Table 3.1's

@@ -3,8 +3,9 @@
 # crops) trained on 64x64 crops of the 1650 panoramas of train-panoramas-v2.yaml, every 11th (150) held back
 # for early stopping and the best epoch only. The from-scratch run (train-compact-v2.yaml) tied the shipped
 # network on validation after 28 min, better on low suns and worse on high ones; starting from the shipped
-# weights keeps what they know. A third of train-compact-v2's peak learning rate, 12 epochs of 200 steps,
-# about 16 minutes on the 2-core CPU (the one-cycle schedule is sized to finish, not cut by the budget).
+# weights keeps what they know. A third of train-compact-v2's peak learning rate, 12 epochs of 200 steps:
+# 16 minutes at the 166 crops/s this 2-core CPU gave in an earlier session, about 3x that on a slow day (the
+# budget below lets the one-cycle schedule finish; a cut run continues with --resume).
 model: compact
 batch_size: 64
 crops_per_frame: 4
@@ -12,7 +13,7 @@ lr: 0.0003
 epochs: 12
 steps_per_epoch: 200
 patience: 6
-max_minutes: 24
+max_minutes: 60
 val_every: 11
 init_from: estimator/assets/v1/sunnet-compact.onnx
 pipeline:
