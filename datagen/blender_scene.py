@@ -219,9 +219,9 @@ def bake_scattering_sky(sky_type: str, sun_world, width: int = 512, aerosol_dens
 
 def set_world_sampling(world, map_resolution: int = 0) -> None:
     """How Cycles importance-samples the world light: Blender's automatic map (0), or a square map of
-    ``map_resolution`` pixels a side. Automatic spends 7-20 s of scene sync on an image or scattering sky with
-    a cloud deck at 384 px and 8 samples here; a 256 map costs 0.1-0.2 s and moves the pixels by 52 dB PSNR
-    (benchmarks/bench_render_quality.py), far less than halving the samples does."""
+    ``map_resolution`` pixels a side. Automatic spends 11-13 s of scene sync on an image or scattering sky with
+    a cloud deck at 384 px and 8 samples here; a 256 map costs 0.2 s and the frames stay within 49.5 dB PSNR
+    (docs/eval/render-cuts.txt), far less change than halving the samples makes."""
     if map_resolution:
         world.cycles.sampling_method = "MANUAL"
         world.cycles.sample_map_resolution = int(map_resolution)

@@ -21,8 +21,8 @@ sky:
 camera: {height_m: [1.4, 2.0], clearance_m: 1.0}
 output: {kind: panorama, panorama_width: 384}
 # A 256 x 256 world importance map instead of Blender's automatic one: the scene sync of an image or
-# scattering sky with clouds falls from 7-20 s to 0.2 s, 1.9x the panoramas per minute on those skies, and the
-# frames differ by 52 dB PSNR (the shipped model's answer moves 0.1 deg). The denoiser's fast prefilter and
-# quality: 1.39x the panoramas per minute again, 38.5 dB, the answer moves 0.6 deg (bench_render_quality.py).
+# scattering sky with clouds falls from 11-13 s to 0.2 s, 2.7x the panoramas per minute on those skies, and the
+# frames stay within 49.5 dB PSNR (the shipped model's answer moves 0.1 deg). The denoiser's fast prefilter and
+# quality: 1.39x the panoramas per minute again, 38.5 dB, the answer moves 0.7 deg (docs/eval/render-cuts.txt).
 image: {samples: 8, denoise: true, denoise_quality: fast, normal: false, depth: false, filter_width_px: 1.5,
         world_map_resolution: 256}
