@@ -87,14 +87,17 @@ ablations: triplets
 	$(BIN)/python benchmarks/intrinsic_ablations.py --data $(TRIPLETS) --minutes 10 --out runs/intrinsic-ablations
 
 # The fusion's calibration (docs/cues.md): render the validation and test footage (a scene family, sky and
-# camera responses that no training recipe uses; about 25 + 20 minutes here), calibrate on validation, report
-# the test split once; both land in estimator/assets/fusion.json, which --method auto reads. The linear renders
-# do not depend on the camera pipeline, and --develop draws each camera from (seed, index), so render plus
-# develop gives the committed reports' footage exactly.
+# camera responses that no training recipe uses; about 25 + 20 minutes on a fast day here, 78 + 64 on a slow
+# one with 2 workers), calibrate on validation, report the test split once; both land in
+# estimator/assets/fusion.json, which --method auto reads. The linear renders do not depend on the camera
+# pipeline, and --develop draws each camera from (seed, index), so render plus develop gives the committed
+# reports' footage exactly (checked: the shipped networks reproduce their recorded figures on a re-render).
+# MODELS names the shipped networks' generation in the report folders.
+MODELS ?= v1
 fusion: $(STAMP)
-	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --out $(DATA)/val-seq --count 48 --seed 70000 --resume
+	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --out $(DATA)/val-seq --count 48 --seed 70000 --workers 2 --resume
 	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --develop $(DATA)/val-seq
-	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --out $(DATA)/test-seq --count 40 --seed 81000 --resume
+	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --out $(DATA)/test-seq --count 40 --seed 81000 --workers 2 --resume
 	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --develop $(DATA)/test-seq
-	$(BIN)/sunlit eval estimator --method fused --data $(DATA)/val-seq --out docs/eval/fused-validation-models-v1 --calibrate --record-fusion-card validation
-	$(BIN)/sunlit eval estimator --method fused --data $(DATA)/test-seq --out docs/eval/fused-test-models-v1 --record-fusion-card test
+	$(BIN)/sunlit eval estimator --method fused --data $(DATA)/val-seq --out docs/eval/fused-validation-models-$(MODELS) --calibrate --record-fusion-card validation
+	$(BIN)/sunlit eval estimator --method fused --data $(DATA)/test-seq --out docs/eval/fused-test-models-$(MODELS) --record-fusion-card test
