@@ -70,9 +70,12 @@ def select_device(kind: str = "cpu") -> tuple[str, str, str | None]:
 
 def setup_render(scene, width: int, height: int, samples: int, passes: bool = True, denoise: bool = False,
                  threads: int = 0, light_bounces: int = 3, filter_width_px: float = 1.5, device: str = "CPU",
-                 denoise_quality: str = "high") -> None:
+                 denoise_quality: str = "high", persistent: bool = False) -> None:
     """Cycles on ``device`` (CPU or GPU, see select_device) with the diffuse passes that datagen writes (see
-    PASSES). The scene, its seed and the labels do not depend on the device; pixels differ within noise."""
+    PASSES). The scene, its seed and the labels do not depend on the device; pixels differ within noise.
+    ``persistent`` keeps Cycles' synced scene between renders of this scene (the frames of a sequence, where
+    only the camera moves): the same pixels bit for bit, without re-syncing the world and geometry on every
+    frame (measured: 6-13 s of a 17-38 s validation frame)."""
     scene.render.engine = "CYCLES"
     scene.cycles.device = device
     scene.cycles.samples = int(samples)
@@ -87,6 +90,7 @@ def setup_render(scene, width: int, height: int, samples: int, passes: bool = Tr
     scene.cycles.volume_bounces = 0
     scene.cycles.transparent_max_bounces = 2
     scene.cycles.seed = 0
+    scene.render.use_persistent_data = bool(persistent)
     # A pixel filter averages different surface points into one pixel, where the mean of albedo * shading
     # is not the product of the means; the smallest width (0.01 px) keeps image = albedo * shading exact.
     scene.cycles.filter_width = float(filter_width_px)

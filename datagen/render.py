@@ -83,13 +83,13 @@ class Renderer:
         self.user_meshes = list_user_meshes(cfg.scene.user_meshes)
 
     # -- building blocks -------------------------------------------------------------------------------
-    def _new_scene(self, width, height, passes, denoise):
+    def _new_scene(self, width, height, passes, denoise, persistent=False):
         bs, c = self.bs, self.cfg
         scene = bs.reset_scene()
         bs.setup_render(scene, width, height, c.image.samples, passes=passes, denoise=denoise,
                         threads=self.threads, light_bounces=c.image.light_bounces,
                         filter_width_px=c.image.filter_width_px, device=self.cycles_device,
-                        denoise_quality=c.image.denoise_quality)
+                        denoise_quality=c.image.denoise_quality, persistent=persistent)
         return scene
 
     def _apply_lighting(self, scene, light, tmpdir: Path):
@@ -285,7 +285,8 @@ class Renderer:
         sun_in_view = c.camera.sun_in_view_probability > 0 and g_cam.random() < c.camera.sun_in_view_probability
         if sun_in_view:
             cams = face_sun(cams, light.elevation_deg, light.azimuth_deg, g_cam)
-        scene = self._new_scene(c.image.width, c.image.height, True, c.image.denoise)
+        # only the camera moves between frames: Cycles keeps the synced scene (same pixels, no per-frame sync)
+        scene = self._new_scene(c.image.width, c.image.height, True, c.image.denoise, persistent=True)
         self.bs.build_objects(scene, desc)
         cam_obj = self.bs.add_camera(scene, cams[0].R_world_from_camera, cams[0].location, cams[0].hfov_deg)
         light = self._apply_lighting(scene, light, work)

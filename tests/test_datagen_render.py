@@ -283,6 +283,29 @@ def test_park_sequence_under_a_scattering_sky_with_the_sun_in_view(tmp_path):
     assert check_dataset(tmp_path / "ds").ok
 
 
+def test_sequence_frames_keep_the_synced_scene_and_give_the_same_pixels(tmp_path, monkeypatch):
+    """A sequence keeps Cycles' synced scene between frames (only the camera moves): bit for bit the pixels
+    of re-syncing every frame, without the world's re-sync on the later frames."""
+    from datagen import blender_scene as bs
+
+    cfg = _cfg(tmp_path, "scene: {kind: park}\nsky: {model: multiple_scattering}\n"
+                         "output: {kind: sequence, frames: 3, path: random}\n"
+                         "image: {width: 48, height: 32, samples: 2, normal: false, depth: false}\n")
+    assert not render_dataset(cfg, tmp_path / "kept", count=1, seed=5, progress=False).failed
+    setup = bs.setup_render
+    monkeypatch.setattr(bs, "setup_render", lambda scene, *a, **k: setup(scene, *a, **{**k, "persistent": False}))
+    assert not render_dataset(cfg, tmp_path / "fresh", count=1, seed=5, progress=False).failed
+    sync = {}
+    for run in ("kept", "fresh"):
+        seq = tmp_path / run / "seq_000000"
+        sync[run] = [json.loads((seq / f"frame_{k:02d}/timings.json").read_text())["cycles_sync_s"] for k in range(3)]
+    for k in range(3):
+        for name in ("image.exr", "albedo.exr", "shading.exr"):
+            a = read_exr(tmp_path / "kept/seq_000000" / f"frame_{k:02d}" / name)
+            assert np.array_equal(a, read_exr(tmp_path / "fresh/seq_000000" / f"frame_{k:02d}" / name)), (k, name)
+    assert max(sync["kept"][1:]) < min(sync["fresh"][1:]), sync
+
+
 def test_the_same_seed_gives_byte_identical_metadata(tmp_path):
     cfg = _cfg(tmp_path, "scene: {kind: primitive, objects: [2, 3]}\n" + TINY)
     for name in ("a", "b"):
