@@ -87,11 +87,12 @@ ablations: triplets
 	$(BIN)/python benchmarks/intrinsic_ablations.py --data $(TRIPLETS) --minutes 10 --out runs/intrinsic-ablations
 
 # The fusion's calibration (docs/cues.md): render the validation and test footage (a scene family, sky and
-# camera responses that no training recipe uses; about 25 + 20 minutes on a fast day here, 78 + 64 on a slow
-# one with 2 workers), calibrate on validation, report the test split once; both land in
+# camera responses that no training recipe uses; about 25 + 20 minutes on a fast day here; on a slow one with
+# 2 workers the validation split took 78 min before sequences kept their synced scene, 30 test sequences 28
+# min after), calibrate on validation, report the test split once; both land in
 # estimator/assets/fusion.json, which --method auto reads. The linear renders do not depend on the camera
 # pipeline, and --develop draws each camera from (seed, index), so render plus develop gives the committed
-# reports' footage exactly (checked: the shipped networks reproduce their recorded figures on a re-render).
+# reports' footage (checked: on a re-render the shipped networks give their recorded overall figures).
 # MODELS names the shipped networks' generation in the report folders.
 MODELS ?= v1
 fusion: $(STAMP)
