@@ -55,11 +55,11 @@ models-v2: $(STAMP)
 	$(BIN)/sunlit train single estimator/recipes/train-compact-v2.yaml --data $(DATA)/train-pano-v2 --out runs/sunnet-compact-v2
 	$(BIN)/sunlit train e2e estimator/recipes/train-e2e-compact-v2.yaml --data $(DATA)/train-pano-v2 --out runs/e2e-compact-v2
 
-# The second-generation networks by fine-tuning (docs/results.md): the same 1650 panoramas (105 min here on
-# 2026-12-16 with the recipe's 256 world map and fast denoiser), then the first shipped networks
-# (estimator/assets/v1/, rebuilt in torch from their ONNX files) trained on them into runs/ only: about 16 +
-# 18 min at this CPU's earlier speed, 3x that on a slow day; a cut run continues where it stopped. They ship
-# as models-v2 says.
+# The second-generation networks by fine-tuning (docs/results.md): the same 1650 panoramas (41 min here with
+# 2 workers on 2026-12-17, 105 min on the slow day before), then the first shipped networks
+# (estimator/assets/v1/, rebuilt in torch from their ONNX files) trained on them into runs/ only: the e2e
+# model 25 min on 2026-12-17 (58 min on the slow day), the four-stage network about 2 min an epoch for 12
+# epochs that day; a cut run continues where it stopped. They ship as models-v2 says.
 FT_RUN ?= runs/sunnet-finetune-v2
 FT_E2E_RUN ?= runs/e2e-finetune-v2
 finetune-v2: $(STAMP)

@@ -4,8 +4,8 @@
 # for early stopping and the best epoch only. The from-scratch run (train-compact-v2.yaml) tied the shipped
 # network on validation after 28 min, better on low suns and worse on high ones; starting from the shipped
 # weights keeps what they know. A third of train-compact-v2's peak learning rate, 12 epochs of 200 steps:
-# 16 minutes at the 166 crops/s this 2-core CPU gave in an earlier session, about 3x that on a slow day (the
-# budget below lets the one-cycle schedule finish; a cut run continues with --resume).
+# about 2 min an epoch at the 114 crops/s this 2-core CPU gave on 2026-12-17, 4.2 min at 51 crops/s on the
+# slow day before (the budget below lets the one-cycle schedule finish; a cut run continues with --resume).
 model: compact
 batch_size: 64
 crops_per_frame: 4

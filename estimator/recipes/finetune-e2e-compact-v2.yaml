@@ -2,9 +2,9 @@
 # (estimator/assets/v1/e2e-compact.onnx, rebuilt in torch, its parameter normalisation kept) trained on
 # sequences of 8 frames x 4 crops cut from the 1650 panoramas of train-panoramas-v2.yaml, every 11th (150)
 # held back for early stopping and the best epoch only; the same arcs, losses and camera response as
-# train-e2e-compact-v2.yaml, at lower learning rates and without a frozen start. 12 epochs of 60 steps: 18
-# minutes at the 5.3 sequences/s this 2-core CPU gave in an earlier session, 55 minutes at the 1.75 it gave
-# on 2026-12-16 (the budget below lets the one-cycle schedule finish; a cut run continues with --resume).
+# train-e2e-compact-v2.yaml, at lower learning rates and without a frozen start. 12 epochs of 60 steps: 25
+# minutes at the 3.4-4.2 sequences/s this 2-core CPU gave on 2026-12-17, 58 minutes at the 1.75 it gave on
+# 2026-12-16 (the budget below lets the one-cycle schedule finish; a cut run continues with --resume).
 model: compact
 frames: 8
 crops_per_frame: 4

@@ -1,9 +1,10 @@
 # Training panoramas of the second shipped models (realistic training data): 1650 panoramas of dataset seed
 # 2000; both trainers hold every 11th back for validation (early stopping, best epoch), leaving 1500 to train
-# on. 105 min on the 2-core CPU (3.8 s a panorama with 2 workers, measured 2026-12-16 with the cuts below),
-# then 34 min of fine-tuning on a fast day of this CPU (`make finetune-v2`; the e2e run alone took 58 min on
-# the slow day of 2026-12-16), or 56 min from scratch on a fast day (`make models-v2`). Kept out of training on purpose, for validation and test: the park scene family
-# and Blender's MULTIPLE_SCATTERING sky (estimator/recipes/val-sequences.yaml).
+# on. 41 min on the 2-core CPU with 2 workers (1.48 s a panorama, 2026-12-17; 3.8 s on the slow day of
+# 2026-12-16), then the fine-tuning of `make finetune-v2`: the e2e model 25 min on 2026-12-17 (58 min on the
+# slow day), the four-stage network about 24 min; or 56 min from scratch on a fast day (`make models-v2`).
+# Kept out of training on purpose, for validation and test: the park scene family and Blender's
+# MULTIPLE_SCATTERING sky (estimator/recipes/val-sequences.yaml).
 # 8 samples at 384 px instead of 16 at 512: 1.7x the panoramas per hour; the frames the networks see differ by
 # 35.6 dB PSNR and the shipped four-stage model's answer moves by 0.9 deg (median), against its 36.6 deg error.
 scene: {kind: varied, albedo_model: measured, texture_probability: 0.7}
