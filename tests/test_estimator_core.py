@@ -32,6 +32,22 @@ def test_aggregation_rejects_outliers():
         aggregate(np.zeros((0, 3)))
 
 
+def test_aggregation_does_not_depend_on_how_the_world_axes_are_named():
+    """The same estimates in a rotated world frame give the same answer, rotated: the add-on's world (the scene
+    camera) and the CLI's (the first frame's camera) differ by a rotation, and a static plate must agree."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(3)
+    for trial in range(20):
+        n = int(rng.integers(4, 40))
+        centre = rng.normal(size=3)
+        v = centre / np.linalg.norm(centre) + rng.normal(scale=0.6, size=(n, 3))  # widely spread, as a weak net
+        Q = Rotation.random(random_state=trial).as_matrix()
+        a, b = aggregate(v, seed=trial), aggregate(v @ Q.T, seed=trial)
+        assert np.array_equal(a.inliers, b.inliers)
+        assert angular_error_deg(Q @ a.direction, b.direction) < 1e-6
+
+
 def test_crop_angles_and_rotation():
     crops = sample_crops((240, 320), 60.0, 10, np.random.default_rng(0))
     for c in crops:

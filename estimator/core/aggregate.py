@@ -2,6 +2,12 @@
 (contamination 0.5) removes outliers, then MeanShift on the inliers, with the bandwidth set to the median
 pairwise distance, climbs to the densest mode. The result is renormalised to a unit vector.
 
+The forest cuts along coordinate axes, and scikit-learn's mean shift breaks ties between equally dense modes by
+their coordinates, so on their own both depend on how the world axes are named: the add-on's world (the scene
+camera) and the CLI's (the first frame's camera) differ by a rotation, and with a widely spread network the two
+kept different frames of one static plate (27 deg apart). Both therefore run in a frame fixed by the estimates
+themselves (:func:`canonical_frame`), which makes the aggregation rotation-equivariant.
+
 The ablation of Fig. 4.11 (single, mean all, mean inliers, mean shift) uses the same functions.
 """
 
@@ -40,6 +46,26 @@ def _mean_dir(v: np.ndarray) -> np.ndarray:
     return m / np.linalg.norm(m) if np.linalg.norm(m) > 1e-9 else v[0]
 
 
+def canonical_frame(v: np.ndarray) -> np.ndarray:
+    """Rotation Q (rows x, y, z) fixed by the points alone, so that ``canonical_frame(v @ R.T) = Q @ R.T``:
+    z along their mean, x along their widest spread across z (signed so the spread's third moment is
+    positive), y = z x x. Only ties (points symmetric about z) leave it undetermined."""
+    m = v.mean(axis=0)
+    if np.linalg.norm(m) < 1e-9:  # no mean direction: the axis of greatest second moment instead
+        w, e = np.linalg.eigh(v.T @ v)
+        m = e[:, -1] * (1.0 if np.sum((v @ e[:, -1]) ** 3) >= 0 else -1.0)
+    z = m / np.linalg.norm(m)
+    across = v - np.outer(v @ z, z)
+    w, e = np.linalg.eigh(across.T @ across)
+    x = e[:, -1] - (e[:, -1] @ z) * z
+    if np.linalg.norm(x) < 1e-9:  # all points on the z axis: any x will do
+        x = np.cross(z, [1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0])
+    x /= np.linalg.norm(x)
+    if np.sum((across @ x) ** 3) < 0:
+        x = -x
+    return np.stack([x, np.cross(z, x), z])
+
+
 def inlier_mask(v: np.ndarray, seed: int = 0, contamination: float = CONTAMINATION) -> np.ndarray:
     from sklearn.ensemble import IsolationForest
 
@@ -69,7 +95,9 @@ def aggregate(vectors, seed: int = 0, contamination: float = CONTAMINATION) -> A
     if v.ndim != 2 or v.shape[1] != 3 or len(v) == 0:
         raise InputError(f"aggregate: expected (N, 3) estimates, got shape {v.shape}")
     v = _unit_rows(as_unit(v, "estimates"))
-    mask = inlier_mask(v, seed, contamination)
-    mode = mean_shift_mode(v[mask])
+    Q = canonical_frame(v)  # forest and mean shift see the same points whatever the world frame
+    vc = v @ Q.T
+    mask = inlier_mask(vc, seed, contamination)
+    mode = Q.T @ mean_shift_mode(vc[mask])
     spread = float(np.mean(angular_error_deg(v, mode[None])))
     return Aggregate(mode, mask, spread, _mean_dir(v), _mean_dir(v[mask]))
