@@ -218,6 +218,25 @@ def test_estimate_e2e_fills_the_sky_block(run, tmp_path):
     assert p.returncode != 0 and "end-to-end" in p.stderr
 
 
+def test_more_passes_average_the_tokens_of_fresh_crop_draws(run, tmp_path):
+    """benchmarks/e2e_passes.py measures whether it helps; here: the first pass is the one-pass estimate and
+    the answer is the mean of every pass's tokens."""
+    from estimator.core.e2e import estimate_sequence_e2e, load_e2e_model
+    from estimator.footage import load_footage
+
+    out, _ = run
+    folder, _ = sequence(tmp_path / "seq", frames=4)
+    model = load_e2e_model(out / "model.onnx")
+    fo = load_footage(folder, folder / "poses.json", work_width=model.work_width, warn=lambda m: None)
+    one, three = estimate_sequence_e2e(fo, model, 5), estimate_sequence_e2e(fo, model, 5, passes=3)
+    n = len(one.frames[0].crops_world)
+    assert len(three.frames[0].crops_world) == 3 * n
+    assert np.allclose(three.frames[0].crops_world[:n], one.frames[0].crops_world)  # same first draw
+    assert not np.allclose(three.frames[0].crops_world[n:2 * n], one.frames[0].crops_world)  # fresh crops
+    with pytest.raises(InputError, match="passes"):
+        estimate_sequence_e2e(fo, model, 5, passes=0)
+
+
 def test_eval_e2e_reports_spread_rmse_and_sky_pictures(run, panos, tmp_path):
     from estimator.evaluate import evaluate_sequences
 

@@ -30,6 +30,7 @@ PARAM_GROUPS = {"w_sun": slice(0, 3), "w_sky": slice(3, 6), "beta": slice(6, 7),
                 "turbidity": slice(8, 9)}
 _LOG = np.array([True] * 8 + [False])  # turbidity stays linear
 MAX_FRAMES = 16  # the exported model is checked for 1 to 16 frames
+PASSES = 1  # forward passes averaged per estimate (estimate_sequence_e2e)
 
 
 def lm_vector(lm: dict) -> np.ndarray:
@@ -186,23 +187,36 @@ def load_e2e_model(path: str | Path | None = None, threads: int = 0):
 # ------------------------------------------------------------------------------------------ the estimator
 
 
-def estimate_sequence_e2e(footage, model, seed: int = 0, max_frames: int | None = None) -> SequenceResult:
-    """One forward pass over up to ``max_frames`` (default: the model's trained frame count, at most 16)
-    frames spread over the footage, ``model.crops_per_frame`` crops each."""
+def estimate_sequence_e2e(footage, model, seed: int = 0, max_frames: int | None = None,
+                          passes: int = PASSES) -> SequenceResult:
+    """``passes`` forward passes over up to ``max_frames`` (default: the model's trained frame count, at most
+    16) frames spread over the footage, ``model.crops_per_frame`` fresh random crops of each per pass; the
+    answer averages every pass's tokens (one pass is Sec. 4.2.2's estimate; more passes average out which
+    crops were drawn)."""
+    if passes < 1:
+        raise InputError(f"--passes: must be >= 1, got {passes}")
     k = min(max_frames or model.frames, MAX_FRAMES)
     idx = frame_indices(len(footage.frames), k)
     rng = np.random.default_rng(seed)
-    t0 = time.perf_counter()
-    tok = tokens_for_frames([footage.frames[i] for i in idx], [footage.poses[i] for i in idx],
-                            [footage.hfovs[i] for i in idx], model.crops_per_frame, model.input_size, model.width,
-                            rng, model.posenc, model.alpha, names=[footage.names[i] for i in idx])
-    t1 = time.perf_counter()
-    out = model.predict(tok.crops, tok.posenc)
+    t_crops = t_net = 0.0
+    outs, Rs, frame_of = [], [], []
+    for _ in range(passes):
+        t0 = time.perf_counter()
+        tok = tokens_for_frames([footage.frames[i] for i in idx], [footage.poses[i] for i in idx],
+                                [footage.hfovs[i] for i in idx], model.crops_per_frame, model.input_size,
+                                model.width, rng, model.posenc, model.alpha, names=[footage.names[i] for i in idx])
+        t1 = time.perf_counter()
+        outs.append(model.predict(tok.crops, tok.posenc))
+        t_net += time.perf_counter() - t1
+        t_crops += t1 - t0
+        Rs.append(tok.R_world_from_camera)
+        frame_of.append(tok.frame)
     t2 = time.perf_counter()
-    sun, z, unit_tok = aggregate_tokens(out, tok.R_world_from_camera)
+    sun, z, unit_tok = aggregate_tokens(np.concatenate(outs), np.concatenate(Rs))
+    token_frame = np.concatenate(frame_of)
     frames = []
     for j, i in enumerate(idx):
-        m = tok.frame == j
+        m = token_frame == j
         fw = unit_tok[m].mean(axis=0)
         fw /= max(float(np.linalg.norm(fw)), 1e-9)
         R = footage.poses[i]
@@ -211,7 +225,7 @@ def estimate_sequence_e2e(footage, model, seed: int = 0, max_frames: int | None 
     el, az = elevation_azimuth(sun)
     spread, std = token_spread_deg(unit_tok, sun)
     return SequenceResult(sun, float(el), float(az), spread, frames, "e2e", model.name,
-                          {"crops_s": t1 - t0, "network_s": t2 - t1, "aggregation_s": time.perf_counter() - t2},
+                          {"crops_s": t_crops, "network_s": t_net, "aggregation_s": time.perf_counter() - t2},
                           sky=sky_block(model.codec.decode(z)), params_normalised=z, token_std_deg=std)
 
 
