@@ -59,7 +59,7 @@ models-v2: $(STAMP)
 # 2 workers on 2026-12-17, 105 min on the slow day before), then the first shipped networks
 # (estimator/assets/v1/, rebuilt in torch from their ONNX files) trained on them into runs/ only: the e2e
 # model 25 min on 2026-12-17 (58 min on the slow day), the four-stage network about 2 min an epoch for 12
-# epochs that day; a cut run continues where it stopped. They ship as models-v2 says.
+# epochs that day; a cut run continues where it stopped. They ship as models-v2 says (the four-stage one did).
 FT_RUN ?= runs/sunnet-finetune-v2
 FT_E2E_RUN ?= runs/e2e-finetune-v2
 finetune-v2: $(STAMP)
@@ -94,7 +94,7 @@ ablations: triplets
 # pipeline, and --develop draws each camera from (seed, index), so render plus develop gives the committed
 # reports' footage (checked: on a re-render the shipped networks give their recorded overall figures).
 # MODELS names the shipped networks' generation in the report folders.
-MODELS ?= v1
+MODELS ?= v2
 fusion: $(STAMP)
 	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --out $(DATA)/val-seq --count 48 --seed 70000 --workers 2 --resume
 	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --develop $(DATA)/val-seq

@@ -20,8 +20,9 @@ pytestmark = pytest.mark.slow  # Blender, training or the add-on: left out of `m
 
 FOOTAGE = Path(__file__).with_name("data") / "footage"
 MARGIN_DEG = 10.0
-# measured at the commit that shipped the fusion card (median, max over the four sequences), degrees
-MEASURED = {"four-stage": (63.8, 81.9), "e2e": (42.3, 49.2), "fused": (28.8, 52.1)}
+# measured at the commits that shipped the fusion card and the fine-tuned four-stage network with the
+# rotation-equivariant aggregation (median, max over the four sequences), degrees
+MEASURED = {"four-stage": (62.9, 75.3), "e2e": (42.3, 49.2), "fused": (28.8, 52.1)}
 
 
 def _errors(network: str, fused: bool) -> list[float]:
