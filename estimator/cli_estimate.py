@@ -64,6 +64,14 @@ def register(sub, groups: dict) -> None:
                     "model.onnx and model.json into --out. Ablations: loss, posenc, frames, crops_per_frame.")
     add_train_arguments(te, "compact (default, CPU), paper (Sec. 4.2.2), tiny (tests)")
     te.set_defaults(func=cmd_train_e2e)
+    tp = train_sub.add_parser(
+        "soup", help="average the weights of finished runs of one model (a uniform weight soup)",
+        description="Average the best.pt weights of two or more finished training runs of one model (fine-tuned "
+                    "from the same network with other seeds) and export the result like a run: model.onnx, "
+                    "model.json (with the members in its 'soup' block) and best.pt in --out.")
+    tp.add_argument("runs", nargs="+", help="training run folders (or their .pt files)")
+    tp.add_argument("--out", required=True, help="folder for model.onnx, model.json and best.pt")
+    tp.set_defaults(func=cmd_train_soup)
 
     v = sub.add_parser("eval", help="evaluate a model", description="Evaluate one of the project's models.")
     eval_sub = groups["eval"] = v.add_subparsers(dest="eval_kind", metavar="MODEL", required=True)
@@ -173,6 +181,15 @@ def cmd_train_e2e(args) -> int:
     from .training import run_train_command
 
     return run_train_command(args, load_train_config, train)
+
+
+def cmd_train_soup(args) -> int:
+    from .outputs import check_output_dir
+    from .soup import make_soup
+
+    check_output_dir(args.out, "--out")
+    make_soup(args.runs, args.out)
+    return 0
 
 
 def cmd_eval_estimator(args) -> int:

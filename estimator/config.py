@@ -109,7 +109,9 @@ def to_dict(cfg) -> dict:
     return conv(cfg)
 
 
-def read_yaml(path: str | Path) -> dict:
+def read_yaml(path: str | Path, _seen: tuple = ()) -> dict:
+    """The mapping in ``path``; a top-level ``base: other.yaml`` (relative to this file) is read first and
+    this file's keys are merged over it, so a variant recipe names only what it changes."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no such configuration file")
@@ -119,6 +121,14 @@ def read_yaml(path: str | Path) -> dict:
         raise InputError(f"{path}: not valid YAML ({exc})") from exc
     if not isinstance(data, dict):
         raise InputError(f"{path}: the top level must be a mapping")
+    if "base" in data:
+        base = data.pop("base")
+        if not isinstance(base, str):
+            raise InputError(f"{path}: config key 'base': expected a file name, got {base!r}")
+        base_path = (path.parent / base).resolve()
+        if base_path in _seen or base_path == path.resolve():
+            raise InputError(f"{path}: config key 'base': {base} includes itself")
+        data = merge(read_yaml(base_path, _seen + (path.resolve(),)), data)
     return data
 
 

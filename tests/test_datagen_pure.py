@@ -1,5 +1,7 @@
 """Pure parts of datagen: configuration, scene sampling, lighting, camera pipeline (no Blender)."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -37,6 +39,23 @@ def test_yaml_over_defaults_and_unknown_keys(tmp_path):
         load_config(p)
     with pytest.raises(InputError, match="--preset"):
         load_config(preset="nope")
+
+
+def test_a_variant_recipe_names_only_what_it_changes(tmp_path):
+    (tmp_path / "a.yaml").write_text("scene: {kind: realistic}\nimage: {width: 64, height: 32}\n")
+    (tmp_path / "b.yaml").write_text("base: a.yaml\nimage: {width: 96}\n")
+    cfg = load_config(tmp_path / "b.yaml")
+    assert cfg.scene.kind == "realistic" and cfg.image.width == 96 and cfg.image.height == 32
+    (tmp_path / "a.yaml").write_text("base: b.yaml\n")
+    with pytest.raises(InputError, match="includes itself"):
+        load_config(tmp_path / "b.yaml")
+    (tmp_path / "c.yaml").write_text("base: nowhere.yaml\n")
+    with pytest.raises(InputError, match="no such configuration file"):
+        load_config(tmp_path / "c.yaml")
+    # the committed soup member resolves to its base recipe with another seed
+    recipes = Path(__file__).resolve().parents[1] / "estimator" / "recipes"
+    member = cfgmod.read_yaml(recipes / "finetune-e2e-compact-v2-seed1.yaml")
+    assert member == {**cfgmod.read_yaml(recipes / "finetune-e2e-compact-v2.yaml"), "seed": 1}
 
 
 def test_resolved_config_roundtrips():

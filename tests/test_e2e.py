@@ -339,3 +339,48 @@ def test_auto_picks_fused_only_where_its_test_figures_beat_both_networks(tmp_pat
     figs["fused (e2e)"]["median"] = 20.0
     card.write_text(json.dumps({"test_figures": figs}))
     assert inference.auto_method() == "fused"
+
+
+def _shifted_run(src, dst, delta=0.01, card_change=None):
+    """A copy of training run ``src`` whose weights are all shifted by ``delta`` (a second soup member)."""
+    import shutil
+
+    shutil.copytree(src, dst)
+    ck = torch.load(dst / "best.pt", map_location="cpu", weights_only=False)
+    ck["model"] = {k: v + delta if v.is_floating_point() else v for k, v in ck["model"].items()}
+    if card_change:
+        ck["card"] = {**ck["card"], **card_change}
+    torch.save(ck, dst / "best.pt")
+    return dst
+
+
+def test_soup_averages_the_runs_weights_and_exports_a_model(run, tmp_path):
+    from estimator.checkpoints import TorchE2ENet
+    from estimator.core.e2e import load_e2e_model
+    from estimator.core.errors import ModelError
+    from estimator.soup import make_soup
+
+    out, _ = run
+    other = _shifted_run(out, tmp_path / "other")
+    card = make_soup([out, other], tmp_path / "soup", log=lambda m: None)
+    a = torch.load(out / "best.pt", map_location="cpu", weights_only=False)["model"]
+    soup = torch.load(tmp_path / "soup" / "best.pt", map_location="cpu", weights_only=False)["model"]
+    for k, v in a.items():
+        want = v + 0.005 if v.is_floating_point() else v
+        assert torch.allclose(soup[k], want, atol=1e-6), k
+    assert [m["run"] for m in card["soup"]["members"]] == [str(out), str(other)] and card["onnx_max_abs_diff"] < 1e-4
+    onnx, torch_net = load_e2e_model(tmp_path / "soup" / "model.onnx"), TorchE2ENet(tmp_path / "soup" / "best.pt")
+    rng = np.random.default_rng(0)
+    crops = rng.random((8, 3, onnx.input_size, onnx.input_size), dtype=np.float32)
+    pe = rng.random((8, onnx.width), dtype=np.float32)
+    assert np.abs(onnx.predict(crops, pe) - torch_net.predict(crops, pe)).max() < 1e-4
+    # refused in one line, and nothing written: one run, or runs whose outputs mean different things
+    with pytest.raises(InputError, match="at least two"):
+        make_soup([out], tmp_path / "none")
+    odd = _shifted_run(out, tmp_path / "odd", card_change={"param_stats": {"mean": [0.0], "std": [1.0]}})
+    with pytest.raises(ModelError, match="param_stats"):
+        make_soup([out, odd], tmp_path / "none")
+    assert not (tmp_path / "none").exists()
+    p = subprocess.run([sys.executable, "-m", "estimator.cli", "train", "soup", str(out), str(tmp_path / "missing"),
+                        "--out", str(tmp_path / "none")], capture_output=True, text=True)
+    assert p.returncode != 0 and "no best.pt" in p.stderr and len(p.stderr.strip().splitlines()) == 1
