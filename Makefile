@@ -67,7 +67,7 @@ finetune-v2: $(STAMP)
 	$(BIN)/sunlit train e2e estimator/recipes/finetune-e2e-compact-v2.yaml --data $(DATA)/train-pano-v2 --out $(FT_E2E_RUN) $(if $(wildcard $(FT_E2E_RUN)/last.pt),--resume)
 	$(BIN)/sunlit train single estimator/recipes/finetune-compact-v2.yaml --data $(DATA)/train-pano-v2 --out $(FT_RUN) $(if $(wildcard $(FT_RUN)/last.pt),--resume)
 
-# The e2e weight soup (docs/results.md): after finetune-v2, the same fine-tune with seed 1 (25 min on
+# The e2e weight soup (docs/results.md): after finetune-v2, the same fine-tune with seed 1 (29 min on
 # 2026-12-17), then the average of the two runs' best weights, exported into runs/e2e-soup-v2 (seconds).
 soup-e2e-v2: finetune-v2
 	$(BIN)/sunlit train e2e estimator/recipes/finetune-e2e-compact-v2-seed1.yaml --data $(DATA)/train-pano-v2 --out $(FT_E2E_RUN)-seed1 $(if $(wildcard $(FT_E2E_RUN)-seed1/last.pt),--resume)

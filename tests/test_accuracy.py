@@ -20,9 +20,9 @@ pytestmark = pytest.mark.slow  # Blender, training or the add-on: left out of `m
 
 FOOTAGE = Path(__file__).with_name("data") / "footage"
 MARGIN_DEG = 10.0
-# measured at the commits that shipped the fusion card and the fine-tuned four-stage network with the
-# rotation-equivariant aggregation (median, max over the four sequences), degrees
-MEASURED = {"four-stage": (62.9, 75.3), "e2e": (42.3, 49.2), "fused": (28.8, 52.1)}
+# measured at the commits that shipped the fine-tuned four-stage network with the rotation-equivariant
+# aggregation and the e2e weight soup with its fusion calibration (median, max over the four sequences), degrees
+MEASURED = {"four-stage": (62.9, 75.3), "e2e": (43.8, 59.6), "fused": (30.9, 43.7)}
 
 
 def _errors(network: str, fused: bool) -> list[float]:

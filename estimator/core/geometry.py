@@ -48,15 +48,16 @@ def elevation_azimuth(v) -> tuple[np.ndarray, np.ndarray]:
 
 
 def angular_error_deg(a, b) -> np.ndarray:
-    """Angle in degrees between direction(s) a and b: ``acos(clip(a.b / (|a||b|), -1, 1))``."""
+    """Angle in degrees between direction(s) a and b: ``atan2(|a x b|, a.b)``, which, unlike the arccosine of
+    the normalised dot product, resolves small angles (identical float32 vectors gave 1.2e-6 deg that way)."""
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
     na = np.linalg.norm(a, axis=-1)
     nb = np.linalg.norm(b, axis=-1)
     if np.any(na < 1e-12) or np.any(nb < 1e-12) or not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
         raise InputError("angular error: NaN or zero-length direction")
-    c = np.sum(a * b, axis=-1) / (na * nb)
-    return np.degrees(np.arccos(np.clip(c, -1.0, 1.0)))
+    a, b = np.broadcast_arrays(a, b)
+    return np.degrees(np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), np.sum(a * b, axis=-1)))
 
 
 def rotation_x(deg: float) -> np.ndarray:
