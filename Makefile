@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-fast install model model-e2e models-v2 finetune-v2 soup-e2e-v2 triplets intrinsic ablations fusion clean
+.PHONY: demo test test-fast install model model-e2e models-v2 finetune-v2 soup-e2e-v2 soup-compact-v2 triplets intrinsic ablations fusion clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -72,6 +72,12 @@ finetune-v2: $(STAMP)
 soup-e2e-v2: finetune-v2
 	$(BIN)/sunlit train e2e estimator/recipes/finetune-e2e-compact-v2-seed1.yaml --data $(DATA)/train-pano-v2 --out $(FT_E2E_RUN)-seed1 $(if $(wildcard $(FT_E2E_RUN)-seed1/last.pt),--resume)
 	$(BIN)/sunlit train soup $(FT_E2E_RUN) $(FT_E2E_RUN)-seed1 --out runs/e2e-soup-v2
+
+# The same for the four-stage network: its fine-tune with seed 1, averaged with the first run's weights into
+# runs/sunnet-soup-v2 (a candidate; docs/results.md says whether it shipped).
+soup-compact-v2: finetune-v2
+	$(BIN)/sunlit train single estimator/recipes/finetune-compact-v2-seed1.yaml --data $(DATA)/train-pano-v2 --out $(FT_RUN)-seed1 $(if $(wildcard $(FT_RUN)-seed1/last.pt),--resume)
+	$(BIN)/sunlit train soup $(FT_RUN) $(FT_RUN)-seed1 --out runs/sunnet-soup-v2
 
 # The Chapter 3 experiment and the shipped intrinsic model (docs/results.md): 480 primitive and 240 realistic
 # triplets at 128x128 (about 67 min here with 2 workers), the compact U-Net for 20 minutes, Table 3.1's
