@@ -58,6 +58,22 @@ def test_a_variant_recipe_names_only_what_it_changes(tmp_path):
     assert member == {**cfgmod.read_yaml(recipes / "finetune-e2e-compact-v2.yaml"), "seed": 1}
 
 
+def test_every_committed_estimator_recipe_loads():
+    """A recipe that a make target names must resolve (its base, its keys, its types) before hours are spent."""
+    from estimator import train_e2e, train_single
+
+    recipes = sorted((Path(__file__).resolve().parents[1] / "estimator" / "recipes").glob("*.yaml"))
+    assert len(recipes) >= 10
+    for p in recipes:
+        if "panoramas" in p.name or "sequences" in p.name:
+            load_config(p)
+        elif "e2e" in p.name:
+            assert train_e2e.load_train_config(p).frames >= 1
+        else:
+            assert train_single.load_train_config(p).epochs >= 1
+    assert train_single.load_train_config(recipes[0].with_name("finetune-compact-v2-seed1.yaml")).seed == 1
+
+
 def test_resolved_config_roundtrips():
     cfg = load_config(preset="realistic")
     assert cfgmod.from_dict(RenderConfig, cfgmod.to_dict(cfg)) == cfg
