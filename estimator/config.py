@@ -125,10 +125,11 @@ def read_yaml(path: str | Path, _seen: tuple = ()) -> dict:
         base = data.pop("base")
         if not isinstance(base, str):
             raise InputError(f"{path}: config key 'base': expected a file name, got {base!r}")
+        seen = _seen + (path.resolve(),)
         base_path = (path.parent / base).resolve()
-        if base_path in _seen or base_path == path.resolve():
+        if base_path in seen:
             raise InputError(f"{path}: config key 'base': {base} includes itself")
-        data = merge(read_yaml(base_path, _seen + (path.resolve(),)), data)
+        data = merge(read_yaml(base_path, seen), data)
     return data
 
 

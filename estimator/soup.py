@@ -23,17 +23,21 @@ E2E_CONTRACT = ("model_config", "input_size", "width", "frames", "crops_per_fram
 
 
 def _load(run: Path) -> dict:
+    """The checkpoint of ``run`` (read once: its bytes give both the tensors and the sha256)."""
+    import io
+
     import torch
 
     path = run / "best.pt" if run.is_dir() else run
     if not path.is_file():
         raise InputError(f"{run}: no best.pt (a finished training run folder or its .pt file)")
+    raw = path.read_bytes()
     try:
-        ck = torch.load(path, map_location="cpu", weights_only=False)
+        ck = torch.load(io.BytesIO(raw), map_location="cpu", weights_only=False)
         ck["model"], ck["model_config"]  # noqa: B018  (both must be there)
     except Exception as exc:
         raise ModelError(f"{path}: not a readable training checkpoint ({exc})") from exc
-    ck["_path"] = path
+    ck["_path"], ck["_sha256"] = path, hashlib.sha256(raw).hexdigest()
     return ck
 
 
@@ -70,12 +74,10 @@ def make_soup(runs, out_dir, log=print) -> dict:
 
     state = average_state_dicts([ck["model"] for ck in cks])
     out = Path(out_dir)
-    members = []
-    for r, ck in zip(runs, cks):
-        card = _run_card(r, ck)
-        members.append({"run": str(r), "sha256": hashlib.sha256(ck["_path"].read_bytes()).hexdigest(),
-                        "val_median_deg": card.get("val_median_deg"), "seed": _run_seed(r)})
-    card = dict(_run_card(runs[0], cks[0]))
+    cards = [_run_card(r, ck) for r, ck in zip(runs, cks)]
+    members = [{"run": str(r), "sha256": ck["_sha256"], "val_median_deg": c.get("val_median_deg"),
+                "seed": (ck.get("train_config") or {}).get("seed")} for r, ck, c in zip(runs, cks, cards)]
+    card = dict(cards[0])
     card.pop("val_median_deg", None)  # the members' early-stopping figures are theirs, not the soup's
     card["soup"] = {"members": members, "rule": "uniform average of the members' best.pt weights"}
     with PendingOutputs() as pending:  # all three files or none
@@ -111,12 +113,3 @@ def _run_card(run: Path, ck: dict) -> dict:
         return json.loads(path.read_text())
     return dict(ck.get("card") or {})
 
-
-def _run_seed(run: Path):
-    import yaml
-
-    path = (run if run.is_dir() else run.parent) / "config.yaml"
-    if not path.is_file():
-        return None
-    data = yaml.safe_load(path.read_text()) or {}
-    return data.get("seed", (data.get("train_e2e") or data.get("train_single") or {}).get("seed"))

@@ -62,7 +62,8 @@ def test_every_committed_estimator_recipe_loads():
     """A recipe that a make target names must resolve (its base, its keys, its types) before hours are spent."""
     from estimator import train_e2e, train_single
 
-    recipes = sorted((Path(__file__).resolve().parents[1] / "estimator" / "recipes").glob("*.yaml"))
+    folder = Path(__file__).resolve().parents[1] / "estimator" / "recipes"
+    recipes = sorted(folder.glob("*.yaml"))
     assert len(recipes) >= 10
     for p in recipes:
         if "panoramas" in p.name or "sequences" in p.name:
@@ -71,7 +72,7 @@ def test_every_committed_estimator_recipe_loads():
             assert train_e2e.load_train_config(p).frames >= 1
         else:
             assert train_single.load_train_config(p).epochs >= 1
-    assert train_single.load_train_config(recipes[0].with_name("finetune-compact-v2-seed1.yaml")).seed == 1
+    assert train_single.load_train_config(folder / "finetune-compact-v2-seed1.yaml").seed == 1
 
 
 def test_resolved_config_roundtrips():

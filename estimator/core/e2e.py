@@ -30,7 +30,6 @@ PARAM_GROUPS = {"w_sun": slice(0, 3), "w_sky": slice(3, 6), "beta": slice(6, 7),
                 "turbidity": slice(8, 9)}
 _LOG = np.array([True] * 8 + [False])  # turbidity stays linear
 MAX_FRAMES = 16  # the exported model is checked for 1 to 16 frames
-PASSES = 1  # forward passes averaged per estimate (estimate_sequence_e2e)
 
 
 def lm_vector(lm: dict) -> np.ndarray:
@@ -188,7 +187,7 @@ def load_e2e_model(path: str | Path | None = None, threads: int = 0):
 
 
 def estimate_sequence_e2e(footage, model, seed: int = 0, max_frames: int | None = None,
-                          passes: int = PASSES) -> SequenceResult:
+                          passes: int = 1) -> SequenceResult:
     """``passes`` forward passes over up to ``max_frames`` (default: the model's trained frame count, at most
     16) frames spread over the footage, ``model.crops_per_frame`` fresh random crops of each per pass; the
     answer averages every pass's tokens (one pass is Sec. 4.2.2's estimate; more passes average out which
