@@ -43,6 +43,7 @@ class TrainSingleConfig:
     pitch_deg: tuple[float, float] = (-10.0, 10.0)
     aspect: tuple[float, ...] = (1.333, 1.5, 1.778)
     flip: bool = True
+    loss: str = "eq4.4"  # eq4.4 (the thesis) or decoupled (elevation and azimuth terms, estimator/losses.py)
     val_every: int = 10  # every val_every-th panorama / sequence (by index) is held back for validation
     val_frames: int = 8
     init_from: str = ""  # fine-tune: start from this four-stage network (a run's best.pt, or an .onnx with its card)
@@ -62,6 +63,10 @@ def load_train_config(path=None, preset=None) -> TrainSingleConfig:
     if preset and preset not in PRESETS:
         raise InputError(f"--preset: unknown preset {preset!r} (choose from {', '.join(PRESETS)})")
     cfg = _cfg.load(TrainSingleConfig, path, PRESETS.get(preset or "compact", {}))
+    from .losses import LOSSES
+
+    if cfg.loss not in LOSSES:
+        raise InputError(f"config: loss must be one of {', '.join(LOSSES)}, not {cfg.loss!r}")
     if cfg.batch_size % cfg.crops_per_frame:
         raise InputError("config: batch_size must be a multiple of crops_per_frame")
     return cfg
@@ -222,7 +227,7 @@ class SingleTask(TrainTask):
         x, y, up = self.to_device(*batch)
         with self.autocast():
             pred = self.model(x)
-        terms = sun_losses(pred.float(), y, up)
+        terms = sun_losses(pred.float(), y, up, self.cfg.loss)
         self.optimizer.zero_grad(set_to_none=True)
         terms["total"].backward()
         self.optimizer.step()
@@ -256,7 +261,7 @@ class SingleTask(TrainTask):
         cfg = self.cfg
         onnx_path = export_onnx(self.model, run_dir / "model.onnx", self.size)
         card = {"name": f"sunnet-{cfg.model}", "input_size": self.size, "work_width": cfg.work_width,
-                "crops_per_frame_default": 32, "val_median_deg": summary["best"], "epochs": summary["epochs"],
+                "crops_per_frame_default": 32, "loss": cfg.loss, "val_median_deg": summary["best"], "epochs": summary["epochs"],
                 "train_seconds": summary["train_seconds"], "crops_seen": summary["seen"],
                 "train_sources": len(self.train_src), "val_sources": len(self.val_src), "stop": summary["stop"],
                 "device": summary["device"], "throughput": summary["throughput"],

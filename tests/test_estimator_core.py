@@ -82,6 +82,37 @@ def test_losses():
     assert float(sun_losses(t, t, up)["hemi"]) == pytest.approx(0.4)  # -z of the first, 0 for the second
 
 
+def test_decoupled_loss_is_zero_at_the_truth_and_grows_with_either_angle():
+    up = torch.tensor([[0.0, 0.0, 1.0]]).repeat(3, 1)
+    t = torch.tensor([[0.0, 0.97, 0.243], [0.6, 0.0, 0.8], [0.8, 0.6, 0.0]])
+    assert float(sun_losses(t.clone(), t, up, "decoupled")["total"]) == pytest.approx(0.0, abs=1e-5)
+    rotated = t[:, [1, 0, 2]] * torch.tensor([-1.0, 1.0, 1.0])  # azimuth turned by 90 deg, same elevation
+    lifted = torch.nn.functional.normalize(t + torch.tensor([0.0, 0.0, 0.5]), dim=1)
+    r, lf = sun_losses(rotated, t, up, "decoupled"), sun_losses(lifted, t, up, "decoupled")
+    assert float(r["elevation"]) == pytest.approx(0.0, abs=1e-5) and float(r["azimuth"]) > 0.3
+    assert float(lf["elevation"]) > 0.1 and float(lf["azimuth"]) == pytest.approx(0.0, abs=1e-5)
+    with pytest.raises(ValueError, match="unknown sun loss"):
+        sun_losses(t, t, up, "l2")
+
+
+@pytest.mark.parametrize("kind, expected_elevation", [("eq4.4", 90.0), ("decoupled", 10.0)])
+def test_an_unknown_azimuth_pulls_the_thesis_loss_to_the_zenith_and_not_the_decoupled_one(kind, expected_elevation):
+    """One answer for suns 10 deg high at every azimuth: Eq. 4.4's cosine is best answered overhead, the
+    decoupled loss keeps the elevation (the crop network's collapse to "sun overhead" on footage)."""
+    az = torch.linspace(0, 2 * np.pi, 37)[:-1]
+    el = torch.tensor(np.radians(10.0), dtype=torch.float32)
+    target = torch.stack([torch.cos(el) * torch.cos(az), torch.cos(el) * torch.sin(az), torch.sin(el).expand_as(az)], 1)
+    up = torch.tensor([[0.0, 0.0, 1.0]]).repeat(len(az), 1)
+    p = torch.tensor([0.5, 0.2, 0.3], requires_grad=True)
+    opt = torch.optim.Adam([p], lr=0.02)
+    for _ in range(800):
+        opt.zero_grad()
+        sun_losses(p.expand(len(az), 3), target, up, kind)["total"].backward()
+        opt.step()
+    got = float(np.degrees(np.arcsin(p[2].item() / p.norm().item())))
+    assert got == pytest.approx(expected_elevation, abs=3.0)
+
+
 @pytest.mark.parametrize("name", list(SUNNET_CONFIGS))
 def test_registered_models_forward(name):
     m = build_sunnet(name).eval()
