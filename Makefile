@@ -108,7 +108,7 @@ ablations: triplets
 # MODELS names the shipped networks' generation in the report folders.
 MODELS ?= v2
 fusion: $(STAMP)
-	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --out $(DATA)/val-seq --count 48 --seed 70000 --workers 2 --resume
+	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --out $(DATA)/val-seq --count 96 --seed 70000 --workers 2 --resume
 	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --develop $(DATA)/val-seq
 	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --out $(DATA)/test-seq --count 40 --seed 81000 --workers 2 --resume
 	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --develop $(DATA)/test-seq

@@ -78,6 +78,7 @@ def make_soup(runs, out_dir, log=print) -> dict:
     members = [{"run": str(r), "sha256": ck["_sha256"], "val_median_deg": c.get("val_median_deg"),
                 "seed": (ck.get("train_config") or {}).get("seed")} for r, ck, c in zip(runs, cks, cards)]
     card = dict(cards[0])
+    card.pop("val_score", None)
     card.pop("val_median_deg", None)  # the members' early-stopping figures are theirs, not the soup's
     card["soup"] = {"members": members, "rule": "uniform average of the members' best.pt weights"}
     with PendingOutputs() as pending:  # all three files or none

@@ -52,6 +52,7 @@ class TrainE2EConfig:
     alpha: float = 1.0
     loss: str = "light"  # light: L_sun + L_param | sun: L_sun only
     token_loss: float = 0.0  # weight of L_sun on every token's own aligned estimate (0: on the mean only)
+    sun_loss: str = "eq4.4"  # L_sun: eq4.4 (the thesis) or decoupled (elevation and azimuth terms, estimator/losses.py)
     init_backbone: str = ""  # a `sunlit train single` run's best.pt with the same trunk
     init_from: str = ""  # fine-tune: start the whole model from an end-to-end network (best.pt, or .onnx + card)
     freeze_backbone_epochs: int = 0
@@ -71,6 +72,8 @@ PRESETS = {
 
 
 def load_train_config(path=None, preset=None) -> TrainE2EConfig:
+    from .losses import LOSSES
+
     if preset and preset not in PRESETS:
         raise InputError(f"--preset: unknown preset {preset!r} (choose from {', '.join(PRESETS)})")
     cfg = _cfg.load(TrainE2EConfig, path, PRESETS.get(preset or "compact", {}))
@@ -78,6 +81,8 @@ def load_train_config(path=None, preset=None) -> TrainE2EConfig:
         raise InputError(f"config: posenc must be one of {', '.join(ENCODINGS)}, got {cfg.posenc!r}")
     if cfg.loss not in ("light", "sun"):
         raise InputError(f"config: loss must be light or sun, got {cfg.loss!r}")
+    if cfg.sun_loss not in LOSSES:
+        raise InputError(f"config: sun_loss must be one of {', '.join(LOSSES)}, not {cfg.sun_loss!r}")
     if cfg.yaw_span_deg and (len(cfg.yaw_span_deg) != 2 or not 0 <= cfg.yaw_span_deg[0] <= cfg.yaw_span_deg[1]):
         raise InputError("config: yaw_span_deg must be [lo, hi] with 0 <= lo <= hi, or [] for any yaws")
     if not 1 <= cfg.frames <= MAX_FRAMES or cfg.crops_per_frame < 1:
@@ -180,20 +185,20 @@ def validation_set(val: list[SeqSource], cfg: TrainE2EConfig, codec: ParamCodec,
 
 
 def light_losses(sun_mean, params_mean, sun_true, params_true, has_params, use_param: bool, sun_tokens=None,
-                 token_weight: float = 0.0) -> dict:
-    """Eq. 4.11: L_light = L_sun (Eq. 4.4, on the aligned mean, world up = +Z) + L_param (Eq. 4.10), plus
-    ``token_weight`` x L_sun on every token's aligned estimate (B, T, 3) when given."""
+                 token_weight: float = 0.0, sun_loss: str = "eq4.4") -> dict:
+    """Eq. 4.11: L_light = L_sun (Eq. 4.4, or the ``decoupled`` loss, on the aligned mean, world up = +Z) +
+    L_param (Eq. 4.10), plus ``token_weight`` x L_sun on every token's aligned estimate (B, T, 3) when given."""
     import torch
 
     from .losses import sun_losses
 
     up = torch.tensor([0.0, 0.0, 1.0], device=sun_true.device).expand_as(sun_true)
-    terms = sun_losses(sun_mean, sun_true, up)
+    terms = sun_losses(sun_mean, sun_true, up, sun_loss)
     terms = {"sun": terms["total"], "cosine": terms["cosine"], "norm": terms["norm"], "hemi": terms["hemi"]}
     if sun_tokens is not None and token_weight > 0:
         b, t = sun_tokens.shape[:2]
         tok = sun_losses(sun_tokens.reshape(b * t, 3), sun_true.repeat_interleave(t, dim=0),
-                         up.repeat_interleave(t, dim=0))
+                         up.repeat_interleave(t, dim=0), sun_loss)
         terms["token"] = tok["total"]
     sq = (params_mean - params_true) ** 2
     groups = [sq[:, g].mean(dim=1) for g in PARAM_GROUPS.values()]  # Eq. 4.5 to 4.9
@@ -237,7 +242,6 @@ class E2ETask(TrainTask):
     error of the aligned mean on the held-back sources."""
 
     section = "train_e2e"
-    columns = ["sun", "param", "val_median_deg", "val_mean_deg", "val_param_rmse"]
     unit = "sequence"
 
     def setup(self, resume, log):
@@ -273,7 +277,7 @@ class E2ETask(TrainTask):
                                                              total_steps=cfg.epochs * cfg.steps_per_epoch, pct_start=0.1)
         self.card = {"kind": "e2e", "name": f"e2e-{cfg.model}", "model_config": cfg.model, "input_size": self.size,
                      "width": self.width, "frames": cfg.frames, "crops_per_frame": cfg.crops_per_frame,
-                     "posenc": cfg.posenc, "alpha": cfg.alpha, "loss": cfg.loss, "token_loss": cfg.token_loss,
+                     "posenc": cfg.posenc, "alpha": cfg.alpha, "loss": cfg.loss, "token_loss": cfg.token_loss, "sun_loss": cfg.sun_loss,
                      "yaw_span_deg": list(cfg.yaw_span_deg), "work_width": cfg.work_width,
                      "param_stats": self.codec.as_dict(), "data": [str(d) for d in self.data_dirs],
                      "train_sources": len(self.train_src), "val_sources": len(self.val_src)}
@@ -339,7 +343,8 @@ class E2ETask(TrainTask):
         with self.autocast():
             tokens = self.model(x, pe)
         s_mean, p_mean, s_tok = align_mean_torch(tokens.float(), R)
-        terms = light_losses(s_mean, p_mean, sun, par, has, self.cfg.loss == "light", s_tok, self.cfg.token_loss)
+        terms = light_losses(s_mean, p_mean, sun, par, has, self.cfg.loss == "light", s_tok, self.cfg.token_loss,
+                             self.cfg.sun_loss)
         self.optimizer.zero_grad(set_to_none=True)
         terms["total"].backward()
         self.optimizer.step()
@@ -368,24 +373,39 @@ class E2ETask(TrainTask):
         err = angular_error_deg_t(torch.cat(sun_p), val[3]).numpy()
         has = val[5].numpy()
         rmse = float(np.sqrt(np.mean((torch.cat(par_p).numpy()[has] - val[4].numpy()[has]) ** 2))) if has.any() else float("nan")
-        return {"score": float(np.median(err)), "val_median_deg": float(np.median(err)),
-                "val_mean_deg": float(np.mean(err)), "val_param_rmse": rmse}
+        out = {"score": float(np.median(err)), "val_median_deg": float(np.median(err)),
+               "val_mean_deg": float(np.mean(err)), "val_param_rmse": rmse}
+        if self.cfg.sun_loss == "decoupled":  # early stopping on the sun loss trained (train_single says why)
+            from .losses import sun_losses
+
+            up = torch.tensor([0.0, 0.0, 1.0]).expand_as(val[3])
+            out["val_loss"] = out["score"] = float(sun_losses(torch.cat(sun_p), val[3].float(), up, "decoupled")["total"])
+        return out
+
+    @property
+    def columns(self):
+        extra = ["val_loss"] if self.cfg.sun_loss == "decoupled" else []
+        return ["sun", "param", *extra, "val_median_deg", "val_mean_deg", "val_param_rmse"]
 
     def describe(self, epoch, row, best, note):
-        return (f"epoch {epoch}{note}: loss {row['loss']:.3f}, train median {row['train_median_deg']:.1f} deg, val "
-                f"median {row['val_median_deg']:.1f} deg (best {best:.1f}), val parameter RMSE {row['val_param_rmse']:.2f}")
+        score = f"val sun loss {row['val_loss']:.4f}, " if self.cfg.sun_loss == "decoupled" else ""
+        return (f"epoch {epoch}{note}: loss {row['loss']:.3f}, train median {row['train_median_deg']:.1f} deg, {score}val "
+                f"median {row['val_median_deg']:.1f} deg (best {best:.4g}), val parameter RMSE {row['val_param_rmse']:.2f}")
 
     def finish(self, run_dir, summary):
         cfg = self.cfg
         diff = export_onnx(self.model, run_dir / "model.onnx", self.size, self.width, crops=cfg.crops_per_frame)
+        decoupled = cfg.sun_loss == "decoupled"
         if self.card.get("init_from"):
-            self.card["init_from"]["val_median_deg"] = summary.get("initial_score")
-        self.card.update({"val_median_deg": summary["best"], "epochs": summary["epochs"],
+            self.card["init_from"]["val_score" if decoupled else "val_median_deg"] = summary.get("initial_score")
+        best = self.best_row(run_dir, summary["best"], "val_loss" if decoupled else "val_median_deg")
+        self.card.update({"val_median_deg": float(best.get("val_median_deg", summary["best"])),
+                          "val_score": summary["best"], "epochs": summary["epochs"],
                           "train_seconds": summary["train_seconds"], "sequences_seen": summary["seen"],
                           "stop": summary["stop"], "device": summary["device"], "throughput": summary["throughput"],
                           "onnx_max_abs_diff": diff})
         (run_dir / "model.json").write_text(json.dumps(self.card, indent=2))
-        self.log(f"{summary['stop']}; best validation median {summary['best']:.2f} deg; exported "
+        self.log(f"{summary['stop']}; best validation median {self.card['val_median_deg']:.2f} deg; exported "
                  f"{run_dir / 'model.onnx'} (ONNX Runtime vs torch max |diff| {diff:.1e} for 1, 8 and 16 frames)")
         return self.card
 

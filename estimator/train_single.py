@@ -162,14 +162,16 @@ def make_batch(train: list[Source], cfg: TrainSingleConfig, seed_seq, size: int)
 
 
 def validation_set(val: list[Source], cfg: TrainSingleConfig, size: int):
+    """Crops, sun vectors and up vectors (each crop's frame) of the held-back sources, fixed by the seed."""
     rng = np.random.default_rng([cfg.seed, 999])
-    xs, ys = [], []
+    xs, ys, ups = [], [], []
     for src in val:
         for _ in range(cfg.val_frames if src.kind == "panorama" else 1):
-            x, y, _ = crops_with_labels(src, replace(cfg, flip=False), rng, cfg.crops_per_frame, size)
+            x, y, up = crops_with_labels(src, replace(cfg, flip=False), rng, cfg.crops_per_frame, size)
             xs.append(x)
             ys.append(y)
-    return np.concatenate(xs), np.concatenate(ys)
+            ups.append(up)
+    return np.concatenate(xs), np.concatenate(ys), np.concatenate(ups)
 
 
 # ------------------------------------------------------------------------------------------ training
@@ -177,12 +179,18 @@ def validation_set(val: list[Source], cfg: TrainSingleConfig, size: int):
 
 class SingleTask(TrainTask):
     """The four-stage model's crop network (Sec. 4.3.1): Eq. 4.4's losses on crops cut from panoramas and
-    rendered frames, validated by the median angular error on the held-back sources."""
+    rendered frames, validated by the median angular error on the held-back sources (with the decoupled loss,
+    by that loss on them: the median angle rewards the hedged answers the loss is there to stop)."""
 
     section = "train_single"
-    columns = ["cosine", "norm", "hemi", "val_median_deg", "val_mean_deg"]
     unit = "crop"
     queue_size = 6
+
+    @property
+    def columns(self):
+        if self.cfg.loss == "decoupled":  # early stopping on the loss trained, not on the angle it trades off
+            return ["cosine", "elevation", "azimuth", "norm", "hemi", "val_loss", "val_median_deg", "val_mean_deg"]
+        return ["cosine", "norm", "hemi", "val_median_deg", "val_mean_deg"]
 
     def setup(self, resume, log):
         import torch
@@ -207,7 +215,7 @@ class SingleTask(TrainTask):
         self.optimizer = torch.optim.AdamW(self.model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
         self.scheduler = torch.optim.lr_scheduler.OneCycleLR(self.optimizer, max_lr=cfg.lr,
                                                              total_steps=cfg.epochs * cfg.steps_per_epoch, pct_start=0.1)
-        self.xv, self.yv = validation_set(self.val_src, cfg, self.size)
+        self.xv, self.yv, self.upv = validation_set(self.val_src, cfg, self.size)
 
     def checkpoint_extra(self):
         return {"init_from": self.init_record}
@@ -232,14 +240,14 @@ class SingleTask(TrainTask):
         terms["total"].backward()
         self.optimizer.step()
         self.scheduler.step()
-        out = {k: terms[k].item() for k in ("total", "cosine", "norm", "hemi")}
+        out = {k: v.item() for k, v in terms.items()}
         out["errors"] = angular_error_deg_t(pred.detach().float(), y).cpu().numpy()
         return out
 
     def validate(self):
         import torch
 
-        from .losses import angular_error_deg_t
+        from .losses import angular_error_deg_t, sun_losses
 
         self.model.eval()
         preds = []
@@ -247,13 +255,19 @@ class SingleTask(TrainTask):
             for i in range(0, len(self.xv), 256):
                 preds.append(self.model(torch.from_numpy(self.xv[i:i + 256]).to(self.device)).float().cpu())
         self.model.train()
-        err = angular_error_deg_t(torch.cat(preds), torch.from_numpy(self.yv).float()).numpy()
-        return {"score": float(np.median(err)), "val_median_deg": float(np.median(err)),
-                "val_mean_deg": float(np.mean(err))}
+        pred, y = torch.cat(preds), torch.from_numpy(self.yv).float()
+        err = angular_error_deg_t(pred, y).numpy()
+        out = {"score": float(np.median(err)), "val_median_deg": float(np.median(err)),
+               "val_mean_deg": float(np.mean(err))}
+        if self.cfg.loss == "decoupled":
+            out["val_loss"] = out["score"] = float(sun_losses(pred, y, torch.from_numpy(self.upv).float(),
+                                                              "decoupled")["total"])
+        return out
 
     def describe(self, epoch, row, best, note):
-        return (f"epoch {epoch}: loss {row['loss']:.3f}, train median {row['train_median_deg']:.1f} deg, val median "
-                f"{row['val_median_deg']:.1f} deg (best {best:.1f})")
+        score = f"val loss {row['val_loss']:.4f}, " if self.cfg.loss == "decoupled" else ""
+        return (f"epoch {epoch}: loss {row['loss']:.3f}, train median {row['train_median_deg']:.1f} deg, {score}val "
+                f"median {row['val_median_deg']:.1f} deg (best {best:.4g})")
 
     def finish(self, run_dir, summary):
         from .checkpoints import export_onnx
@@ -261,15 +275,19 @@ class SingleTask(TrainTask):
         cfg = self.cfg
         onnx_path = export_onnx(self.model, run_dir / "model.onnx", self.size)
         card = {"name": f"sunnet-{cfg.model}", "input_size": self.size, "work_width": cfg.work_width,
-                "crops_per_frame_default": 32, "loss": cfg.loss, "val_median_deg": summary["best"], "epochs": summary["epochs"],
+                "crops_per_frame_default": 32, "loss": cfg.loss,
+                "val_median_deg": float(self.best_row(run_dir, summary["best"], "val_loss" if cfg.loss == "decoupled"
+                                                      else "val_median_deg").get("val_median_deg", summary["best"])),
+                "val_score": summary["best"], "epochs": summary["epochs"],
                 "train_seconds": summary["train_seconds"], "crops_seen": summary["seen"],
                 "train_sources": len(self.train_src), "val_sources": len(self.val_src), "stop": summary["stop"],
                 "device": summary["device"], "throughput": summary["throughput"],
                 "data": [str(d) for d in self.data_dirs]}
         if self.init_record:
-            card["init_from"] = {**self.init_record, "val_median_deg": summary.get("initial_score")}
+            key = "val_score" if cfg.loss == "decoupled" else "val_median_deg"
+            card["init_from"] = {**self.init_record, key: summary.get("initial_score")}
         (run_dir / "model.json").write_text(json.dumps(card, indent=2))
-        self.log(f"{summary['stop']}; best validation median {summary['best']:.2f} deg; exported {onnx_path}")
+        self.log(f"{summary['stop']}; best validation median {card['val_median_deg']:.2f} deg; exported {onnx_path}")
         return card
 
 

@@ -309,6 +309,14 @@ class TrainTask:
         return (f"epoch {epoch}{note}: loss {row['loss']:.4g}, validation {row.get('score', float('nan')):.4g} "
                 f"(best {best:.4g})")
 
+    def best_row(self, run_dir: Path, best: float, key: str) -> dict:
+        """log.csv's row of the best epoch: the one whose ``key`` column (the score's) is ``best``."""
+        import csv
+
+        with open(Path(run_dir) / "log.csv", newline="") as f:
+            rows = list(csv.DictReader(f))
+        return min(rows, key=lambda r: abs(float(r[key]) - best)) if rows else {}
+
     def finish(self, run_dir: Path, summary: dict) -> dict:
         """Export the best model (loaded into ``self.model``, on the CPU) and write its card; returns it."""
         raise NotImplementedError

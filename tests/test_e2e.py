@@ -191,6 +191,18 @@ def test_resume_continues_and_bad_config_is_refused(panos, tmp_path):
     bad.write_text("frames: 40\n")
     with pytest.raises(InputError, match="frames"):
         load_train_config(bad)
+    bad.write_text("sun_loss: l2\n")
+    with pytest.raises(InputError, match="sun_loss must be one of eq4.4, decoupled"):
+        load_train_config(bad)
+
+
+def test_decoupled_sun_loss_trains_stops_on_its_loss_and_says_so(panos, tmp_path):
+    cfg = replace(load_train_config(preset="tiny"), epochs=2, steps_per_epoch=3, sun_loss="decoupled")
+    card = train(cfg, [panos], tmp_path / "r", progress=False, log=lambda m: None)
+    rows = list(csv.DictReader(open(tmp_path / "r/log.csv")))
+    best = min(rows, key=lambda r: float(r["val_loss"]))
+    assert card["sun_loss"] == "decoupled" and card["val_score"] == pytest.approx(float(best["val_loss"]), rel=1e-3)
+    assert card["val_median_deg"] == pytest.approx(float(best["val_median_deg"]), rel=1e-3)
 
 
 def test_estimate_e2e_fills_the_sky_block(run, tmp_path):

@@ -90,6 +90,9 @@ def test_decoupled_loss_trains_and_its_card_says_so(panos, tmp_path):
     card = train(cfg, [panos], tmp_path / "r", progress=False, log=lambda m: None)
     rows = list(csv.DictReader(open(tmp_path / "r" / "log.csv")))
     assert card["loss"] == "decoupled" and len(rows) == 2
+    best = min(rows, key=lambda r: float(r["val_loss"]))  # early stopping on the loss, the card's angle from that epoch
+    assert card["val_score"] == pytest.approx(float(best["val_loss"]), rel=1e-3)
+    assert card["val_median_deg"] == pytest.approx(float(best["val_median_deg"]), rel=1e-3)
     assert all(np.isfinite(float(r[k])) for r in rows for k in ("loss", "cosine", "val_median_deg"))
 
 
