@@ -99,7 +99,8 @@ ablations: triplets
 	$(BIN)/python benchmarks/intrinsic_ablations.py --data $(TRIPLETS) --minutes 10 --out runs/intrinsic-ablations
 
 # The fusion's calibration (docs/cues.md): render the validation and test footage (a scene family, sky and
-# camera responses that no training recipe uses; about 25 + 20 minutes on a fast day here; on a slow one with
+# camera responses that no training recipe uses; about 45 + 20 minutes on a fast day here (96 validation
+# sequences at about 28 s each with 2 workers, 40 test sequences); on a slow one with
 # 2 workers the validation split took 78 min before sequences kept their synced scene, 30 test sequences 28
 # min after), calibrate on validation, report the test split once; both land in
 # estimator/assets/fusion.json, which --method auto reads. The linear renders do not depend on the camera
