@@ -43,7 +43,7 @@ class TrainSingleConfig:
     pitch_deg: tuple[float, float] = (-10.0, 10.0)
     aspect: tuple[float, ...] = (1.333, 1.5, 1.778)
     flip: bool = True
-    loss: str = "eq4.4"  # eq4.4 (the thesis) or decoupled (elevation and azimuth terms, estimator/losses.py)
+    sun_loss: str = "eq4.4"  # eq4.4 (the thesis) or decoupled (elevation and azimuth terms, estimator/losses.py)
     val_every: int = 10  # every val_every-th panorama / sequence (by index) is held back for validation
     val_frames: int = 8
     init_from: str = ""  # fine-tune: start from this four-stage network (a run's best.pt, or an .onnx with its card)
@@ -65,8 +65,8 @@ def load_train_config(path=None, preset=None) -> TrainSingleConfig:
     cfg = _cfg.load(TrainSingleConfig, path, PRESETS.get(preset or "compact", {}))
     from .losses import LOSSES
 
-    if cfg.loss not in LOSSES:
-        raise InputError(f"config: loss must be one of {', '.join(LOSSES)}, not {cfg.loss!r}")
+    if cfg.sun_loss not in LOSSES:
+        raise InputError(f"config: sun_loss must be one of {', '.join(LOSSES)}, not {cfg.sun_loss!r}")
     if cfg.batch_size % cfg.crops_per_frame:
         raise InputError("config: batch_size must be a multiple of crops_per_frame")
     return cfg
@@ -188,7 +188,7 @@ class SingleTask(TrainTask):
 
     @property
     def columns(self):
-        if self.cfg.loss == "decoupled":  # early stopping on the loss trained, not on the angle it trades off
+        if self.cfg.sun_loss == "decoupled":  # early stopping on the loss trained, not on the angle it trades off
             return ["cosine", "elevation", "azimuth", "norm", "hemi", "val_loss", "val_median_deg", "val_mean_deg"]
         return ["cosine", "norm", "hemi", "val_median_deg", "val_mean_deg"]
 
@@ -235,7 +235,7 @@ class SingleTask(TrainTask):
         x, y, up = self.to_device(*batch)
         with self.autocast():
             pred = self.model(x)
-        terms = sun_losses(pred.float(), y, up, self.cfg.loss)
+        terms = sun_losses(pred.float(), y, up, self.cfg.sun_loss)
         self.optimizer.zero_grad(set_to_none=True)
         terms["total"].backward()
         self.optimizer.step()
@@ -259,13 +259,13 @@ class SingleTask(TrainTask):
         err = angular_error_deg_t(pred, y).numpy()
         out = {"score": float(np.median(err)), "val_median_deg": float(np.median(err)),
                "val_mean_deg": float(np.mean(err))}
-        if self.cfg.loss == "decoupled":
+        if self.cfg.sun_loss == "decoupled":
             out["val_loss"] = out["score"] = float(sun_losses(pred, y, torch.from_numpy(self.upv).float(),
                                                               "decoupled")["total"])
         return out
 
     def describe(self, epoch, row, best, note):
-        score = f"val loss {row['val_loss']:.4f}, " if self.cfg.loss == "decoupled" else ""
+        score = f"val loss {row['val_loss']:.4f}, " if self.cfg.sun_loss == "decoupled" else ""
         return (f"epoch {epoch}: loss {row['loss']:.3f}, train median {row['train_median_deg']:.1f} deg, {score}val "
                 f"median {row['val_median_deg']:.1f} deg (best {best:.4g})")
 
@@ -275,8 +275,8 @@ class SingleTask(TrainTask):
         cfg = self.cfg
         onnx_path = export_onnx(self.model, run_dir / "model.onnx", self.size)
         card = {"name": f"sunnet-{cfg.model}", "input_size": self.size, "work_width": cfg.work_width,
-                "crops_per_frame_default": 32, "loss": cfg.loss,
-                "val_median_deg": float(self.best_row(run_dir, summary["best"], "val_loss" if cfg.loss == "decoupled"
+                "crops_per_frame_default": 32, "sun_loss": cfg.sun_loss,
+                "val_median_deg": float(self.best_row(run_dir, summary["best"], "val_loss" if cfg.sun_loss == "decoupled"
                                                       else "val_median_deg").get("val_median_deg", summary["best"])),
                 "val_score": summary["best"], "epochs": summary["epochs"],
                 "train_seconds": summary["train_seconds"], "crops_seen": summary["seen"],
@@ -284,7 +284,7 @@ class SingleTask(TrainTask):
                 "device": summary["device"], "throughput": summary["throughput"],
                 "data": [str(d) for d in self.data_dirs]}
         if self.init_record:
-            key = "val_score" if cfg.loss == "decoupled" else "val_median_deg"
+            key = "val_score" if cfg.sun_loss == "decoupled" else "val_median_deg"
             card["init_from"] = {**self.init_record, key: summary.get("initial_score")}
         (run_dir / "model.json").write_text(json.dumps(card, indent=2))
         self.log(f"{summary['stop']}; best validation median {card['val_median_deg']:.2f} deg; exported {onnx_path}")

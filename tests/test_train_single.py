@@ -77,19 +77,19 @@ def test_train_cli_refuses_existing_run_and_bad_data(panos, tmp_path):
     cfg.write_text("learning_rate: 0.1\n")
     r = subprocess.run(base + [str(cfg), "--data", str(panos), "--out", str(tmp_path / "r3")], capture_output=True, text=True)
     assert r.returncode == 2 and "learning_rate" in r.stderr
-    cfg.write_text("loss: l2\n")
+    cfg.write_text("sun_loss: l2\n")
     r = subprocess.run(base + [str(cfg), "--data", str(panos), "--out", str(tmp_path / "r4")], capture_output=True, text=True)
-    assert r.returncode == 2 and "loss must be one of eq4.4, decoupled" in r.stderr
+    assert r.returncode == 2 and "sun_loss must be one of eq4.4, decoupled" in r.stderr
     assert not (tmp_path / "r4").exists()
 
 
 def test_decoupled_loss_trains_and_its_card_says_so(panos, tmp_path):
     from dataclasses import replace
 
-    cfg = replace(load_train_config(preset="tiny"), epochs=2, steps_per_epoch=4, lr=3e-3, loss="decoupled")
+    cfg = replace(load_train_config(preset="tiny"), epochs=2, steps_per_epoch=4, lr=3e-3, sun_loss="decoupled")
     card = train(cfg, [panos], tmp_path / "r", progress=False, log=lambda m: None)
     rows = list(csv.DictReader(open(tmp_path / "r" / "log.csv")))
-    assert card["loss"] == "decoupled" and len(rows) == 2
+    assert card["sun_loss"] == "decoupled" and len(rows) == 2
     best = min(rows, key=lambda r: float(r["val_loss"]))  # early stopping on the loss, the card's angle from that epoch
     assert card["val_score"] == pytest.approx(float(best["val_loss"]), rel=1e-3)
     assert card["val_median_deg"] == pytest.approx(float(best["val_median_deg"]), rel=1e-3)

@@ -9,4 +9,4 @@
 # 22 minutes of training on a free 2-core CPU (`make decoupled-v2`).
 base: finetune-compact-v2.yaml
 init_from: docs/eval/models-v2-candidate/sunnet-finetune-v2.onnx
-loss: decoupled
+sun_loss: decoupled
