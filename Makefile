@@ -79,11 +79,12 @@ soup-compact-v2: finetune-v2
 	$(BIN)/sunlit train single estimator/recipes/finetune-compact-v2-seed1.yaml --data $(DATA)/train-pano-v2 --out $(FT_RUN)-seed1 $(if $(wildcard $(FT_RUN)-seed1/last.pt),--resume)
 	$(BIN)/sunlit train soup $(FT_RUN) $(FT_RUN)-seed1 --out runs/sunnet-soup-v2
 
-# The shipped four-stage network (docs/results.md): the fine-tune shipped before it
-# (docs/eval/models-v2-candidate/sunnet-finetune-v2.onnx) trained 12 epochs with the decoupled sun loss, 22 min.
+# The shipped networks (docs/results.md): the networks shipped before them (the four-stage fine-tune and the e2e
+# soup, committed in docs/eval/models-v2-candidate/) trained 12 epochs with the decoupled sun loss, 22 + 28 min.
 decoupled-v2: $(STAMP)
 	$(BIN)/sunlit render estimator/recipes/train-panoramas-v2.yaml --out $(DATA)/train-pano-v2 --count 1650 --seed 2000 --workers 2 --resume
 	$(BIN)/sunlit train single estimator/recipes/finetune-compact-v2-decoupled.yaml --data $(DATA)/train-pano-v2 --out $(FT_RUN)-decoupled $(if $(wildcard $(FT_RUN)-decoupled/last.pt),--resume)
+	$(BIN)/sunlit train e2e estimator/recipes/finetune-e2e-compact-v2-decoupled.yaml --data $(DATA)/train-pano-v2 --out $(FT_E2E_RUN)-decoupled $(if $(wildcard $(FT_E2E_RUN)-decoupled/last.pt),--resume)
 
 # The Chapter 3 experiment and the shipped intrinsic model (docs/results.md): 480 primitive and 240 realistic
 # triplets at 128x128 (about 67 min here with 2 workers), the compact U-Net for 20 minutes, Table 3.1's
