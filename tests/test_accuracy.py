@@ -20,9 +20,11 @@ pytestmark = pytest.mark.slow  # Blender, training or the add-on: left out of `m
 
 FOOTAGE = Path(__file__).with_name("data") / "footage"
 MARGIN_DEG = 10.0
-# measured at the commits that shipped the fine-tuned four-stage network with the rotation-equivariant
-# aggregation and the e2e weight soup with its fusion calibration (median, max over the four sequences), degrees
-MEASURED = {"four-stage": (62.9, 75.3), "e2e": (43.8, 59.6), "fused": (30.9, 43.7)}
+# measured at the commits that shipped both networks trained with the decoupled sun loss and the fusion
+# calibrated on 96 validation sequences (median, max over the four sequences), degrees. Before them: four-stage
+# 62.9 / 75.3, e2e 43.8 / 59.6, fused 30.9 / 43.7; the four-stage network's worst sequence is now worse
+# (104.1: an answer that no longer hedges toward the zenith can land on the wrong side of the sky).
+MEASURED = {"four-stage": (56.8, 104.1), "e2e": (39.3, 53.7), "fused": (21.6, 41.2)}
 
 
 def _errors(network: str, fused: bool) -> list[float]:
