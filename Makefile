@@ -114,7 +114,7 @@ ablations: triplets
 # pipeline, and --develop draws each camera from (seed, index), so render plus develop gives the committed
 # reports' footage (checked: on a re-render the shipped networks give their recorded overall figures).
 # MODELS names the shipped networks' generation in the report folders.
-MODELS ?= v2
+MODELS ?= v2-decoupled
 fusion: $(STAMP)
 	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --out $(DATA)/val-seq --count 96 --seed 70000 --workers 2 --resume
 	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --develop $(DATA)/val-seq
