@@ -10,6 +10,7 @@ Run it on validation footage only: it is a diagnosis, and a diagnosis on the tes
 
 import argparse
 import json
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -30,19 +31,20 @@ def estimate(method: str, model_path, seqs, seed: int):
         from estimator.core.inference import load_model
 
         model, width = load_model(model_path), 160
-        run = lambda fo: estimate_sequence(fo, model, 32, seed)  # noqa: E731
+        run = partial(estimate_sequence, model=model, crops_per_frame=32, seed=seed)
     else:
         from estimator.core.e2e import estimate_sequence_e2e, load_e2e_model
 
         model = load_e2e_model(model_path)
         width = model.work_width
-        run = lambda fo: estimate_sequence_e2e(fo, model, seed)  # noqa: E731
+        run = partial(estimate_sequence_e2e, model=model, seed=seed)
     rows = []
     for s in tqdm(seqs, desc=method, unit="seq"):
         fo, truth = load_eval_sequence(s, seed, width)[:2]
         v = run(fo).sun_world
         (et, at), (ep, ap) = elevation_azimuth(truth), elevation_azimuth(v)
-        rows.append((float(et), float(ep), float((ap - at + 180.0) % 360.0 - 180.0), float(angular_error_deg(v, truth))))
+        d_az = float((ap - at + 180.0) % 360.0 - 180.0)
+        rows.append((float(et), float(ep), d_az, float(angular_error_deg(v, truth))))
     return np.array(rows), getattr(model, "name", "")
 
 
@@ -52,7 +54,8 @@ def table(a: np.ndarray) -> list[dict]:
         k = (a[:, 0] >= lo) & (a[:, 0] < hi)
         if k.any():
             out.append({"band": name, "n": int(k.sum()), "answered_elevation_deg": float(np.median(a[k, 1])),
-                        "azimuth_off_deg": float(np.median(np.abs(a[k, 2]))), "error_deg": float(np.median(a[k, 3]))})
+                        "azimuth_off_deg": float(np.median(np.abs(a[k, 2]))),
+                        "error_deg": float(np.median(a[k, 3]))})
     return out
 
 

@@ -5,8 +5,9 @@
   component; in our camera frames up is +Y for a level camera, and exactly ``R^T (0, 0, 1)`` for a known pose.
 - ``decoupled`` (ours, not the thesis'): L_cosine replaced by an elevation term and an azimuth term. Under
   L_cosine a crop whose azimuth the network cannot tell is best answered by the mean of the possible suns, which
-  points up: the crop network's answers then sit at 60-80 deg whatever the truth (measured on the validation
-  footage: low suns answered at a median 58 deg, suns of 15-35 deg at 73 deg, with the azimuth 8 deg off). Here
+  points up: the network's answers then sit high whatever the truth (96 validation sequences, the four-stage
+  network trained under Eq. 4.4: low suns answered at a median 60.8 deg, suns of 15-35 deg at 73.3 deg with the
+  azimuth 9.4 deg off; docs/eval/elevation-bias-validation-four-stage-v2/). Here
   the elevation is learned by its own L1 term, which no azimuth doubt can move, and the azimuth by the cosine
   between the horizontal parts, weighted by the cosine of the true elevation (a high sun's azimuth matters less).
 """
@@ -35,9 +36,9 @@ def sun_losses(pred: torch.Tensor, target: torch.Tensor, up: torch.Tensor | None
     l_norm = (1.0 - norm) ** 2
     alt = (pred * up).sum(dim=1)
     l_hemi = torch.relu(-alt)
-    terms = {"norm": l_norm.mean(), "hemi": l_hemi.mean()}
+    l_cos = 1.0 - (pred * target).sum(dim=1) / norm
+    terms = {"cosine": l_cos.mean(), "norm": l_norm.mean(), "hemi": l_hemi.mean()}
     if kind == "eq4.4":
-        terms["cosine"] = (1.0 - (pred * target).sum(dim=1) / norm).mean()
         terms["total"] = terms["cosine"] + terms["norm"] + terms["hemi"]
         return terms
     alt_true = (target * up).sum(dim=1).clamp(-1.0, 1.0)
@@ -48,8 +49,7 @@ def sun_losses(pred: torch.Tensor, target: torch.Tensor, up: torch.Tensor | None
     w = h_true.norm(dim=1)  # cos(true elevation)
     cos_az = (h_pred * h_true).sum(dim=1) / (h_pred.norm(dim=1) * w).clamp_min(1e-6)
     terms["azimuth"] = (w * (1.0 - cos_az)).mean()
-    terms["total"] = terms["elevation"] + terms["azimuth"] + terms["norm"] + terms["hemi"]
-    terms["cosine"] = (1.0 - (pred * target).sum(dim=1) / norm).mean().detach()  # logged, not trained on
+    terms["total"] = terms["elevation"] + terms["azimuth"] + terms["norm"] + terms["hemi"]  # L_cosine only logged
     return terms
 
 

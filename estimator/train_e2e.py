@@ -277,7 +277,8 @@ class E2ETask(TrainTask):
                                                              total_steps=cfg.epochs * cfg.steps_per_epoch, pct_start=0.1)
         self.card = {"kind": "e2e", "name": f"e2e-{cfg.model}", "model_config": cfg.model, "input_size": self.size,
                      "width": self.width, "frames": cfg.frames, "crops_per_frame": cfg.crops_per_frame,
-                     "posenc": cfg.posenc, "alpha": cfg.alpha, "loss": cfg.loss, "token_loss": cfg.token_loss, "sun_loss": cfg.sun_loss,
+                     "posenc": cfg.posenc, "alpha": cfg.alpha, "loss": cfg.loss, "token_loss": cfg.token_loss,
+                     "sun_loss": cfg.sun_loss,
                      "yaw_span_deg": list(cfg.yaw_span_deg), "work_width": cfg.work_width,
                      "param_stats": self.codec.as_dict(), "data": [str(d) for d in self.data_dirs],
                      "train_sources": len(self.train_src), "val_sources": len(self.val_src)}
@@ -398,8 +399,7 @@ class E2ETask(TrainTask):
         decoupled = cfg.sun_loss == "decoupled"
         if self.card.get("init_from"):
             self.card["init_from"]["val_score" if decoupled else "val_median_deg"] = summary.get("initial_score")
-        best = self.best_row(run_dir, summary["best"], "val_loss" if decoupled else "val_median_deg")
-        self.card.update({"val_median_deg": float(best.get("val_median_deg", summary["best"])),
+        self.card.update({"val_median_deg": summary["best_metrics"].get("val_median_deg", summary["best"]),
                           "val_score": summary["best"], "epochs": summary["epochs"],
                           "train_seconds": summary["train_seconds"], "sequences_seen": summary["seen"],
                           "stop": summary["stop"], "device": summary["device"], "throughput": summary["throughput"],

@@ -276,8 +276,7 @@ class SingleTask(TrainTask):
         onnx_path = export_onnx(self.model, run_dir / "model.onnx", self.size)
         card = {"name": f"sunnet-{cfg.model}", "input_size": self.size, "work_width": cfg.work_width,
                 "crops_per_frame_default": 32, "sun_loss": cfg.sun_loss,
-                "val_median_deg": float(self.best_row(run_dir, summary["best"], "val_loss" if cfg.sun_loss == "decoupled"
-                                                      else "val_median_deg").get("val_median_deg", summary["best"])),
+                "val_median_deg": summary["best_metrics"].get("val_median_deg", summary["best"]),
                 "val_score": summary["best"], "epochs": summary["epochs"],
                 "train_seconds": summary["train_seconds"], "crops_seen": summary["seen"],
                 "train_sources": len(self.train_src), "val_sources": len(self.val_src), "stop": summary["stop"],

@@ -140,18 +140,20 @@ class CsvLog:
 
 @dataclass
 class EarlyStopping:
-    """Tracks the best (lowest) validation score and the epochs since it improved."""
+    """Tracks the best (lowest) validation score, that epoch's validation metrics and the epochs since it
+    improved."""
 
     patience: int
     best: float = math.inf
     bad_epochs: int = 0
     history: list = field(default_factory=list)
+    best_metrics: dict = field(default_factory=dict)
 
-    def update(self, score: float) -> bool:
-        """Record an epoch's score; returns True when it is the best so far."""
+    def update(self, score: float, metrics: dict | None = None) -> bool:
+        """Record an epoch's score (and its metrics); returns True when it is the best so far."""
         self.history.append(score)
         if score < self.best:
-            self.best, self.bad_epochs = score, 0
+            self.best, self.bad_epochs, self.best_metrics = score, 0, dict(metrics or {})
             return True
         self.bad_epochs += 1
         return False
@@ -161,17 +163,19 @@ class EarlyStopping:
         return self.bad_epochs >= self.patience
 
     def state(self) -> dict:
-        return {"best": self.best, "bad_epochs": self.bad_epochs, "history": list(self.history)}
+        return {"best": self.best, "bad_epochs": self.bad_epochs, "history": list(self.history),
+                "best_metrics": dict(self.best_metrics)}
 
     def load(self, state: dict) -> None:
         self.best, self.bad_epochs, self.history = state["best"], state["bad_epochs"], list(state.get("history", []))
+        self.best_metrics = dict(state.get("best_metrics", {}))
 
 
-def close_epoch(stopper: EarlyStopping, score: float, save, run_dir: Path, train_seconds: float,
+def close_epoch(stopper: EarlyStopping, metrics: dict, save, run_dir: Path, train_seconds: float,
                 max_minutes: float) -> str | None:
-    """Record the epoch's validation score, write last.pt (and best.pt when it improved) with ``save(path)``,
-    and return why training should stop now, or None."""
-    improved = stopper.update(score)
+    """Record the epoch's validation metrics (``score`` decides), write last.pt (and best.pt when it improved)
+    with ``save(path)``, and return why training should stop now, or None."""
+    improved = stopper.update(metrics["score"], metrics)
     save(Path(run_dir) / "last.pt")
     if improved:
         save(Path(run_dir) / "best.pt")
@@ -309,14 +313,6 @@ class TrainTask:
         return (f"epoch {epoch}{note}: loss {row['loss']:.4g}, validation {row.get('score', float('nan')):.4g} "
                 f"(best {best:.4g})")
 
-    def best_row(self, run_dir: Path, best: float, key: str) -> dict:
-        """log.csv's row of the best epoch: the one whose ``key`` column (the score's) is ``best``."""
-        import csv
-
-        with open(Path(run_dir) / "log.csv", newline="") as f:
-            rows = list(csv.DictReader(f))
-        return min(rows, key=lambda r: abs(float(r[key]) - best)) if rows else {}
-
     def finish(self, run_dir: Path, summary: dict) -> dict:
         """Export the best model (loaded into ``self.model``, on the CPU) and write its card; returns it."""
         raise NotImplementedError
@@ -415,7 +411,7 @@ def fit(task: TrainTask, cfg, data_dirs, run_dir: str | Path, resume: bool = Fal
                    "train_median_deg": float(np.median(np.concatenate(errs))) if errs else float("nan"),
                    f"{task.unit}s_per_s": rate, "train_seconds": task.state["train_seconds"]}
             logger.row(**row)
-            reason = close_epoch(stopper, metrics["score"], save, run_dir, task.state["train_seconds"], cfg.max_minutes)
+            reason = close_epoch(stopper, metrics, save, run_dir, task.state["train_seconds"], cfg.max_minutes)
             log(task.describe(epoch + 1, row, stopper.best, note) + f", {rate:.3g} {task.unit}s/s")
             if reason:
                 stop_reason = reason
@@ -425,7 +421,8 @@ def fit(task: TrainTask, cfg, data_dirs, run_dir: str | Path, resume: bool = Fal
     if (run_dir / "best.pt").is_file():
         task.model.load_state_dict(load_checkpoint(run_dir / "best.pt")["model"])
     task.model.cpu().eval()
-    summary = {"stop": stop_reason, "best": stopper.best, "epochs": task.state["epoch"],
+    summary = {"stop": stop_reason, "best": stopper.best, "best_metrics": stopper.best_metrics,
+               "epochs": task.state["epoch"],
                "train_seconds": task.state["train_seconds"], "seen": task.state.get("seen", 0),
                "initial_score": task.state.get("initial_score"),
                "device": torch.cuda.get_device_name(task.device) if task.device.type == "cuda" else "cpu",

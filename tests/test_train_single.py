@@ -87,7 +87,9 @@ def test_decoupled_loss_trains_and_its_card_says_so(panos, tmp_path):
     from dataclasses import replace
 
     cfg = replace(load_train_config(preset="tiny"), epochs=2, steps_per_epoch=4, lr=3e-3, sun_loss="decoupled")
-    card = train(cfg, [panos], tmp_path / "r", progress=False, log=lambda m: None)
+    # cut after the first epoch and resumed: the best epoch's angle comes back from last.pt with the score
+    train(replace(cfg, max_minutes=1e-9), [panos], tmp_path / "r", progress=False, log=lambda m: None)
+    card = train(cfg, [panos], tmp_path / "r", resume=True, progress=False, log=lambda m: None)
     rows = list(csv.DictReader(open(tmp_path / "r" / "log.csv")))
     assert card["sun_loss"] == "decoupled" and len(rows) == 2
     best = min(rows, key=lambda r: float(r["val_loss"]))  # early stopping on the loss, the card's angle from that epoch
