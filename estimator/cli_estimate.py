@@ -43,6 +43,14 @@ def register(sub, groups: dict) -> None:
                    help="frames to sample at most (default 64; e2e uses the model's frame count, at most 16, "
                         "spread over these)")
     e.add_argument("--plot", help="write a PNG of the per-frame estimates and the result on the sky")
+    e.add_argument("--shadow", action="append", metavar="FRAME:BX,BY:TX,TY:SX,SY",
+                   help="a vertical object's foot (base), its top and the tip of its shadow on flat ground, in "
+                        "that frame's pixels (origin top-left, x right, y down); FRAME is the image name as in "
+                        "poses.json, or its index. Repeatable; each becomes the 'shadow' cue of the fused "
+                        "estimate (docs/shadow.md). Without --poses the camera is taken as level")
+    e.add_argument("--click-px", type=float, default=2.0,
+                   help="with --shadow: the precision of each clicked coordinate in pixels, one standard "
+                        "deviation (default 2)")
     e.add_argument("--allow-unposed", action="store_true",
                    help="with --poses: use only the frames that have a pose when PATH holds more (a warning counts "
                         "the dropped ones); without it such footage is refused")
@@ -110,6 +118,7 @@ def cmd_estimate(args) -> int:
 
     from .checkpoints import load_model, model_method
     from .core.fusion import describe_cues, plan_method, run_estimate
+    from .core.shadow import parse_shadow_spec
     from .footage import eprint, load_footage
     from .outputs import PendingOutputs, check_output_file
 
@@ -117,7 +126,15 @@ def cmd_estimate(args) -> int:
     for path, flag in ((args.json_out, "--json"), (args.plot, "--plot")):  # before any work
         if path:
             check_output_file(path, flag)
+    shadows = [parse_shadow_spec(t) for t in args.shadow or []]
+    if not (args.click_px >= 0 and np.isfinite(args.click_px)):
+        raise InputError(f"--click-px: must be a number >= 0, got {args.click_px}")
     network, fused = plan_method(args.method, model_method(args.model) if args.model else None, args.network)
+    if shadows and not fused:
+        if args.method != "auto":
+            raise InputError(f"--shadow: a shadow is a cue of the fused estimate; use --method fused (with "
+                             f"--network {network}) or auto, not {args.method}")
+        fused = True
     if network == "e2e":
         from .checkpoints import load_e2e_model
 
@@ -129,7 +146,11 @@ def cmd_estimate(args) -> int:
     footage = load_footage(args.path, args.poses, args.hfov, work_width=work_width, max_frames=args.max_frames,
                            warn=eprint, allow_unposed=args.allow_unposed)
     t_decode = time.perf_counter()
-    res = run_estimate(footage, network, model, fused, args.seed, args.crops)
+    if shadows and footage.static and all(np.allclose(R, np.eye(3)) for R in footage.poses):
+        eprint("warning: --shadow without --poses: the camera is taken as level (no roll, no tilt); the shadow's "
+               "elevation and azimuth are only as good as that assumption")
+    res = run_estimate(footage, network, model, fused, args.seed, args.crops, shadows=shadows,
+                       click_px=args.click_px)
     res.model = str(args.model) if args.model else res.model
     res.timings = {"load_model_s": t_model - t_start, "decode_s": t_decode - t_model, **res.timings,
                    "total_s": time.perf_counter() - t_start}

@@ -23,7 +23,8 @@ import numpy as np
 from .cues import GRID_MIN_ELEVATION_DEG, GRID_N, Cue, candidate_directions, cap_directions, vmf_loglik
 
 NETWORK_SIGMA_DEG = {"four-stage": 40.0, "e2e": 30.0}  # defaults; the fusion card's calibrated widths win
-OUTLIER = {"network": 0.05, "visible_sun": 0.2, "glare": 0.3, "sky": 0.25}  # chance that a fired cue is wrong
+# chance that a fired cue is wrong; a shadow is the artist's own measurement (its clicks' noise is in its width)
+OUTLIER = {"network": 0.05, "visible_sun": 0.2, "glare": 0.3, "sky": 0.25, "shadow": 0.01}
 CONFIDENCE_RADIUS_DEG = 15.0  # confidence: the posterior probability of the sun within this of the answer
 UNCERTAIN_BELOW = 0.5  # confidence under which the answer is called uncertain
 DISAGREE_SIGMAS = 3.0
@@ -123,6 +124,8 @@ def fuse(cues: list[Cue], n_grid: int = GRID_N) -> Fused:
                     f"the {a.name} and {b.name} cues disagree by "
                     f"{_angle_deg(a.sun_world, b.sun_world):.0f} deg"
                 )
+    for c in active:  # a cue's own inner disagreement (several shadows that do not agree)
+        reasons.extend(c.detail.get("disagreements") or [])
     if conf < UNCERTAIN_BELOW:
         reasons.append(
             f"the cues leave the sun uncertain (only {100 * conf:.0f} % probability of being within "
@@ -143,16 +146,24 @@ def cue_poses(footage) -> tuple[list[np.ndarray], np.ndarray]:
     return list(footage.poses), np.eye(3)
 
 
-def physical_cues(footage, seed: int = 0, sky_temperature: float = 1.0) -> list[Cue]:
+def physical_cues(footage, seed: int = 0, sky_temperature: float = 1.0, shadows=None,
+                  click_px: float | None = None) -> list[Cue]:
     """The visible-sun, glare and sky cues of a footage, in the fusion frame of :func:`cue_poses`; the sky
-    likelihood widened by ``sky_temperature`` (:meth:`estimator.core.cues.Cue.tempered`)."""
+    likelihood widened by ``sky_temperature`` (:meth:`estimator.core.cues.Cue.tempered`). ``shadows``
+    (:class:`estimator.core.shadow.ShadowSpec`, clicked by the user) add the ``shadow`` cue."""
     from .cues import gather_sky, glare_cue, sky_cue, visible_sun_cue
 
     poses, _ = cue_poses(footage)
     samples = gather_sky(footage.frames, poses, footage.hfovs, seed=seed)
     sky = sky_cue(footage.frames, poses, footage.hfovs, seed=seed, samples=samples)
-    return [visible_sun_cue(footage.frames, poses, footage.hfovs), glare_cue(samples),
+    cues = [visible_sun_cue(footage.frames, poses, footage.hfovs), glare_cue(samples),
             sky.tempered(sky_temperature)]
+    if shadows:
+        from .shadow import DEFAULT_CLICK_PX, footage_shadows, shadow_cue
+
+        px = DEFAULT_CLICK_PX if click_px is None else click_px
+        cues.append(shadow_cue(footage_shadows(footage, shadows, poses, px)))
+    return cues
 
 
 def apply_cues(result, footage, seed: int = 0, network_sigma_deg: float | None = None, cues=None):
@@ -217,9 +228,20 @@ def plan_method(method: str, model_kind: str | None = None, network: str | None 
     return method, False
 
 
-def run_estimate(footage, network: str, model, fused: bool, seed: int = 0, crops: int = 32, progress=None):
+def run_estimate(footage, network: str, model, fused: bool, seed: int = 0, crops: int = 32, progress=None,
+                 shadows=None, click_px: float | None = None):
     """The one estimate that the CLI and the add-on run: the network's sequence estimate, then (fused) the
-    physical cues and their fusion. ``progress(done, total)`` is called per frame (four-stage) or once."""
+    physical cues and their fusion. ``progress(done, total)`` is called per frame (four-stage) or once.
+    ``shadows`` (clicked shadows, :class:`estimator.core.shadow.ShadowSpec`) need ``fused``."""
+    if shadows and not fused:
+        from .errors import InputError
+
+        raise InputError("--shadow: a shadow is a cue of the fused estimate; use --method fused or auto")
+    if shadows:  # refuse bad clicks before the network runs
+        from .shadow import DEFAULT_CLICK_PX, footage_shadows
+
+        footage_shadows(footage, shadows, cue_poses(footage)[0],
+                        DEFAULT_CLICK_PX if click_px is None else click_px)
     from .e2e import estimate_sequence_e2e
     from .four_stage import estimate_sequence
 
@@ -231,7 +253,7 @@ def run_estimate(footage, network: str, model, fused: bool, seed: int = 0, crops
         res = estimate_sequence(footage, model, crops, seed, progress)
     if fused:
         settings = fusion_settings()
-        cues = physical_cues(footage, seed, settings["sky_temperature"])
+        cues = physical_cues(footage, seed, settings["sky_temperature"], shadows, click_px)
         apply_cues(res, footage, seed, settings["network_sigma_deg"].get(network), cues)
     return res
 
@@ -242,6 +264,10 @@ def describe_cues(res) -> list[str]:
     for c in res.cues:
         if c.fired:
             lines.append(f"  cue {c.name}: fired, weight {c.weight:.2f}, about {c.sigma_deg:.0f} deg")
+            for i, s in enumerate(c.detail.get("shadows") or []):
+                lines.append(f"    shadow {i + 1} on {s['frame']}: elevation {s['elevation_deg']:.1f} +- "
+                             f"{s['elevation_sigma_deg']:.1f} deg, azimuth {s['azimuth_deg']:.1f} +- "
+                             f"{s['azimuth_sigma_deg']:.1f} deg")
         else:
             lines.append(
                 f"  cue {c.name}: did not fire"
