@@ -269,10 +269,37 @@ elif scenario == "movie":
     scene.sunlit.time_text = "2024-06-21T23:30:00+02:00"  # night in Paris: refused, nothing changes
     out["run_night"] = run()
     out["lamp_after_night"] = lamp_dir()
+elif scenario == "shadow":
+    # a rendered pole plate seen by a static scene camera: Sun from Shadow with the exact clicks, for scripts
+    truth = json.loads((seq_dir / "truth.json").read_text())
+    scene.active_clip = clip
+    cam.matrix_world = matrix(R0)
+    scene.frame_set(clip.frame_start)
+    try:
+        r = bpy.ops.sunlit.sun_from_shadow(base=truth["base_px"], top=truth["top_px"], tip=truth["tip_px"])
+        out["run"] = {"result": list(r)}
+    except RuntimeError as exc:
+        out["run"] = {"error": str(exc)}
+    out["lamp"] = lamp_dir()
+    out["truth"] = truth["sun_world"]
+    out["props"] = {k: getattr(scene.sunlit, k) for k in ("confidence", "shadow_sigma_deg", "status", "pose_source",
+                                                          "cues_summary", "elevation_deg", "warning")}
+    try:  # a tip clicked on the sky is refused and changes nothing
+        bpy.ops.sunlit.sun_from_shadow(base=truth["base_px"], top=truth["top_px"], tip=(truth["tip_px"][0], 1.0))
+        out["bad"] = {"result": "ran"}
+    except RuntimeError as exc:
+        out["bad"] = {"error": str(exc)}
+    out["lamp_after_bad"] = lamp_dir()
+    try:  # without the points, a script is told what to give
+        bpy.ops.sunlit.sun_from_shadow()
+        out["none"] = {"result": "ran"}
+    except RuntimeError as exc:
+        out["none"] = {"error": str(exc)}
 elif scenario == "unregister":
     module = next(a.module for a in bpy.context.preferences.addons if a.module.endswith("sunlit"))
     bpy.ops.preferences.addon_disable(module=module)
     out["scene_prop"] = hasattr(bpy.types.Scene, "sunlit")
-    out["classes"] = [c for c in ("SUNLIT_OT_estimate_sun", "SUNLIT_PT_clip", "SUNLIT_PT_view3d") if hasattr(bpy.types, c)]
+    out["classes"] = [c for c in ("SUNLIT_OT_estimate_sun", "SUNLIT_OT_sun_from_shadow", "SUNLIT_PT_clip",
+                                  "SUNLIT_PT_view3d") if hasattr(bpy.types, c)]
     out["ops"] = "estimate_sun" in dir(bpy.ops.sunlit)
 print("RESULT " + json.dumps(out))

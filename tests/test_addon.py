@@ -134,6 +134,9 @@ def test_fused_method_matches_cli_and_says_how_sure_it_is(built, tmp_path):
     assert any(t.startswith("Confidence") for t in r["panel"])
     if cli["uncertain"]:
         assert any(t.startswith("Uncertain:") for t in r["panel"])
+        assert "Sun from Shadow (recommended: the estimate is uncertain)" in r["panel"]
+    else:
+        assert "Sun from Shadow" in r["panel"]
     assert any("needs Cycles" in t for t in r["panel_eevee"])
     assert not any("needs Cycles" in t for t in r["panel_cycles"])
     fired = [k for k, v in cli["cues"].items() if v["fired"]]
@@ -200,6 +203,22 @@ def test_error_paths_report_and_change_nothing(built, tmp_path):
     assert "does not exist" in r["missing_model"]["error"]
     assert "missing" in r["missing_frame"]["error"]
     assert r["after"] == r["before"] and r["has_result"] is False
+
+
+def test_sun_from_shadow_sets_the_lamp_from_three_points(built, tmp_path):
+    from datagen.shadow_plate import render_plate, sample_plate
+
+    plate = sample_plate(np.random.default_rng(3))
+    folder = render_plate(plate, tmp_path / "plate", samples=4)
+    r = drive((built[0], folder), "shadow", tmp_path)
+    assert r["run"] == {"result": ["FINISHED"]}, r["run"]
+    assert angular_error_deg(r["lamp"], r["truth"]) < 2.0  # exact clicks
+    p = r["props"]
+    assert p["cues_summary"] == "shadow 1.00" and 0.5 < p["shadow_sigma_deg"] < 6 and p["confidence"] > 0.9
+    assert p["pose_source"] == "static camera" and "from a shadow on image.png" in p["status"]
+    assert not p["warning"]
+    assert "horizon" in r["bad"]["error"] and r["lamp_after_bad"] == r["lamp"]
+    assert "give base, top and tip" in r["none"]["error"]
 
 
 def test_unregister_leaves_nothing(built, tmp_path):

@@ -4,10 +4,10 @@ physical cues by default) and their confidence in words."""
 
 import bpy
 
-from . import operators, prefs, props, ui
+from . import operators, prefs, props, shadow_tool, ui
 
 classes = (props.SunlitSceneProps, prefs.SunlitPreferences, operators.SUNLIT_OT_estimate_sun,
-           ui.SUNLIT_PT_clip, ui.SUNLIT_PT_view3d)
+           shadow_tool.SUNLIT_OT_sun_from_shadow, ui.SUNLIT_PT_clip, ui.SUNLIT_PT_view3d)
 _register, _unregister = bpy.utils.register_classes_factory(classes)
 
 

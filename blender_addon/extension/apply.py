@@ -192,17 +192,25 @@ def place_by_time(props, sun_world):
     return place_sun(sun_world, pos.elevation_deg, pos.azimuth_deg)
 
 
-def apply_result(scene, props, result, static: bool) -> None:
+def apply_result(scene, props, result, static: bool, headline: str | None = None) -> None:
     """One place that changes the scene, so an estimate is a single undo step. Place and time, then the HDRI,
     come first: they are what can refuse (no time, the sun below the horizon, no image, no distinct sun),
-    and then nothing else has changed."""
+    and then nothing else has changed. ``result.pose_source`` (where the poses came from) goes into the
+    status; ``headline`` replaces its first part. A sun below the horizon is set but said, in the status and
+    in ``props.warning``."""
     notes = []
+    warnings = []
     placement = None
     if props.use_place_time:
         placement = place_by_time(props, result.sun_world)
         notes.append(f"solar elevation {placement.solar_elevation_deg:.1f}° at the footage's azimuth; north "
                      f"{placement.north_deg:.1f}° clockwise from +Y")
     sun_world = placement.sun_world if placement else result.sun_world
+    horizon_up = np.asarray(getattr(result, "up_world", (0.0, 0.0, 1.0)), dtype=np.float64)
+    below = float(np.degrees(np.arcsin(np.clip(np.dot(np.asarray(sun_world, dtype=np.float64), horizon_up), -1, 1))))
+    if below < 0:
+        warnings.append(f"the sun is set {-below:.1f}° below the horizon: check the camera's orientation (Set "
+                        f"Floor in the Movie Clip Editor) or the estimate; the lamp lights the scene from below")
     hdri_e = None
     if props.world_mode == "ALIGN":
         a, img_sun, hdri_e = align_hdri(scene, sun_world)
@@ -240,9 +248,15 @@ def apply_result(scene, props, result, static: bool) -> None:
         notes.append(f"lamp {energy:.2f} W/m², {lamp_fit.angle_deg:.2f}° across, from {lamp_fit.source}")
     if props.add_shadow_catcher:
         add_shadow_catcher(scene)
-    props.status = (f"elevation {result.elevation_deg:.1f}°, azimuth {result.azimuth_deg:.1f}°, spread "
-                    f"{result.spread_deg:.1f}° over {len(result.frames)} frames ({result.method})"
+    source = getattr(result, "pose_source", "") or ""
+    props.pose_source = source
+    warnings.extend(getattr(result, "pose_warnings", []) or [])
+    props.warning = "; ".join(warnings)
+    head = headline or (f"elevation {result.elevation_deg:.1f}°, azimuth {result.azimuth_deg:.1f}°, spread "
+                        f"{result.spread_deg:.1f}° over {len(result.frames)} frames ({result.method})")
+    props.status = (("WARNING: " + "; ".join(warnings) + "; " if warnings else "") + head
                     + (f"; confidence {conf:.2f}" if conf is not None else "")
                     + ("; UNCERTAIN" if props.uncertain else "")
-                    + (" (static camera: world = scene camera orientation)" if static else "")
+                    + (f"; poses: {source}" if source else "")
+                    + (" (static camera: world = scene camera orientation)" if static and not source else "")
                     + "".join(f"; {n}" for n in notes))

@@ -79,3 +79,9 @@ class SunlitSceneProps(bpy.types.PropertyGroup):
     hdri_elevation_difference_deg: FloatProperty(name="HDRI elevation difference", default=0.0, precision=1,
                                                  description="The turned HDRI's sun elevation minus the estimate's")
     status: StringProperty(name="Status", default="")
+    pose_source: StringProperty(name="Pose source", default="",
+                                description="Where the camera orientations came from (animated camera, camera "
+                                            "solve, static camera) and how they were oriented")
+    warning: StringProperty(name="Warning", default="", description="What the last result must be checked for")
+    shadow_sigma_deg: FloatProperty(name="Shadow uncertainty", default=0.0, precision=1,
+                                    description="The last Sun from Shadow result's angular standard deviation")

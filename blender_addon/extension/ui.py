@@ -36,6 +36,9 @@ def draw_panel(layout, context):
         col.label(text="switch Render Engine to Cycles to judge the shadows,")
         col.label(text="or judge them on a ground plane of the plate's colour")
     layout.operator("sunlit.estimate_sun", icon="LIGHT_SUN")
+    layout.operator("sunlit.sun_from_shadow", icon="MOD_SHRINKWRAP",
+                    text="Sun from Shadow" + (" (recommended: the estimate is uncertain)"
+                                              if props.has_result and props.uncertain else ""))
     if props.has_result:
         box = layout.box()
         box.label(text=f"Elevation {props.elevation_deg:.1f}°   Azimuth {props.azimuth_deg:.1f}°")
@@ -43,6 +46,8 @@ def draw_panel(layout, context):
             words = "sure" if props.confidence >= 0.8 else "fairly sure" if props.confidence >= 0.5 else "unsure"
             box.label(text=f"Confidence {props.confidence:.2f} ({words})",
                       icon="ERROR" if props.uncertain else "CHECKMARK")
+            if props.cues_summary.startswith("shadow"):
+                box.label(text=f"From a shadow: ± {props.shadow_sigma_deg:.1f}° (from the click precision)")
             if props.uncertain:
                 for reason in props.uncertain_reasons.split("; "):
                     box.label(text=f"Uncertain: {reason}")
@@ -56,7 +61,12 @@ def draw_panel(layout, context):
             box.label(text=f"Solar elevation {props.solar_elevation_deg:.1f}° (footage said "
                            f"{props.solar_elevation_deg + props.place_elevation_difference_deg:.1f}°)")
             box.label(text=f"North: {props.north_deg:.1f}° clockwise from the scene's +Y")
-        if props.static_camera:
+        if props.warning:
+            for w in props.warning.split("; "):
+                box.label(text=w, icon="ERROR")
+        if props.pose_source:
+            box.label(text=f"Poses: {props.pose_source}", icon="INFO")
+        elif props.static_camera:
             box.label(text="Static camera: world = scene camera orientation", icon="INFO")
     if props.status:
         layout.label(text=props.status)
