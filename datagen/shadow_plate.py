@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from estimator.core.errors import InputError
 from estimator.core.geometry import camera_pose, sun_vector
 from estimator.core.shadow import project_point
 
@@ -71,12 +72,12 @@ def sample_plate(rng: np.random.Generator, size=(320, 240), hfov_deg: float = 60
         R = camera_pose(yaw, pitch, roll)
         try:
             px = [project_point(R, p - cam, size, hfov_deg) for p in (base, base + [0, 0, pole_h], tip)]
-        except Exception:
+        except InputError:  # a point behind the camera
             continue
-        if all(margin_px <= p[0] <= w - margin_px and margin_px <= p[1] <= h - margin_px for p in px):
-            if np.linalg.norm(px[0] - px[2]) > 15:
-                return Plate(el, az, yaw, pitch, roll, cam_h, tuple(base), pole_h, tuple(size), hfov_deg,
-                             *(tuple(float(x) for x in p) for p in px))
+        inside = all(margin_px <= p[0] <= w - margin_px and margin_px <= p[1] <= h - margin_px for p in px)
+        if inside and np.linalg.norm(px[0] - px[2]) > 15:
+            return Plate(el, az, yaw, pitch, roll, cam_h, tuple(base), pole_h, tuple(size), hfov_deg,
+                         *(tuple(float(x) for x in p) for p in px))
     raise RuntimeError("sample_plate: no plate with the pole and its shadow in frame")
 
 

@@ -269,6 +269,20 @@ elif scenario == "movie":
     scene.sunlit.time_text = "2024-06-21T23:30:00+02:00"  # night in Paris: refused, nothing changes
     out["run_night"] = run()
     out["lamp_after_night"] = lamp_dir()
+elif scenario == "unoriented":
+    # what an unoriented camera solve gives through the Camera Solver constraint: the first camera at the
+    # identity, every other one relative to it (no floor set); and a plate that starts at scene frame 101
+    clip.frame_start = 101
+    scene.active_clip = clip
+    for k, fr in enumerate(poses["frames"]):
+        cam.matrix_world = matrix(R0.T @ np.asarray(fr["R_world_from_camera"]))
+        cam.keyframe_insert("rotation_euler", frame=clip.frame_start + k)
+    scene.sunlit.frame_count = clip.frame_duration
+    scene.sunlit.method = "fused"
+    out["run"] = run()
+    out["lamp"] = lamp_dir()
+    out["R0"] = R0.tolist()
+    out["props"] = {k: getattr(scene.sunlit, k) for k in ("status", "pose_source", "warning", "elevation_deg")}
 elif scenario == "shadow":
     # a rendered pole plate seen by a static scene camera: Sun from Shadow with the exact clicks, for scripts
     truth = json.loads((seq_dir / "truth.json").read_text())

@@ -205,6 +205,20 @@ def test_error_paths_report_and_change_nothing(built, tmp_path):
     assert r["after"] == r["before"] and r["has_result"] is False
 
 
+def test_an_unoriented_solve_is_leveled_from_the_footage_and_said(built, tmp_path):
+    """Cameras relative to the first one (no floor set), on a clip that starts at scene frame 101: the sun is
+    found about the footage's own up and set in the solve's frame, no worse than 10 deg beyond the answer with
+    the true poses, and the status says the solve was not oriented."""
+    r = drive(built, "unoriented", tmp_path)
+    assert r["run"] == {"result": ["FINISHED"]}, r["run"]
+    R0 = np.asarray(r["R0"])
+    cli = cli_estimate(built[1], tmp_path, "--poses", str(built[1] / "poses.json"), "--method", "fused")
+    lamp_world = R0 @ np.asarray(r["lamp"])  # the solve's frame is the first camera's
+    assert angular_error_deg(lamp_world, cli["sun_world"]) < 10.0
+    assert "not oriented" in r["props"]["pose_source"] and "Set Floor" in r["props"]["warning"]
+    assert "poses: scene camera animation; not oriented" in r["props"]["status"]
+
+
 def test_sun_from_shadow_sets_the_lamp_from_three_points(built, tmp_path):
     from datagen.shadow_plate import render_plate, sample_plate
 

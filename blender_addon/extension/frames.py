@@ -138,12 +138,32 @@ def _rotation(m) -> np.ndarray:
 
 def _camera_is_animated(cam) -> bool:
     anim = cam.animation_data
-    return bool((anim and anim.action) or any(c.type == "CAMERA_SOLVER" for c in cam.constraints))
+    return bool((anim and anim.action) or _solver_constraint(cam))
+
+
+def _solver_constraint(cam):
+    return next((c for c in cam.constraints if c.type == "CAMERA_SOLVER" and not c.mute), None)
+
+
+def own_matrix(cam):
+    """The camera object's transform without its constraints: what the Camera Solver constraint multiplies the
+    solved camera by (Set Floor, Set Origin and Set Axis change this transform, not the reconstruction)."""
+    m = cam.matrix_basis
+    if cam.parent is not None:
+        m = cam.parent.matrix_world @ cam.matrix_parent_inverse @ m
+    return m
+
+
+def scene_to_clip_frame(clip, frame: int) -> int:
+    """The clip's own frame number (1 = its first frame, as the tracking data counts) of scene frame ``frame``."""
+    return int(frame) - int(clip.frame_start) + 1
 
 
 def frame_poses(context, clip, frames: list):
-    """(poses, static, source). Priority: an animated or solver-constrained scene camera, then the clip's
-    solved reconstruction, then the static scene camera (or identity)."""
+    """(poses, static, source) for scene frames ``frames``. Priority: an animated or solver-constrained scene
+    camera (its evaluated orientation), then the clip's solved reconstruction combined with the scene
+    camera's own transform (as the Camera Solver constraint does), then the static scene camera (or
+    identity). ``source`` names where the poses came from."""
     scene = context.scene
     cam = scene.camera
     if cam is not None and _camera_is_animated(cam):
@@ -155,14 +175,21 @@ def frame_poses(context, clip, frames: list):
                 poses.append(_rotation(cam.matrix_world))
         finally:
             scene.frame_set(current)
-        return poses, False, "scene camera animation"
+        solver = _solver_constraint(cam)
+        return poses, False, ("camera solve (Camera Solver constraint)" if solver else "scene camera animation")
     rec = clip.tracking.reconstruction
     if rec.is_valid and len(rec.cameras):
         by_frame = {c.frame: c.matrix for c in rec.cameras}
-        missing = [f for f in frames if f not in by_frame]
+        want = [scene_to_clip_frame(clip, f) for f in frames]
+        missing = [f for f, c in zip(frames, want) if c not in by_frame]
         if missing:
-            raise InputError(f"the camera solve lacks frames {missing[:5]}; pick a range inside the solve")
-        return [_rotation(by_frame[f]) for f in frames], False, "camera solve"
+            solved = sorted(by_frame)
+            lo, hi = solved[0] + clip.frame_start - 1, solved[-1] + clip.frame_start - 1
+            raise InputError(f"the camera solve lacks scene frames {missing[:5]} (it covers scene frames {lo}-{hi}); "
+                             f"pick a range inside the solve")
+        own = _rotation(own_matrix(cam)) if cam is not None else np.eye(3)
+        return ([own @ _rotation(by_frame[c]) for c in want], False,
+                "camera solve (reconstruction" + (" with the scene camera's transform)" if cam is not None else ")"))
     R = _rotation(cam.matrix_world) if cam is not None else np.eye(3)
     return [R] * len(frames), True, "static camera"
 

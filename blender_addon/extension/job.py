@@ -11,11 +11,13 @@ import queue
 import threading
 
 import bpy
+import numpy as np
 
 from . import frames, prefs
 from .estimator.core.e2e import load_e2e_model
 from .estimator.core.errors import SunlitError
 from .estimator.core.fusion import plan_method, run_estimate
+from .estimator.core.geometry import level_from_cameras
 from .estimator.core.inference import OnnxSunNet, card_work_width, model_method
 
 READ_SHARE = 0.5  # of the progress bar, for reading the frames
@@ -46,7 +48,18 @@ class EstimateJob:
         self.clip = frames.resolve_clip(context, props.clip_name)
         self.frame_numbers = frames.sample_frame_numbers(self.clip, props.frame_count, props.frame_start,
                                                          props.frame_end)
-        self.poses, self.static, _ = frames.frame_poses(context, self.clip, self.frame_numbers)
+        self.poses, self.static, self.pose_source = frames.frame_poses(context, self.clip, self.frame_numbers)
+        self.pose_warnings: list = []
+        self.R_level = None  # R_level_from_scene where the poses' world is not oriented (no floor set)
+        if not self.static:
+            self.R_level, tilt = level_from_cameras(self.poses)
+            if self.R_level is not None:
+                self.poses = [self.R_level @ R for R in self.poses]
+                self.pose_source += "; not oriented, leveled from the footage"
+                self.pose_warnings.append(
+                    f"the cameras' up axis leans {tilt:.0f}° from the scene's vertical, so the solve is not "
+                    f"oriented: the average camera is taken as level and the sun expressed in the solve's frame; "
+                    f"Set Floor (Movie Clip Editor > Solve > Orientation) makes it exact")
         self.hfov = frames.clip_hfov_deg(self.clip, context.scene)
         if props.use_place_time and not props.time_text:  # fill place and time from the file, where it has them
             frames.fill_place_time(self.clip, props)
@@ -104,7 +117,7 @@ class EstimateJob:
             if kind == "progress":
                 self._estimate_progress = payload
             elif kind == "done":
-                self.state, self.result = "done", payload
+                self.state, self.result = "done", self._in_scene_frame(payload)
                 return True
             elif kind == "cancelled":
                 self.state = "cancelled"
@@ -112,6 +125,19 @@ class EstimateJob:
             else:
                 self.state, self.error = "failed", payload
                 return True
+
+    def _in_scene_frame(self, result):
+        """The result with its pose source and, for leveled poses, its sun turned back into the scene's frame
+        (the elevation and azimuth stay those about the footage's own up)."""
+        result.pose_source, result.pose_warnings = self.pose_source, list(self.pose_warnings)
+        if self.R_level is not None:
+            back = self.R_level.T
+            result.sun_world = back @ np.asarray(result.sun_world)
+            result.up_world = back @ np.array([0.0, 0.0, 1.0])
+            for c in getattr(result, "cues", None) or []:
+                if c.sun_world is not None:
+                    c.sun_world = back @ np.asarray(c.sun_world)
+        return result
 
     def _footage(self):
         names = [frames.frame_name(self.clip, f) for f in self.frame_numbers]

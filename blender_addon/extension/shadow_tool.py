@@ -33,6 +33,15 @@ def within_probability(sigma_deg: float, radius_deg: float = CONFIDENCE_RADIUS_D
 def shadow_estimate(context, props, clip, frame: int, base, top, tip, click_px: float = DEFAULT_CLICK_PX):
     """(ShadowSun, pose source) for clicks on scene frame ``frame`` of ``clip``."""
     poses, static, source = frames.frame_poses(context, clip, [frame])
+    if not static:  # an unoriented solve: the ground plane is unknown, so a shadow cannot be read
+        from .estimator.core.geometry import level_from_cameras
+
+        spread = frames.sample_frame_numbers(clip, min(8, clip.frame_duration))  # the shot's cameras, not one
+        R_level, tilt = level_from_cameras(frames.frame_poses(context, clip, spread)[0])
+        if R_level is not None:
+            raise SunlitError(f"Sun from Shadow needs the ground plane: the cameras' up axis leans {tilt:.0f}° from "
+                              f"the scene's vertical (an unoriented solve); Set Floor in the Movie Clip Editor "
+                              f"(Solve > Orientation) first")
     hfov = frames.clip_hfov_deg(clip, context.scene)
     w, h = clip.size
     if w == 0 or h == 0:

@@ -137,3 +137,39 @@ def pixel_direction_camera(u, v, width: int, height: int, hfov_deg: float) -> np
 def vfov_deg(hfov_deg: float, width: int, height: int) -> float:
     """Vertical field of view of a pinhole camera with square pixels."""
     return float(np.degrees(2 * np.arctan(np.tan(np.radians(hfov_deg) / 2) * height / width)))
+
+
+def rotation_between(a, b) -> np.ndarray:
+    """The smallest rotation taking unit vector ``a`` onto unit vector ``b`` (Rodrigues)."""
+    a, b = as_unit(a, "a"), as_unit(b, "b")
+    v = np.cross(a, b)
+    c = float(np.dot(a, b))
+    if c < -1 + 1e-12:  # opposite: half a turn about any perpendicular axis
+        axis = np.cross(a, [1.0, 0.0, 0.0])
+        if np.linalg.norm(axis) < 1e-6:
+            axis = np.cross(a, [0.0, 1.0, 0.0])
+        axis /= np.linalg.norm(axis)
+        return 2 * np.outer(axis, axis) - np.eye(3)
+    K = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return np.eye(3) + K + K @ K / (1 + c)
+
+
+MAX_MEAN_TILT_DEG = 30.0  # a moving outdoor camera's mean up axis is rarely further than this from the vertical
+
+
+def cameras_up(poses) -> np.ndarray:
+    """The mean up axis (+Y camera) of the cameras, in their world frame."""
+    ups = np.stack([check_rotation(R)[:, 1] for R in poses])
+    return as_unit(ups.mean(axis=0), "mean camera up")
+
+
+def level_from_cameras(poses, max_tilt_deg: float = MAX_MEAN_TILT_DEG):
+    """(R_level_from_world or None, tilt_deg). Where the cameras' mean up axis leans more than ``max_tilt_deg``
+    from world +Z, the world frame is not oriented (an unoriented camera solve: the first camera at the
+    identity, no floor set), and the rotation that takes that mean up onto +Z is returned: the average camera
+    is then taken to be level. ``tilt_deg`` is that lean."""
+    up = cameras_up(poses)
+    tilt = float(np.degrees(np.arccos(np.clip(up[2], -1.0, 1.0))))
+    if tilt <= max_tilt_deg:
+        return None, tilt
+    return rotation_between(up, np.array([0.0, 0.0, 1.0])), tilt
