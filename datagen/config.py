@@ -93,7 +93,8 @@ class ImageConfig:
 class OutputConfig:
     kind: Literal["triplet", "sequence", "panorama"] = "triplet"
     frames: int = 8  # frames per sequence
-    path: Literal["random", "driving", "pan", "orbit", "static", "any"] = "random"  # any: random or static
+    # any: random or static; continuous_pan: a 40-100 deg pan in even steps (what a handheld plate does)
+    path: Literal["random", "driving", "pan", "continuous_pan", "orbit", "static", "any"] = "random"
     panorama_width: int = 512  # equirectangular renders are W x W/2
 
 

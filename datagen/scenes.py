@@ -735,8 +735,9 @@ def camera_path(scene: Scene, rng: np.random.Generator, cam_cfg, frames: int, ki
             x += step * math.sin(math.radians(yaw))
             y += step * math.cos(math.radians(yaw))
             yaw += turn + float(rng.uniform(-1.5, 1.5))
-    elif kind == "pan":
-        sweep = float(rng.uniform(60, 300)) * float(rng.choice([-1, 1]))
+    elif kind in ("pan", "continuous_pan"):
+        wide = (60, 300) if kind == "pan" else (40, 100)
+        sweep = float(rng.uniform(*wide)) * float(rng.choice([-1, 1]))
         for k in range(frames):
             yaw = start.yaw_deg + sweep * k / max(frames - 1, 1)
             cams.append(CameraSpec(start.location, yaw % 360, start.pitch_deg + float(rng.uniform(-2, 2)), start.roll_deg, start.hfov_deg))

@@ -51,6 +51,9 @@ def register(sub, groups: dict) -> None:
     e.add_argument("--click-px", type=float, default=2.0,
                    help="with --shadow: the precision of each clicked coordinate in pixels, one standard "
                         "deviation (default 2)")
+    e.add_argument("--assume-static", action="store_true",
+                   help="without --poses: take the camera as static without looking for camera motion (by "
+                        "default the frames' rotations are estimated from their features when it moved)")
     e.add_argument("--allow-unposed", action="store_true",
                    help="with --poses: use only the frames that have a pose when PATH holds more (a warning counts "
                         "the dropped ones); without it such footage is refused")
@@ -144,7 +147,7 @@ def cmd_estimate(args) -> int:
     work_width = card_work_width(model)
     t_model = time.perf_counter()
     footage = load_footage(args.path, args.poses, args.hfov, work_width=work_width, max_frames=args.max_frames,
-                           warn=eprint, allow_unposed=args.allow_unposed)
+                           warn=eprint, allow_unposed=args.allow_unposed, register=not args.assume_static)
     t_decode = time.perf_counter()
     if shadows and footage.static and all(np.allclose(R, np.eye(3)) for R in footage.poses):
         eprint("warning: --shadow without --poses: the camera is taken as level (no roll, no tilt); the shadow's "
@@ -154,18 +157,30 @@ def cmd_estimate(args) -> int:
     res.model = str(args.model) if args.model else res.model
     res.timings = {"load_model_s": t_model - t_start, "decode_s": t_decode - t_model, **res.timings,
                    "total_s": time.perf_counter() - t_start}
+    level = None
+    if footage.pose_source != "given":  # the world is the first frame's camera frame: no up, no north
+        from .core.fusion import cue_poses
+        from .core.geometry import elevation_azimuth
+        from .core.four_stage import in_world_frame
+
+        if footage.R_level_from_world is not None:  # estimated poses, leveled: back to the first camera's frame
+            res = in_world_frame(res, footage.R_level_from_world.T)
+            L = footage.R_level_from_world
+        else:
+            _, L = cue_poses(footage)
+        el, az = elevation_azimuth(L @ np.asarray(res.sun_world))
+        _, az_view = elevation_azimuth(L @ np.array([0.0, 0.0, -1.0]) + np.array([0.0, 0.0, 1e-9]))
+        rel = ((float(az) - float(az_view) + 180) % 360) - 180
+        level = {"elevation_deg": float(el), "azimuth_deg": rel % 360}
+        res.elevation_deg, res.azimuth_deg = level["elevation_deg"], level["azimuth_deg"]
+        what = "if the camera is level" if footage.static else "if the average camera is level"
+        print(f"no poses ({footage.pose_source}): the world is the first frame's camera frame; {what}, the sun is "
+              f"{float(el):.1f} deg above the horizon and {rel:+.1f} deg right of the first frame's view direction "
+              f"(the elevation_deg and azimuth_deg below and in the JSON)")
     print(f"sun: elevation {res.elevation_deg:.1f} deg, azimuth {res.azimuth_deg:.1f} deg, spread "
-          f"{res.spread_deg:.1f} deg over {len(res.frames)} frames ({'static camera' if footage.static else 'posed'})")
+          f"{res.spread_deg:.1f} deg over {len(res.frames)} frames (poses: {footage.pose_source})")
     print(f"sun_world: [{', '.join(f'{x:.4f}' for x in res.sun_world)}] ({res.method}"
           f"{' with ' + res.network_method if fused else ''}, {res.model})")
-    if footage.static and all(np.allclose(R, np.eye(3)) for R in footage.poses):
-        from .core.cues import level_pose
-        from .core.geometry import elevation_azimuth
-
-        el, rel = elevation_azimuth(level_pose() @ np.asarray(res.sun_world))
-        print(f"static camera, no poses: the world is the first frame's camera frame; if the camera is level, "
-              f"the sun is {float(el):.1f} deg above the horizon and {((float(rel) + 180) % 360) - 180:+.1f} deg "
-              f"right of the view direction")
     if fused:
         for line in describe_cues(res):
             print(line)
@@ -174,6 +189,13 @@ def cmd_estimate(args) -> int:
         print(f"sky: turbidity {k['turbidity']:.2f}, beta {k['beta']:.1f}, kappa {k['kappa']:.4f}, w_sun "
               f"[{', '.join(f'{x:.4g}' for x in k['w_sun'])}], w_sky [{', '.join(f'{x:.3g}' for x in k['w_sky'])}]")
     out = res.as_json()
+    out["pose_source"] = footage.pose_source
+    if level is not None:
+        out["elevation_reference"] = ("above the horizon of a level camera (assumed)" if footage.static else
+                                      "above the horizon of the average camera, taken to be level")
+        out["azimuth_reference"] = "clockwise from the first frame's view direction (no north without poses)"
+    if footage.registration:
+        out["registration"] = footage.registration
     if footage.skipped:
         out["skipped"] = [{"image": n, "reason": r} for n, r in footage.skipped]
     with PendingOutputs() as pending:  # both files land together, or neither does

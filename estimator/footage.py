@@ -19,8 +19,9 @@ from PIL import Image, UnidentifiedImageError
 
 from .core.crops import resize_to_width
 from .core.errors import InputError
-from .core.geometry import check_rotation
+from .core.geometry import check_rotation, level_from_cameras
 from .core.video import ffmpeg_message, video_frame, video_info
+from .registration import REGISTRATION_WIDTH
 
 IMAGE_EXTS = {".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".webp"}
 VIDEO_EXTS = {".mp4", ".mov", ".avi", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg"}
@@ -35,6 +36,12 @@ class Footage:
     static: bool
     skipped: list[tuple[str, str]] = field(default_factory=list)
     original_sizes: list[tuple[int, int]] = field(default_factory=list)
+    # "given" (poses.json), "estimated from the footage" (estimator.registration) or "static (assumed)"
+    pose_source: str = "given"
+    registration: dict | None = None  # what the pose estimate saw, pair by pair
+    # estimated poses are leveled (the average camera taken as level) for the estimators, whose cues and
+    # positional encoding need a vertical; the answer goes back to the first frame's camera frame through this
+    R_level_from_world: np.ndarray | None = None
 
 
 # Frames above this many megapixels are refused (environment variable SUNLIT_MAX_MEGAPIXELS overrides it);
@@ -148,7 +155,10 @@ def _match_poses(path: Path, poses: Path, files: list[Path], allow_unposed: bool
 
 
 def load_footage(path: str | Path, poses: str | Path | None = None, hfov_deg: float | None = None,
-                 work_width: int = 160, max_frames: int = 64, warn=print, allow_unposed: bool = False) -> Footage:
+                 work_width: int = 160, max_frames: int = 64, warn=print, allow_unposed: bool = False,
+                 register: bool = True) -> Footage:
+    """The frames of ``path`` with their poses: from ``poses`` (a poses.json), else estimated from the frames
+    where the camera moved and ``register`` is on, else a static camera."""
     path = Path(path)
     if not path.exists():
         raise InputError(f"{path}: no such file or folder")
@@ -177,11 +187,14 @@ def load_footage(path: str | Path, poses: str | Path | None = None, hfov_deg: fl
         elif path.suffix.lower() in VIDEO_EXTS:
             hf = _need_hfov(hfov_deg)
             frames, names, _ = _read_video(path, work_width, max_frames, warn)
-            warn("warning: no --poses given: the camera is taken as static and the world frame is the "
-                 "first frame's camera frame")
-            eye = np.eye(3)
-            return Footage(frames, names, [eye] * len(frames), [hf] * len(frames), True, [],
-                           [(f.shape[1], f.shape[0]) for f in frames])
+            size = video_info(path).size
+            footage = Footage(frames, names, [np.eye(3)] * len(frames), [hf] * len(frames), True, [],
+                              [tuple(size)] * len(frames), "static (assumed)")
+
+            def reread(name):
+                return video_frame(path, int(name.rsplit("#", 1)[1]), video_info(path).fps, REGISTRATION_WIDTH)
+
+            return _poses_from_footage(footage, reread, warn, register)
         elif path.suffix.lower() in IMAGE_EXTS:
             files = [path]
         else:
@@ -193,8 +206,6 @@ def load_footage(path: str | Path, poses: str | Path | None = None, hfov_deg: fl
         Rs = [np.eye(3)] * len(files)
         hfovs = [hf] * len(files)
         static = True
-        warn("warning: no --poses given: the camera is taken as static and the world frame is the first "
-             "frame's camera frame")
     frames, names, keep_R, keep_h, sizes = [], [], [], [], []
     for f, R, h in zip(files, Rs, hfovs):
         try:
@@ -211,7 +222,43 @@ def load_footage(path: str | Path, poses: str | Path | None = None, hfov_deg: fl
     if not frames:
         raise InputError(f"{path}: no frame could be read ({len(skipped)} tried; the first: {skipped[0][1]})"
                          if skipped else f"{path}: no frame could be read")
-    return Footage(frames, names, keep_R, keep_h, static, skipped, sizes)
+    footage = Footage(frames, names, keep_R, keep_h, static, skipped, sizes,
+                      "given" if poses else "static (assumed)")
+    if poses:
+        return footage
+    by_name = {f.name: f for f in files}
+    return _poses_from_footage(footage, lambda name: read_image(by_name[name], REGISTRATION_WIDTH)[0], warn,
+                               register)
+
+
+def _poses_from_footage(footage: Footage, reread, warn, register: bool) -> Footage:
+    """Without poses: whether the camera moved and, if it did, its rotations from the frames themselves
+    (:mod:`estimator.registration`; ``reread(name)`` gives a frame at the registration width). The world
+    stays the first frame's camera frame."""
+    static_note = ("warning: no --poses given: the camera is taken as static and the world frame is the first "
+                   "frame's camera frame")
+    if len(footage.frames) < 2 or not register:
+        warn(static_note)
+        return footage
+    from .registration import Featureless, register_frames
+
+    big = [reread(n) for n in footage.names]
+    try:
+        reg = register_frames(big, footage.hfovs, footage.names)
+    except Featureless as exc:
+        warn(f"{static_note}: {exc}, so any camera motion goes unseen; pass --poses for a moving camera")
+        return footage
+    footage.registration = reg.as_json()
+    if not reg.moved:
+        warn(static_note + " (no camera motion found between its frames)")
+        return footage
+    steps = [p["rotation_deg"] for p in reg.pairs]
+    warn(f"warning: no --poses given: the camera moved ({sum(steps):.1f} deg of rotation over {len(steps)} steps); "
+         f"its rotations are estimated from the frames and the world frame is the first frame's camera frame")
+    L, _ = level_from_cameras(reg.poses, max_tilt_deg=-1.0)
+    footage.poses = [L @ R for R in reg.poses]
+    footage.static, footage.pose_source, footage.R_level_from_world = False, "estimated from the footage", L
+    return footage
 
 
 def _need_hfov(hfov_deg) -> float:

@@ -119,3 +119,17 @@ def estimate_sequence(footage, model, crops_per_frame: int = DEFAULT_CROPS, seed
     el, az = elevation_azimuth(temporal.direction)
     return SequenceResult(temporal.direction, float(el), float(az), spread, frames, "four-stage",
                           getattr(model, "name", ""), {"network_s": t_net, "aggregation_s": t_agg})
+
+
+def in_world_frame(result: SequenceResult, R_new_from_world) -> SequenceResult:
+    """A copy of ``result`` with every world-frame direction (the sun, each frame's and crop's estimate, each
+    cue's sun) turned into another world frame by ``R_new_from_world``. The elevation and azimuth are left as
+    they were: those of the frame the estimate was made in (where up was known)."""
+    from dataclasses import replace
+
+    R = np.asarray(R_new_from_world, dtype=np.float64)
+    frames = [replace(f, sun_world=R @ np.asarray(f.sun_world), crops_world=np.asarray(f.crops_world) @ R.T)
+              for f in result.frames]
+    cues = [replace(c, sun_world=None if c.sun_world is None else R @ np.asarray(c.sun_world))
+            for c in (result.cues or [])]
+    return replace(result, sun_world=R @ np.asarray(result.sun_world), frames=frames, cues=cues)

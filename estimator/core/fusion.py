@@ -137,7 +137,8 @@ def fuse(cues: list[Cue], n_grid: int = GRID_N) -> Fused:
 def cue_poses(footage) -> tuple[list[np.ndarray], np.ndarray]:
     """(poses the cues read the frames with, R_fusion_from_world). A static camera without poses is taken to
     be level (its up is world +Z), so that the horizon and the zenith, which the cues need, are known; the
-    fused sun is brought back to the footage's world frame (the first frame's camera frame)."""
+    fused sun is brought back to the footage's world frame (the first frame's camera frame). (Poses estimated
+    from the footage arrive leveled already: :func:`estimator.footage.load_footage`.)"""
     from .cues import level_pose
 
     if getattr(footage, "static", False) and all(np.allclose(R, np.eye(3)) for R in footage.poses):

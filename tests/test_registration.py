@@ -1,0 +1,110 @@
+"""Camera rotations from the footage itself (estimator/registration.py) and ``sunlit estimate`` without poses:
+rotation error against the true poses of committed rendered footage, motion detection, cuts refused, and the
+JSON's pose_source and level-camera elevation."""
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from estimator.core.errors import InputError
+from estimator.core.geometry import angular_error_deg, camera_pose, level_from_cameras
+from estimator.registration import kabsch, register_frames
+
+FOOTAGE = Path(__file__).parent / "data" / "footage"
+
+
+def _seq(name):
+    P = json.loads((FOOTAGE / name / "poses.json").read_text())
+    frames = [np.asarray(Image.open(FOOTAGE / name / f["image"]).convert("RGB")) for f in P["frames"]]
+    Rs = [np.asarray(f["R_world_from_camera"]) for f in P["frames"]]
+    return frames, Rs, P["hfov_deg"], [f["image"] for f in P["frames"]]
+
+
+def _rot_deg(R):
+    return float(np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1))))
+
+
+def test_kabsch_recovers_a_rotation():
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(50, 3))
+    R = camera_pose(37.0, -12.0, 4.0)
+    assert _rot_deg(kabsch(a, a @ R.T).T @ R) < 1e-4
+
+
+@pytest.mark.parametrize("name", ["seq_000000", "seq_000002", "seq_000003"])
+def test_rotations_of_rendered_footage_match_the_true_poses(name):
+    frames, Rs, hfov, names = _seq(name)
+    reg = register_frames(frames, [hfov] * len(frames), names)
+    assert reg.moved
+    step_err = [_rot_deg((Rs[i - 1].T @ Rs[i]).T @ (reg.poses[i - 1].T @ reg.poses[i])) for i in range(1, len(Rs))]
+    assert np.median(step_err) < 1.2 and max(step_err) < 3.5, step_err
+    assert np.allclose(reg.poses[0], np.eye(3))
+
+
+def test_a_static_camera_is_found_static_and_a_cut_is_refused():
+    frames, _, hfov, names = _seq("seq_000000")
+    still = register_frames([frames[0]] * 3, [hfov] * 3, ["a", "b", "c"])
+    assert not still.moved and all(p["rotation_deg"] < 0.1 for p in still.pairs)
+    other, *_ = _seq("seq_000003")
+    with pytest.raises(InputError, match="cannot be registered"):
+        register_frames([frames[0], other[0]], [hfov, hfov], ["shot1.png", "shot2.png"])
+
+
+def test_level_from_cameras_only_for_an_unoriented_world():
+    level = [camera_pose(y, 3.0) for y in (0, 10, 20)]
+    assert level_from_cameras(level)[0] is None  # an oriented world: left as it is
+    rel = [level[0].T @ R for R in level]  # the same cameras relative to the first (an unoriented solve)
+    L, tilt = level_from_cameras(rel)
+    assert tilt > 80
+    up = np.mean([(L @ R)[:, 1] for R in rel], axis=0)
+    assert angular_error_deg(up, [0, 0, 1]) < 1e-6
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "estimator.cli", "estimate", *map(str, args)], capture_output=True,
+                          text=True)
+
+
+def test_estimate_without_poses_registers_a_moving_camera(tmp_path):
+    frames, Rs, hfov, names = _seq("seq_000000")
+    folder = tmp_path / "pan"
+    folder.mkdir()
+    for k, n in enumerate(names):
+        shutil.copy(FOOTAGE / "seq_000000" / n, folder / f"frame_{k:02d}.png")
+    out = tmp_path / "sun.json"
+    r = _cli(folder, "--hfov", hfov, "--method", "four-stage", "--json", out)
+    assert r.returncode == 0, r.stderr
+    res = json.loads(out.read_text())
+    assert res["pose_source"] == "estimated from the footage"
+    assert "the camera moved" in r.stderr and "above the horizon of the average camera" in res["elevation_reference"]
+    assert len(res["registration"]["pairs"]) == len(names) - 1
+    # the four-stage estimate turns each frame's answer by its pose and aggregates in a frame fixed by the
+    # estimates: with the estimated poses it answers as with the true ones (the registration is what differs)
+    ref = tmp_path / "ref.json"
+    r = _cli(FOOTAGE / "seq_000000", "--poses", FOOTAGE / "seq_000000" / "poses.json", "--method", "four-stage",
+             "--json", ref)
+    assert r.returncode == 0, r.stderr
+    posed = np.asarray(json.loads(ref.read_text())["sun_world"])
+    assert angular_error_deg(Rs[0] @ np.asarray(res["sun_world"]), posed) < 10.0  # 7.0 measured
+    # elevation_deg is the level-camera elevation, not asin(z) of the first camera's frame
+    z_cam = float(np.degrees(np.arcsin(res["sun_world"][2])))
+    assert abs(res["elevation_deg"] - z_cam) > 5
+
+
+def test_estimate_of_a_still_folder_is_static(tmp_path):
+    frames, _, hfov, names = _seq("seq_000000")
+    folder = tmp_path / "still"
+    folder.mkdir()
+    for k in range(3):
+        shutil.copy(FOOTAGE / "seq_000000" / names[0], folder / f"f{k}.png")
+    out = tmp_path / "sun.json"
+    r = _cli(folder, "--hfov", hfov, "--method", "e2e", "--json", out)
+    assert r.returncode == 0, r.stderr
+    res = json.loads(out.read_text())
+    assert res["pose_source"] == "static (assumed)" and "no camera motion" in r.stderr
