@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 
@@ -51,6 +52,14 @@ def register(sub, groups: dict) -> None:
     e.add_argument("--click-px", type=float, default=2.0,
                    help="with --shadow: the precision of each clicked coordinate in pixels, one standard "
                         "deviation (default 2)")
+    e.add_argument("--location", metavar="LAT,LON",
+                   help="where the footage was shot (degrees, north and east positive): with --time, the solar "
+                        "position fixes the sun's elevation and the footage gives its azimuth, hence north")
+    e.add_argument("--time", metavar="ISO",
+                   help="when it was shot, ISO 8601 with its UTC offset (e.g. 2024-06-21T09:30:00+02:00)")
+    e.add_argument("--place-time-from-footage", action="store_true",
+                   help="read the place and time missing from --location/--time from the footage: photos' EXIF "
+                        "(GPS, DateTimeOriginal with its offset) or a phone movie's location and creation_time")
     e.add_argument("--assume-static", action="store_true",
                    help="without --poses: take the camera as static without looking for camera motion (by "
                         "default the frames' rotations are estimated from their features when it moved)")
@@ -132,6 +141,15 @@ def cmd_estimate(args) -> int:
     shadows = [parse_shadow_spec(t) for t in args.shadow or []]
     if not (args.click_px >= 0 and np.isfinite(args.click_px)):
         raise InputError(f"--click-px: must be a number >= 0, got {args.click_px}")
+    place = _place_time_args(args)
+    hfov = args.hfov
+    if hfov is None and not args.poses:  # the focal length a photo records
+        from .metadata import footage_metadata
+
+        meta_hfov = footage_metadata(args.path).get("hfov_deg") if Path(args.path).exists() else None
+        if meta_hfov:
+            hfov = meta_hfov
+            eprint(f"warning: no --hfov: {hfov:.1f} deg from the footage's 35 mm equivalent focal length (EXIF)")
     network, fused = plan_method(args.method, model_method(args.model) if args.model else None, args.network)
     if shadows and not fused:
         if args.method != "auto":
@@ -146,7 +164,7 @@ def cmd_estimate(args) -> int:
         model = load_model(args.model)
     work_width = card_work_width(model)
     t_model = time.perf_counter()
-    footage = load_footage(args.path, args.poses, args.hfov, work_width=work_width, max_frames=args.max_frames,
+    footage = load_footage(args.path, args.poses, hfov, work_width=work_width, max_frames=args.max_frames,
                            warn=eprint, allow_unposed=args.allow_unposed, register=not args.assume_static)
     t_decode = time.perf_counter()
     if shadows and footage.static and all(np.allclose(R, np.eye(3)) for R in footage.poses):
@@ -171,12 +189,18 @@ def cmd_estimate(args) -> int:
         el, az = elevation_azimuth(L @ np.asarray(res.sun_world))
         _, az_view = elevation_azimuth(L @ np.array([0.0, 0.0, -1.0]) + np.array([0.0, 0.0, 1e-9]))
         rel = ((float(az) - float(az_view) + 180) % 360) - 180
-        level = {"elevation_deg": float(el), "azimuth_deg": rel % 360}
+        level = {"elevation_deg": float(el), "azimuth_deg": rel % 360, "R_level": L}
         res.elevation_deg, res.azimuth_deg = level["elevation_deg"], level["azimuth_deg"]
         what = "if the camera is level" if footage.static else "if the average camera is level"
         print(f"no poses ({footage.pose_source}): the world is the first frame's camera frame; {what}, the sun is "
               f"{float(el):.1f} deg above the horizon and {rel:+.1f} deg right of the first frame's view direction "
               f"(the elevation_deg and azimuth_deg below and in the JSON)")
+    placement = None
+    if place:
+        placement = _place(res, footage, level, *place)
+        print(f"place and time: the sun stands {placement['solar_elevation_deg']:.1f} deg high (the footage said "
+              f"{placement['footage_elevation_deg']:.1f}); its azimuth from the footage puts true north "
+              f"{placement['north_deg']:.1f} deg clockwise from {placement['north_reference']}")
     print(f"sun: elevation {res.elevation_deg:.1f} deg, azimuth {res.azimuth_deg:.1f} deg, spread "
           f"{res.spread_deg:.1f} deg over {len(res.frames)} frames (poses: {footage.pose_source})")
     print(f"sun_world: [{', '.join(f'{x:.4f}' for x in res.sun_world)}] ({res.method}"
@@ -196,6 +220,8 @@ def cmd_estimate(args) -> int:
         out["azimuth_reference"] = "clockwise from the first frame's view direction (no north without poses)"
     if footage.registration:
         out["registration"] = footage.registration
+    if placement:
+        out["placement"] = placement
     if footage.skipped:
         out["skipped"] = [{"image": n, "reason": r} for n, r in footage.skipped]
     with PendingOutputs() as pending:  # both files land together, or neither does
@@ -210,6 +236,72 @@ def cmd_estimate(args) -> int:
         if path:
             print(f"wrote {path}")
     return 0
+
+
+def _place_time_args(args):
+    """(latitude, longitude, aware time) from --location, --time and, with --place-time-from-footage, the
+    footage's own metadata; None when no place and time are asked for. Checked before any work."""
+    from .core.solar import parse_time
+    from .footage import eprint
+
+    if not (args.location or args.time or args.place_time_from_footage):
+        return None
+    lat = lon = when = None
+    if args.location:
+        parts = args.location.split(",")
+        try:
+            lat, lon = (float(x) for x in parts)
+        except ValueError:
+            raise InputError(f"--location: {args.location!r} is not LAT,LON in degrees (e.g. 48.8584,2.2945)") from None
+        if not (-90 <= lat <= 90 and -180 <= lon <= 180):
+            raise InputError(f"--location: {args.location} is outside latitude [-90, 90], longitude [-180, 180]")
+    if args.time:
+        when = parse_time(args.time)
+    if args.place_time_from_footage and (lat is None or when is None):
+        from .metadata import footage_metadata
+
+        meta = footage_metadata(args.path)
+        if lat is None and "latitude" in meta:
+            lat, lon = meta["latitude"], meta["longitude"]
+            eprint(f"place from the footage's metadata: {lat:.5f}, {lon:.5f}")
+        if when is None and "time" in meta:
+            when = parse_time(meta["time"])
+            eprint(f"time from the footage's metadata: {when.isoformat()}")
+    if lat is None or when is None:
+        missing = " and ".join(n for n, v in (("the place (--location)", lat), ("the time (--time)", when))
+                               if v is None)
+        where = " (the footage records none)" if args.place_time_from_footage else ""
+        raise InputError(f"place and time: {missing} missing{where}; both fix the sun's elevation")
+    from .core.solar import solar_position
+
+    pos = solar_position(lat, lon, when)
+    if pos.elevation_deg <= 0:  # refused before any work
+        raise InputError(f"place and time: the sun is {-pos.elevation_deg:.1f} deg below the horizon at {lat}, "
+                         f"{lon} on {when.isoformat()}; check the time and its UTC offset")
+    return lat, lon, when, pos
+
+
+def _place(res, footage, level, lat, lon, when, pos) -> dict:
+    """The solar position's elevation at the footage's azimuth (core.world.place_sun), in the frame where up is
+    known (the level frame without poses), and north with what it is measured from."""
+    from .core.geometry import elevation_azimuth, sun_vector
+    from .core.world import place_sun
+
+    footage_el = float(res.elevation_deg)
+    if level is None:  # given poses: the world is level, azimuths are the scene's (clockwise from +Y)
+        pl = place_sun(res.sun_world, pos.elevation_deg, pos.azimuth_deg)
+        res.sun_world = np.asarray(pl.sun_world)
+        res.elevation_deg, ref = pl.solar_elevation_deg, "the scene's +Y"
+        north = pl.north_deg
+    else:  # unposed: elevation_deg/azimuth_deg are the level camera's, azimuth from the first view direction
+        north = float((res.azimuth_deg - pos.azimuth_deg) % 360.0)
+        L = level["R_level"]
+        _, az_level = elevation_azimuth(L @ np.asarray(res.sun_world))
+        res.sun_world = L.T @ sun_vector(pos.elevation_deg, float(az_level))
+        res.elevation_deg, ref = pos.elevation_deg, "the first frame's view direction"
+    return {"latitude": lat, "longitude": lon, "time": when.isoformat(), "solar_elevation_deg": pos.elevation_deg,
+            "solar_azimuth_deg": pos.azimuth_deg, "footage_elevation_deg": footage_el,
+            "north_deg": north, "north_reference": ref}
 
 
 def cmd_train_single(args) -> int:

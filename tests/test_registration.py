@@ -108,3 +108,55 @@ def test_estimate_of_a_still_folder_is_static(tmp_path):
     assert r.returncode == 0, r.stderr
     res = json.loads(out.read_text())
     assert res["pose_source"] == "static (assumed)" and "no camera motion" in r.stderr
+
+
+def _exif_photo(path, with_offset=True):
+    im = Image.open(FOOTAGE / "seq_000000" / "frame_00" / "image.png").convert("RGB")
+    exif = Image.Exif()
+    exif.get_ifd(0x8825).update({1: "N", 2: (48.0, 51.0, 30.24), 3: "E", 4: (2.0, 17.0, 40.2),
+                                 29: "2024:06:21", 7: (7.0, 30.0, 0.0)})
+    sub = {0x9003: "2024:06:21 09:30:00", 0xA405: 28}
+    if with_offset:
+        sub[0x9011] = "+02:00"
+    exif.get_ifd(0x8769).update(sub)
+    im.save(path, exif=exif)
+    return path
+
+
+def test_exif_place_time_and_focal_length(tmp_path):
+    from estimator.metadata import exif_metadata
+
+    m = exif_metadata(_exif_photo(tmp_path / "a.jpg"))
+    assert m["latitude"] == pytest.approx(48.8584, abs=1e-4) and m["longitude"] == pytest.approx(2.2945, abs=1e-4)
+    assert m["time"] == "2024-06-21T09:30:00+02:00"
+    assert m["hfov_deg"] == pytest.approx(65.47, abs=0.01)  # 28 mm equivalent
+    m = exif_metadata(_exif_photo(tmp_path / "b.jpg", with_offset=False))
+    assert m["time"] == "2024-06-21T07:30:00+00:00"  # without an offset, the GPS clock (UTC)
+    assert exif_metadata(FOOTAGE / "seq_000000" / "frame_00" / "image.png") == {}
+
+
+def test_place_and_time_fix_the_elevation_and_give_north(tmp_path):
+    from estimator.core.solar import solar_position
+
+    d = FOOTAGE / "seq_000000"
+    out = tmp_path / "sun.json"
+    r = _cli(d, "--poses", d / "poses.json", "--method", "e2e", "--location", "48.8584,2.2945",
+             "--time", "2024-06-21T09:30:00+02:00", "--json", out)
+    assert r.returncode == 0, r.stderr
+    res = json.loads(out.read_text())
+    pos = solar_position(48.8584, 2.2945, "2024-06-21T09:30:00+02:00")
+    assert res["elevation_deg"] == pytest.approx(pos.elevation_deg, abs=1e-6)
+    assert float(np.degrees(np.arcsin(res["sun_world"][2]))) == pytest.approx(pos.elevation_deg, abs=1e-4)
+    pl = res["placement"]
+    assert (res["azimuth_deg"] - pl["north_deg"]) % 360 == pytest.approx(pos.azimuth_deg, abs=1e-6)
+    # from a photo's EXIF: place, time and the field of view
+    photo = _exif_photo(tmp_path / "p.jpg")
+    r = _cli(photo, "--place-time-from-footage", "--method", "e2e", "--json", out)
+    assert r.returncode == 0, r.stderr
+    assert "from the footage's 35 mm equivalent focal length" in r.stderr
+    assert json.loads(out.read_text())["placement"]["north_reference"] == "the first frame's view direction"
+    # night is refused before any work, in words
+    r = _cli(photo, "--location", "48.85,2.29", "--time", "2024-06-21T23:30:00+02:00")
+    assert r.returncode == 2 and "below the horizon" in r.stderr
+    r = _cli(photo, "--location", "48.85,2.29")
+    assert r.returncode == 2 and "the time (--time) missing" in r.stderr

@@ -1,0 +1,78 @@
+"""Place, time and focal length recorded in footage files: photos' EXIF (GPS, DateTimeOriginal with its
+offset, the 35 mm equivalent focal length) and movies' phone tags (``location``, ``creation_time``, read by
+the bundled ffmpeg in :func:`estimator.core.video.video_metadata`)."""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+from pathlib import Path
+
+GPS_IFD, EXIF_IFD = 0x8825, 0x8769
+DATETIME_ORIGINAL, OFFSET_TIME_ORIGINAL, FOCAL_35MM = 0x9003, 0x9011, 0xA405
+
+
+def _degrees(dms, ref) -> float | None:
+    try:
+        d, m, s = (float(x) for x in dms)
+    except (TypeError, ValueError, ZeroDivisionError):
+        return None
+    v = d + m / 60.0 + s / 3600.0
+    return -v if str(ref).upper() in ("S", "W") else v
+
+
+def exif_metadata(path: str | Path) -> dict:
+    """``latitude``, ``longitude`` (degrees), ``time`` (ISO 8601 with its UTC offset) and ``hfov_deg`` (from the
+    35 mm equivalent focal length, for the long side) where a photo records them; {} if it records none or
+    cannot be read."""
+    from PIL import Image, UnidentifiedImageError
+
+    out: dict = {}
+    try:
+        with Image.open(path) as im:
+            exif = im.getexif()
+            gps = exif.get_ifd(GPS_IFD)
+            sub = exif.get_ifd(EXIF_IFD)
+    except (OSError, UnidentifiedImageError, ValueError, SyntaxError):
+        return out
+    lat, lon = _degrees(gps.get(2), gps.get(1)), _degrees(gps.get(4), gps.get(3))
+    if lat is not None and lon is not None and -90 <= lat <= 90 and -180 <= lon <= 180:
+        out["latitude"], out["longitude"] = lat, lon
+    stamp = sub.get(DATETIME_ORIGINAL) or exif.get(0x0132)
+    offset = sub.get(OFFSET_TIME_ORIGINAL)
+    try:
+        if stamp and offset:
+            t = _dt.datetime.strptime(str(stamp).strip(), "%Y:%m:%d %H:%M:%S")
+            out["time"] = t.isoformat() + str(offset).strip()
+        elif gps.get(29) and gps.get(7):  # GPS date and time are UTC
+            d = _dt.datetime.strptime(str(gps[29]).strip(), "%Y:%m:%d")
+            h, m, s = (float(x) for x in gps[7])
+            t = d + _dt.timedelta(hours=h, minutes=m, seconds=s)
+            out["time"] = t.replace(microsecond=0).isoformat() + "+00:00"
+    except (ValueError, TypeError, ZeroDivisionError):
+        pass
+    f35 = sub.get(FOCAL_35MM)
+    try:
+        if f35 and float(f35) > 0:
+            out["hfov_deg"] = math.degrees(2 * math.atan(36.0 / (2 * float(f35))))
+    except (TypeError, ValueError):
+        pass
+    return out
+
+
+def footage_metadata(path: str | Path) -> dict:
+    """Place and time of a footage ``path`` (a video, one photo, or the first photo of a folder)."""
+    from .footage import IMAGE_EXTS, VIDEO_EXTS
+
+    p = Path(path)
+    if p.is_dir():
+        first = sorted(q for q in p.iterdir() if q.is_file() and q.suffix.lower() in IMAGE_EXTS)
+        return exif_metadata(first[0]) if first else {}
+    if p.suffix.lower() in VIDEO_EXTS:
+        from .core.video import video_metadata
+
+        meta = video_metadata(p)
+        if "creation_time" in meta:
+            meta["time"] = meta.pop("creation_time")
+        return meta
+    return exif_metadata(p)
