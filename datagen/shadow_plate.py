@@ -81,8 +81,11 @@ def sample_plate(rng: np.random.Generator, size=(320, 240), hfov_deg: float = 60
     raise RuntimeError("sample_plate: no plate with the pole and its shadow in frame")
 
 
-def render_plate(plate: Plate, out: str | Path, samples: int = 16, seed: int = 0) -> Path:
-    """Render ``plate`` into the folder ``out`` (created): image.png, poses.json, truth.json."""
+def render_plate(plate: Plate, out: str | Path, samples: int = 16, seed: int = 0, sun_world=None,
+                 virtual_box: bool = False) -> Path:
+    """Render ``plate`` into the folder ``out`` (created): image.png, poses.json, truth.json. ``sun_world``
+    lights it with another sun (an estimate) and ``virtual_box`` adds a 0.8 m box beside the pole, as an artist
+    adds a virtual object, to see whether its shadow matches."""
     import bpy
 
     from estimator.core.camera_pipeline import linear_to_srgb_u8
@@ -97,7 +100,7 @@ def render_plate(plate: Plate, out: str | Path, samples: int = 16, seed: int = 0
     scene = bs.reset_scene()
     w, h = plate.size
     bs.setup_render(scene, w, h, samples, passes=False)
-    s = plate.sun_world
+    s = plate.sun_world if sun_world is None else np.asarray(sun_world, dtype=np.float64)
     bs.set_sky_blender(scene, s, 3.0, "PREETHAM")
     bs.add_sun_lamp(scene, s, strength=sun_lamp(s, 3.0).strength)
     bs.add_camera(scene, plate.R_world_from_camera, (0.0, 0.0, plate.camera_height_m), plate.hfov_deg)
@@ -110,6 +113,13 @@ def render_plate(plate: Plate, out: str | Path, samples: int = 16, seed: int = 0
                                         location=(bx, by, plate.pole_height_m / 2))
     pole = bpy.context.active_object
     pole.data.materials.append(bs.make_material(Material("flat", ((0.5, 0.5, 0.52),)), "pole"))
+    if virtual_box:
+        side = np.cross([0.0, 0.0, 1.0], np.r_[bx, by, 0.0])
+        horiz = plate.sun_world[:2] / np.linalg.norm(plate.sun_world[:2])
+        side *= 1.4 * -np.sign(np.dot(side[:2], -horiz) or 1.0) / np.linalg.norm(side)  # away from the shadow
+        bpy.ops.mesh.primitive_cube_add(size=0.8, location=(bx + side[0], by + side[1], 0.4))
+        box = bpy.context.active_object
+        box.data.materials.append(bs.make_material(Material("flat", ((0.6, 0.12, 0.08),)), "virtual"))
     exr = out / "render.exr"
     bs.render(scene, exr)
     lin = bs.read_passes(exr)["Combined"][..., :3]
@@ -120,6 +130,6 @@ def render_plate(plate: Plate, out: str | Path, samples: int = 16, seed: int = 0
     Image.fromarray(linear_to_srgb_u8(lin, exposure)).save(out / "image.png")
     (out / "poses.json").write_text(json.dumps({"hfov_deg": plate.hfov_deg, "frames": [
         {"image": "image.png", "R_world_from_camera": plate.R_world_from_camera.tolist()}]}, indent=1))
-    (out / "truth.json").write_text(json.dumps({**asdict(plate), "sun_world": s.tolist(),
+    (out / "truth.json").write_text(json.dumps({**asdict(plate), "sun_world": plate.sun_world.tolist(),
                                                 "shadow": plate.shadow_arg()}, indent=1))
     return out
