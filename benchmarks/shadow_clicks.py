@@ -47,8 +47,10 @@ def main() -> None:
         truth = plate.sun_world
         pts = [np.asarray(p) for p in (plate.base_px, plate.top_px, plate.tip_px)]
         spec = parse_shadow_spec("image.png:" + _clicks_arg(pts))
-        exact.append(float(angular_error_deg(run_estimate(footage, "e2e", model, True, shadows=[spec]).sun_world,
-                                             truth)))
+        res = run_estimate(footage, "e2e", model, True, shadows=[spec])
+        exact.append(float(angular_error_deg(res.sun_world, truth)))
+        cues = ", ".join(f"{c.name} {c.sigma_deg:.1f} deg wide, {float(angular_error_deg(c.sun_world, truth)):.1f} off"
+                         for c in res.cues if c.fired and c.sun_world is not None)
         without.append(float(angular_error_deg(run_estimate(footage, "e2e", model, True).sun_world, truth)))
         for _ in range(args.draws):
             q = [p + rng.normal(0, args.noise, 2) for p in pts]
@@ -65,7 +67,7 @@ def main() -> None:
             if first is None:
                 first = (plate, folder, q, res.sun_world, geo)
         print(f"plate {k}: sun {plate.sun_elevation_deg:.1f} deg high; exact clicks {exact[-1]:.2f} deg, "
-              f"without a shadow {without[-1]:.1f} deg")
+              f"without a shadow {without[-1]:.1f} deg; cues with exact clicks: {cues}")
 
     def stats(v):
         return f"median {np.median(v):.2f}, mean {np.mean(v):.2f}, max {np.max(v):.2f} deg (n={len(v)})"

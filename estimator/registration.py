@@ -21,10 +21,11 @@ import numpy as np
 from .core.errors import InputError
 
 REGISTRATION_WIDTH = 640  # frames are matched at this width (the networks see far fewer pixels)
-MIN_INLIERS = 20
+MIN_INLIERS = 10  # a rotation has 3 degrees of freedom; RANSAC's share of inliers guards against chance fits
 MOVED_DEG = 0.5  # a pair rotated more than this: the camera moved
 MOVED_PX_FRACTION = 0.004  # or its features moved more than this share of the width (a translation)
-HOMOGRAPHY_INLIER_SHARE = 0.5  # below this share of the matches, try the essential matrix
+MIN_ESSENTIAL_INLIERS = 30  # five degrees of freedom and a looser model: more support asked for
+MIN_ROTATION_SHARE = 0.3  # below this share of the matches the rotation-only fit fails: essential matrix, or refuse
 
 
 class Featureless(InputError):
@@ -84,22 +85,24 @@ def _pair_rotation(kp1, des1, kp2, des2, size, hfov_deg, names) -> tuple[np.ndar
     f = 0.5 * w / np.tan(np.radians(hfov_deg) / 2)
     H, mask = cv2.findHomography(p1, p2, cv2.RANSAC, 0.004 * w + 1.0)
     inl = mask.ravel().astype(bool) if mask is not None else np.zeros(len(good), bool)
-    model = "rotation"
-    if inl.sum() < max(MIN_INLIERS, HOMOGRAPHY_INLIER_SHARE * len(good)):
+    model, n_h = "rotation", int(inl.sum())
+    if n_h < max(MIN_INLIERS, MIN_ROTATION_SHARE * len(good)):
+        # the rotation-only model leaves most matches out: near objects and a moving camera, or a cut. Only then
+        # the essential matrix (with a short baseline it is the less stable of the two: 11 deg off where the
+        # rotation-only fit was 1 deg off on a committed walk)
         K = np.array([[f, 0, w / 2], [0, f, h / 2], [0, 0, 1]])
         E, emask = cv2.findEssentialMat(p1, p2, K, cv2.RANSAC, 0.999, 0.004 * w + 1.0)
         if E is not None and E.shape == (3, 3):
-            n, R_cv, _, pmask = cv2.recoverPose(E, p1, p2, K, mask=emask)
-            if n >= MIN_INLIERS:
+            n, R_cv, _, _ = cv2.recoverPose(E, p1, p2, K, mask=emask)
+            if n >= MIN_ESSENTIAL_INLIERS:
                 # OpenCV's camera looks down +Z with y down; ours looks down -Z with y up: flip y and z
                 F = np.diag([1.0, -1.0, -1.0])
                 R = F @ R_cv @ F
                 return R, {"model": "essential", "inliers": int(n), "matches": len(good),
                            "rotation_deg": _angle(R), "median_shift_px": disp}
-        if inl.sum() < MIN_INLIERS:
-            raise InputError(f"frames {names[0]} and {names[1]} cannot be registered: only {int(inl.sum())} of "
-                             f"{len(good)} matches fit one camera motion (a cut, or moving objects fill the "
-                             f"frame); pass --poses")
+        raise InputError(f"frames {names[0]} and {names[1]} cannot be registered: only {n_h} of {len(good)} "
+                         f"matches fit one camera motion (a cut, or moving objects fill the frame); pass --poses "
+                         f"or --assume-static")
     a = _bearings(p1[inl].astype(np.float64), w, h, hfov_deg)
     b = _bearings(p2[inl].astype(np.float64), w, h, hfov_deg)
     R = kabsch(a, b)  # b ~ R a: R_cam2_from_cam1
@@ -116,7 +119,7 @@ def register_frames(frames: list[np.ndarray], hfovs: list[float], names: list[st
     import cv2
 
     grays = [_gray(f) for f in frames]
-    sift = cv2.SIFT_create(nfeatures=1500)
+    sift = cv2.SIFT_create(nfeatures=2000, contrastThreshold=0.02)  # lawns and skies: low contrast
     feats = [sift.detectAndCompute(g, None) for g in grays]
     poses = [np.eye(3)]
     pairs = []

@@ -191,3 +191,24 @@ def test_cli_shadow_refusals(plate_dir):
     # without poses the camera is taken as level, and the command says so
     r = _estimate(folder / "image.png", "--hfov", "60", "--shadow", plate.shadow_arg("0"))
     assert "taken as level" in r.stderr
+
+
+def test_beside_a_shadow_a_sharp_pixel_cue_counts_at_most_a_ninth():
+    """A sky fit 6 deg off with a 2 deg width pulls an exact 3 deg shadow half way; beside the shadow it votes
+    with at least three times the shadow's width and moves the answer by at most a tenth of the gap."""
+    from estimator.core.fusion import under_shadow
+
+    plate = sample_plate(np.random.default_rng(4), SIZE, HFOV)
+    truth = plate.sun_world
+    shadow = shadow_cue([sun_from_shadow(plate.R_world_from_camera, clicks_of(plate), floor_deg=3.0)])
+    near = sun_vector(plate.sun_elevation_deg + 6.0, plate.sun_azimuth_deg)
+    sky = Cue("sky", True, near, 2.0, {}, vmf_loglik(near, 2.0))
+    net = network_cue(truth, "e2e", 20.0)
+    assert angular_error_deg(fuse([net, sky, shadow]).sun_world, truth) > 3.0
+    widened = under_shadow(sky, shadow)
+    assert widened.sigma_deg == pytest.approx(3 * shadow.sigma_deg) and widened.detail["beside_shadow"]
+    assert angular_error_deg(fuse([net, widened, shadow]).sun_world, truth) < 1.5
+    # a likelihood steeper than its stated width (a sky fit's, away from its peak) becomes a vote of that width
+    steep = Cue("sky", True, near, 20.0, {}, vmf_loglik(near, 2.0))
+    assert angular_error_deg(fuse([net, steep, shadow]).sun_world, truth) > 3.0
+    assert angular_error_deg(fuse([net, under_shadow(steep, shadow), shadow]).sun_world, truth) < 1.5

@@ -16,7 +16,7 @@ physical cue fired, when two fired cues disagree beyond their widths, or when th
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -163,8 +163,26 @@ def physical_cues(footage, seed: int = 0, sky_temperature: float = 1.0, shadows=
         from .shadow import DEFAULT_CLICK_PX, footage_shadows, shadow_cue
 
         px = DEFAULT_CLICK_PX if click_px is None else click_px
-        cues.append(shadow_cue(footage_shadows(footage, shadows, poses, px)))
+        shadow = shadow_cue(footage_shadows(footage, shadows, poses, px))
+        cues = [under_shadow(c, shadow) for c in cues] + [shadow]
     return cues
+
+
+SHADOW_PRIORITY = 3.0  # a pixel cue's width is at least this many times a clicked shadow's
+
+
+def under_shadow(cue: Cue, shadow: Cue) -> Cue:
+    """A pixel cue (visible sun, glare, sky) beside a clicked shadow: a von Mises-Fisher vote about its own sun,
+    at least ``SHADOW_PRIORITY`` times as wide as the shadow, so it counts at most a ninth as much. The shadow
+    is the artist's own measurement, while the pixel cues' widths do not hold on every real sky (a sky fit that
+    explains the pixels weakly, sky gaps among leaves taken for the sun), and a sky fit's likelihood can be
+    steeper away from its peak than its width says: on rendered pole plates it pulled an exact shadow 5.5 deg
+    as it was, and 2.4 deg as a vote twice the shadow's width."""
+    if not cue.fired or cue.loglik is None or cue.sun_world is None:
+        return cue
+    sigma = max(cue.sigma_deg, SHADOW_PRIORITY * shadow.sigma_deg)
+    return replace(cue, sigma_deg=sigma, loglik=vmf_loglik(np.asarray(cue.sun_world), sigma),
+                   detail={**cue.detail, "beside_shadow": True})
 
 
 def apply_cues(result, footage, seed: int = 0, network_sigma_deg: float | None = None, cues=None):
