@@ -283,6 +283,77 @@ elif scenario == "unoriented":
     out["lamp"] = lamp_dir()
     out["R0"] = R0.tolist()
     out["props"] = {k: getattr(scene.sunlit, k) for k in ("status", "pose_source", "warning", "elevation_deg")}
+elif scenario == "solve":
+    # a real camera solve of a rendered walk (detect, track, solve), then every pose source of the add-on
+    from bl_ext.user_default.sunlit import frames as fr  # noqa: E402
+    from bl_ext.user_default.sunlit.estimator.core.geometry import level_from_cameras  # noqa: E402
+
+    truth = [np.asarray(f["R_world_from_camera"]) for f in poses["frames"]]
+    win = bpy.context.window_manager.windows[0]
+    area = max(win.screen.areas, key=lambda a: a.width * a.height)
+    area.type = "CLIP_EDITOR"
+    space = area.spaces.active
+    space.clip = clip
+    region = next(r for r in area.regions if r.type == "WINDOW")
+    scene.frame_start, scene.frame_end = 1, clip.frame_duration
+    with bpy.context.temp_override(window=win, screen=win.screen, area=area, region=region, space_data=space,
+                                   edit_movieclip=clip):
+        scene.frame_set(1)
+        ts = clip.tracking.settings
+        ts.default_pattern_size, ts.default_search_size, ts.default_motion_model = 21, 61, "Loc"
+        bpy.ops.clip.detect_features(threshold=0.1, min_distance=12, margin=16)
+        bpy.ops.clip.track_markers(backwards=False, sequence=True)
+        ob = clip.tracking.objects.active
+        ob.keyframe_a, ob.keyframe_b = 1, 9
+        ts.use_keyframe_selection = True
+        ts.refine_intrinsics_focal_length = False
+        bpy.ops.clip.solve_camera()
+    rec = clip.tracking.reconstruction
+    out["solve"] = {"valid": rec.is_valid, "error_px": rec.average_error, "cameras": len(rec.cameras),
+                    "tracks": len(clip.tracking.tracks)}
+    n = clip.frame_duration
+    frames_all = list(range(1, n + 1))
+
+    def rel_err(Rs):  # the poses against the truth, both relative to their first frame
+        return [float(np.degrees(np.arccos(np.clip((np.trace((truth[0].T @ truth[i]).T @ (Rs[0].T @ Rs[i])) - 1) / 2,
+                                                   -1, 1)))) for i in range(len(Rs))]
+
+    def abs_err(Rs):
+        return [float(np.degrees(np.arccos(np.clip((np.trace(truth[i].T @ Rs[i]) - 1) / 2, -1, 1))))
+                for i in range(len(Rs))]
+
+    # an unoriented solve (no floor set, the scene camera at the identity): leveled from the footage
+    cam.matrix_world = Matrix.Identity(4)
+    P, static, source = fr.frame_poses(bpy.context, clip, frames_all)
+    L, tilt = level_from_cameras(P)
+    out["unoriented"] = {"source": source, "tilt": tilt, "leveled": L is not None, "rel_err": rel_err(P)}
+    if L is not None:  # how far the leveled cameras' tilt is from the true cameras' tilt
+        out["unoriented"]["tilt_err"] = [abs(float(np.degrees(np.arccos(np.clip((L @ R)[2, 1], -1, 1))))
+                                             - float(np.degrees(np.arccos(np.clip(T[2, 1], -1, 1)))))
+                                         for R, T in zip(P, truth)]
+    # perfectly oriented by hand (as Set Floor/Origin/Axis would): the camera's own transform takes the solve's
+    # first camera onto the true first pose, and the raw reconstruction path applies it
+    R_rec0 = np.asarray(P[0])
+    cam.matrix_world = matrix(truth[0] @ R_rec0.T)
+    P, static, source = fr.frame_poses(bpy.context, clip, frames_all)
+    out["oriented"] = {"source": source, "abs_err": abs_err(P)}
+    # the same through the Camera Solver constraint
+    con = cam.constraints.new("CAMERA_SOLVER")
+    con.use_active_clip = False
+    con.clip = clip
+    Pc, _, source_c = fr.frame_poses(bpy.context, clip, frames_all)
+    out["constraint"] = {"source": source_c, "abs_err": abs_err(Pc)}
+    cam.constraints.remove(con)
+    # a plate that starts at scene frame 101: scene frames map to the solve's clip frames
+    clip.frame_start = 101
+    P101, _, _ = fr.frame_poses(bpy.context, clip, [101, 112, 100 + n])
+    out["start101"] = [float(np.degrees(np.arccos(np.clip((np.trace(truth[i].T @ R) - 1) / 2, -1, 1))))
+                       for i, R in zip((0, 11, n - 1), P101)]
+    try:
+        fr.frame_poses(bpy.context, clip, [100])
+        out["outside"] = "ran"
+    except Exception as exc:
+        out["outside"] = str(exc)
 elif scenario == "shadow":
     # a rendered pole plate seen by a static scene camera: Sun from Shadow with the exact clicks, for scripts
     truth = json.loads((seq_dir / "truth.json").read_text())

@@ -219,6 +219,32 @@ def test_an_unoriented_solve_is_leveled_from_the_footage_and_said(built, tmp_pat
     assert "poses: scene camera animation; not oriented" in r["props"]["status"]
 
 
+def test_a_real_camera_solve_through_every_pose_source(built, tmp_path):
+    """Detect, track and solve a rendered walk in Blender, then read its poses as the add-on does: an unoriented
+    solve is found unoriented and leveled to within a few degrees of the true tilt; a perfectly oriented one
+    (the camera's own transform, as Set Floor sets it) matches the true poses within 3 deg, through the raw
+    reconstruction and through the Camera Solver constraint; a plate starting at scene frame 101 works."""
+    import subprocess
+
+    walk = tmp_path / "walk"
+    r = subprocess.run([sys.executable, "-c", f"import sys; sys.path.insert(0, {str(DRIVER.parent)!r}); "
+                        f"from solve_footage import build_walk; build_walk({str(walk)!r})"],
+                       capture_output=True, text=True, timeout=600,
+                       env={**os.environ, "BLENDER_USER_RESOURCES": str(tmp_path / "bu")})
+    assert r.returncode == 0, r.stderr[-2000:]
+    res = drive((built[0], walk), "solve", tmp_path)
+    assert res["solve"]["valid"] and res["solve"]["error_px"] < 2.0 and res["solve"]["cameras"] == 24, res["solve"]
+    un = res["unoriented"]
+    assert un["source"].startswith("camera solve (reconstruction") and un["leveled"] and un["tilt"] > 80
+    assert max(un["rel_err"]) < 3.0, un["rel_err"]  # the solve's own rotations
+    assert np.median(un["tilt_err"]) < 4.0  # the average camera taken as level: the walk pitches +-2 deg
+    assert max(res["oriented"]["abs_err"]) < 3.0
+    assert res["constraint"]["source"] == "camera solve (Camera Solver constraint)"
+    assert max(res["constraint"]["abs_err"]) < 3.0
+    assert max(res["start101"]) < 3.0
+    assert "lacks scene frames [100]" in res["outside"] and "101-124" in res["outside"]
+
+
 def test_sun_from_shadow_sets_the_lamp_from_three_points(built, tmp_path):
     from datagen.shadow_plate import render_plate, sample_plate
 
