@@ -19,7 +19,7 @@ from PIL import Image, UnidentifiedImageError
 
 from .core.crops import resize_to_width
 from .core.errors import InputError
-from .core.geometry import check_rotation, level_from_cameras
+from .core.geometry import check_rotation
 from .core.video import ffmpeg_message, video_frame, video_info
 from .registration import REGISTRATION_WIDTH
 
@@ -255,7 +255,13 @@ def _poses_from_footage(footage: Footage, reread, warn, register: bool) -> Foota
     steps = [p["rotation_deg"] for p in reg.pairs]
     warn(f"warning: no --poses given: the camera moved ({sum(steps):.1f} deg of rotation over {len(steps)} steps); "
          f"its rotations are estimated from the frames and the world frame is the first frame's camera frame")
-    L, _ = level_from_cameras(reg.poses, max_tilt_deg=-1.0)
+    # the vertical: the average camera taken as level, tilted where the sky would otherwise fall below the horizon
+    from .core.geometry import cameras_up
+    from .core.horizon import leveling_rotation, refine_vertical, sky_directions
+
+    up, vertical = refine_vertical(sky_directions(footage.frames, reg.poses, footage.hfovs), cameras_up(reg.poses))
+    footage.registration["vertical"] = vertical
+    L = leveling_rotation(up)
     footage.poses = [L @ R for R in reg.poses]
     footage.static, footage.pose_source, footage.R_level_from_world = False, "estimated from the footage", L
     return footage

@@ -160,3 +160,26 @@ def test_place_and_time_fix_the_elevation_and_give_north(tmp_path):
     assert r.returncode == 2 and "below the horizon" in r.stderr
     r = _cli(photo, "--location", "48.85,2.29")
     assert r.returncode == 2 and "the time (--time) missing" in r.stderr
+
+
+def test_the_sky_tilts_an_assumed_vertical_that_puts_it_below_the_horizon():
+    """Frames of a camera pitched up 12 deg, taken as level: the sky's bottom falls below the assumed horizon,
+    and the refinement tilts the vertical back toward the truth; a right vertical is left alone."""
+    from estimator.core.geometry import rotation_x
+    from estimator.core.horizon import refine_vertical, sky_below_share, sky_directions
+
+    frames, Rs, hfov, _ = _seq("seq_000003")
+    ups = np.mean([R[:, 1] for R in Rs], axis=0)
+    true_up = np.array([0.0, 0.0, 1.0])
+    sky = sky_directions(frames, Rs, [hfov] * len(frames))
+    assert len(sky) > 200 and sky_below_share(sky, true_up) < 0.02
+    up, info = refine_vertical(sky, true_up)
+    assert np.allclose(up, true_up) and info["tilt_deg"] == 0.0
+    # the same cameras, in a world turned 12 deg about the first camera's right axis: a wrong vertical
+    wrong = rotation_x(12.0)
+    sky_w = sky @ wrong.T
+    assert sky_below_share(sky_w, true_up) > 0.02
+    up, info = refine_vertical(sky_w, true_up)
+    assert info["below_share_after"] <= 0.02 and 0 < info["tilt_deg"] <= 12.5
+    assert angular_error_deg(up, wrong @ true_up) < angular_error_deg(true_up, wrong @ true_up)
+    assert ups[2] > 0.9  # the committed footage is near level

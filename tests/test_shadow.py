@@ -193,9 +193,9 @@ def test_cli_shadow_refusals(plate_dir):
     assert "taken as level" in r.stderr
 
 
-def test_beside_a_shadow_a_sharp_pixel_cue_counts_at_most_a_ninth():
+def test_beside_a_shadow_a_sharp_pixel_cue_counts_at_most_a_sixteenth():
     """A sky fit 6 deg off with a 2 deg width pulls an exact 3 deg shadow half way; beside the shadow it votes
-    with at least three times the shadow's width and moves the answer by at most a tenth of the gap."""
+    with at least four times the shadow's width and moves the answer by at most a sixteenth of the gap."""
     from estimator.core.fusion import under_shadow
 
     plate = sample_plate(np.random.default_rng(4), SIZE, HFOV)
@@ -206,9 +206,15 @@ def test_beside_a_shadow_a_sharp_pixel_cue_counts_at_most_a_ninth():
     net = network_cue(truth, "e2e", 20.0)
     assert angular_error_deg(fuse([net, sky, shadow]).sun_world, truth) > 3.0
     widened = under_shadow(sky, shadow)
-    assert widened.sigma_deg == pytest.approx(3 * shadow.sigma_deg) and widened.detail["beside_shadow"]
+    assert widened.sigma_deg == pytest.approx(4 * shadow.sigma_deg) and widened.detail["beside_shadow"]
     assert angular_error_deg(fuse([net, widened, shadow]).sun_world, truth) < 1.5
     # a likelihood steeper than its stated width (a sky fit's, away from its peak) becomes a vote of that width
     steep = Cue("sky", True, near, 20.0, {}, vmf_loglik(near, 2.0))
     assert angular_error_deg(fuse([net, steep, shadow]).sun_world, truth) > 3.0
     assert angular_error_deg(fuse([net, under_shadow(steep, shadow), shadow]).sun_world, truth) < 1.5
+    # widened, a cue that disagrees with the shadow beyond its own width is still reported
+    far = sun_vector(plate.sun_elevation_deg + 25.0, plate.sun_azimuth_deg + 20.0)
+    sharp = Cue("sky", True, far, 3.0, {}, vmf_loglik(far, 3.0))
+    fused = fuse([net, under_shadow(sharp, shadow), shadow])
+    assert angular_error_deg(fused.sun_world, truth) < 2.0
+    assert any(r.startswith("the sky and shadow cues disagree") for r in fused.reasons)

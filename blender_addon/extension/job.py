@@ -144,7 +144,22 @@ class EstimateJob:
         return frames.ClipFootage(self.images, names, self.poses, [self.hfov] * len(self.images), self.static,
                                   self.frame_numbers)
 
+    def _refine_vertical(self) -> None:
+        """For leveled poses, the sky in the frames read so far tilts the assumed vertical where it would fall
+        below the horizon (estimator.core.horizon)."""
+        from .estimator.core.horizon import leveling_rotation, refine_vertical, sky_directions
+
+        hfovs = [self.hfov] * len(self.images)
+        up, info = refine_vertical(sky_directions(self.images, self.poses, hfovs), np.array([0.0, 0.0, 1.0]))
+        if info["tilt_deg"] > 0:
+            Q = leveling_rotation(up)
+            self.poses = [Q @ R for R in self.poses]
+            self.R_level = Q @ self.R_level
+            self.pose_source += f" (vertical tilted {info['tilt_deg']:.0f}° to keep the sky above the horizon)"
+
     def _start_worker(self) -> None:
+        if self.R_level is not None:
+            self._refine_vertical()
         footage = self._footage()
         network, fused, model = self.plan
         seed, crops = self.props.seed, self.props.crops

@@ -118,8 +118,9 @@ def fuse(cues: list[Cue], n_grid: int = GRID_N) -> Fused:
     for a_i in range(len(active)):
         for b_i in range(a_i + 1, len(active)):
             a, b = active[a_i], active[b_i]
-            lim = DISAGREE_SIGMAS * float(np.hypot(a.sigma_deg, b.sigma_deg))
-            if _angle_deg(a.sun_world, b.sun_world) > max(lim, 15.0) and min(a.sigma_deg, b.sigma_deg) < 30:
+            sa, sb = (c.detail.get("own_sigma_deg", c.sigma_deg) for c in (a, b))  # widths before any widening
+            lim = DISAGREE_SIGMAS * float(np.hypot(sa, sb))
+            if _angle_deg(a.sun_world, b.sun_world) > max(lim, 15.0) and min(sa, sb) < 30:
                 reasons.append(
                     f"the {a.name} and {b.name} cues disagree by "
                     f"{_angle_deg(a.sun_world, b.sun_world):.0f} deg"
@@ -168,21 +169,22 @@ def physical_cues(footage, seed: int = 0, sky_temperature: float = 1.0, shadows=
     return cues
 
 
-SHADOW_PRIORITY = 3.0  # a pixel cue's width is at least this many times a clicked shadow's
+SHADOW_PRIORITY = 4.0  # beside a clicked shadow, every other cue's width is at least this many times its own
 
 
 def under_shadow(cue: Cue, shadow: Cue) -> Cue:
-    """A pixel cue (visible sun, glare, sky) beside a clicked shadow: a von Mises-Fisher vote about its own sun,
-    at least ``SHADOW_PRIORITY`` times as wide as the shadow, so it counts at most a ninth as much. The shadow
-    is the artist's own measurement, while the pixel cues' widths do not hold on every real sky (a sky fit that
-    explains the pixels weakly, sky gaps among leaves taken for the sun), and a sky fit's likelihood can be
-    steeper away from its peak than its width says: on rendered pole plates it pulled an exact shadow 5.5 deg
-    as it was, and 2.4 deg as a vote twice the shadow's width."""
+    """A cue read from pixels (the network, the visible sun, the glare, the sky) beside a clicked shadow: a von
+    Mises-Fisher vote about its own sun, at least ``SHADOW_PRIORITY`` times as wide as the shadow, so it counts
+    at most a sixteenth as much and the fused answer stays the shadow's, while its disagreement is still
+    reported. The shadow is the artist's own measurement; the pixel cues' widths do not hold on every real sky
+    (a sky fit that explains the pixels weakly, sky gaps among leaves taken for the sun), and a sky fit's
+    likelihood can be steeper away from its peak than its width says: on rendered pole plates, exact clicks
+    were pulled 5.5 deg by the cues as they were, 2.4 deg with this rule at twice the shadow's width."""
     if not cue.fired or cue.loglik is None or cue.sun_world is None:
         return cue
     sigma = max(cue.sigma_deg, SHADOW_PRIORITY * shadow.sigma_deg)
     return replace(cue, sigma_deg=sigma, loglik=vmf_loglik(np.asarray(cue.sun_world), sigma),
-                   detail={**cue.detail, "beside_shadow": True})
+                   detail={**cue.detail, "beside_shadow": True, "own_sigma_deg": float(cue.sigma_deg)})
 
 
 def apply_cues(result, footage, seed: int = 0, network_sigma_deg: float | None = None, cues=None):
@@ -198,6 +200,9 @@ def apply_cues(result, footage, seed: int = 0, network_sigma_deg: float | None =
     cues = physical_cues(footage, seed) if cues is None else cues
     t1 = time.perf_counter()
     net = network_cue(R_f @ np.asarray(result.sun_world), result.method, network_sigma_deg)
+    shadow = next((c for c in cues if c.name == "shadow"), None)
+    if shadow is not None:  # the network, too, reads pixels: beside a clicked shadow it is a check
+        net = under_shadow(net, shadow)
     fused = fuse([net, *cues])
     sun = R_f.T @ fused.sun_world
     for c in fused.cues:  # report every cue in the footage's world frame
