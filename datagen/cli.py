@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from estimator.bounds import int_arg, seed_arg
 from estimator.core.errors import InputError
 
 from .config import preset_names
@@ -20,11 +21,11 @@ def register(sub, groups: dict) -> None:
     p.add_argument("config", nargs="?", help="YAML configuration file (keys as in dataset.yaml's config)")
     p.add_argument("--preset", choices=preset_names(), help="built-in configuration")
     p.add_argument("--out", help="dataset folder to create or resume")
-    p.add_argument("--count", type=int, default=10, help="number of samples in the dataset (default 10)")
-    p.add_argument("--seed", type=int, default=0, help="dataset seed (default 0)")
+    p.add_argument("--count", type=int_arg(1), default=10, help="number of samples in the dataset (default 10)")
+    p.add_argument("--seed", type=seed_arg(), default=0, help="dataset seed (default 0)")
     p.add_argument("--shard", metavar="K/N", help="render only samples i with i %% N == K")
     p.add_argument("--resume", action="store_true", help="continue a killed run; completed samples are kept")
-    p.add_argument("--workers", type=int, default=1, help="Blender processes in parallel (default 1)")
+    p.add_argument("--workers", type=int_arg(1), default=1, help="Blender processes in parallel (default 1)")
     p.add_argument("--device", default="cpu", choices=["cpu", "gpu", "optix", "cuda", "hip", "oneapi", "metal"],
                    help="where Cycles renders: cpu (default), gpu (the first of OptiX, CUDA, HIP, oneAPI, Metal "
                         "with a device) or one backend by name; without that device it warns and renders on the "
@@ -38,13 +39,13 @@ def register(sub, groups: dict) -> None:
     r.add_argument("--ray", nargs="?", const="local", metavar="ADDRESS",
                    help="render as Ray tasks, one warm Blender per shard; without ADDRESS a local Ray instance "
                         "is started, with one (e.g. HEAD:6379 or auto) the cluster is joined")
-    r.add_argument("--ray-shards", type=int, metavar="N", help="shards of samples (default: 2 per cluster CPU)")
+    r.add_argument("--ray-shards", type=int_arg(1), metavar="N", help="shards of samples (default: 2 per cluster CPU)")
     r.add_argument("--ray-storage", choices=["shared", "local"], default="shared",
                    help="shared: nodes write into --out on a shared file system (default); local: nodes render "
                         "into --ray-local-dir and each sample is gathered into --out on this machine")
     r.add_argument("--ray-local-dir", metavar="DIR", help="node-local folder for --ray-storage local "
                                                             "(default: the system temp folder)")
-    r.add_argument("--ray-cpus-per-task", type=int, default=1, metavar="N",
+    r.add_argument("--ray-cpus-per-task", type=int_arg(1), default=1, metavar="N",
                    help="CPUs (and Cycles threads) per shard task (default 1)")
     p.set_defaults(func=run)
 

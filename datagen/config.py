@@ -14,6 +14,8 @@ from estimator.core.camera_pipeline import PipelineConfig
 from estimator.core.errors import InputError
 
 Range = tuple[float, float]
+MAX_IMAGE_SIZE = 8192  # pixels on a side of a rendered view
+MAX_PANORAMA_WIDTH = 16384  # an equirectangular render is W x W/2
 
 
 @dataclass(frozen=True)
@@ -118,6 +120,19 @@ class RenderConfig:
             raise InputError("config key 'sky.turbidity': must lie in [1.7, 10]")
         if self.image.width < 8 or self.image.height < 8 or self.image.samples < 1:
             raise InputError("config key 'image': width/height must be >= 8 and samples >= 1")
+        for key in ("width", "height"):
+            if getattr(self.image, key) > MAX_IMAGE_SIZE:
+                raise InputError(f"config key 'image.{key}': {getattr(self.image, key)} is above the limit of "
+                                 f"{MAX_IMAGE_SIZE} pixels")
+        if self.output.panorama_width > MAX_PANORAMA_WIDTH:
+            raise InputError(f"config key 'output.panorama_width': {self.output.panorama_width} is above the limit "
+                             f"of {MAX_PANORAMA_WIDTH} pixels")
+        for name, (lo, hi) in (("sky.cloud_coverage", self.sky.cloud_coverage),
+                               ("pipeline.vignette", self.pipeline.vignette), ("pipeline.bloom", self.pipeline.bloom)):
+            if not 0.0 <= lo <= hi <= 1.0:
+                raise InputError(f"config key '{name}': a fraction range within [0, 1], got [{lo:g}, {hi:g}]")
+        if not self.sky.strength >= 0:
+            raise InputError(f"config key 'sky.strength': must be >= 0, got {self.sky.strength:g}")
         if not 0.0 <= self.sun.low_probability <= 1.0 or not 0 < self.sun.low_elevation_deg[0] <= self.sun.low_elevation_deg[1] <= 90:
             raise InputError("config key 'sun.low_probability' / 'sun.low_elevation_deg': a probability in [0, 1] "
                              "and a range within (0, 90]")

@@ -12,6 +12,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from estimator.bounds import seed_arg
+
 DEMO_CONFIG = """\
 scene: {kind: realistic}
 output: {kind: sequence, frames: 8, path: pan}
@@ -25,7 +27,7 @@ def register(sub, groups: dict) -> None:
                                    "sun from it with the shipped model, print estimate, truth and error, and "
                                    "write a picture of the estimates on the sky.")
     p.add_argument("--out", default="demo-output", help="output folder (default: demo-output)")
-    p.add_argument("--seed", type=int, default=7, help="scene seed (default 7)")
+    p.add_argument("--seed", type=seed_arg(), default=7, help="scene seed (default 7)")
     p.set_defaults(func=run)
 
 

@@ -7,6 +7,19 @@ work without torch or bpy being imported.
 from __future__ import annotations
 
 import os
+import sys
+
+if __name__ == "__main__" or os.path.basename(sys.argv[0] if sys.argv else "") == "sunlit":
+    import signal
+
+    def _interrupted_while_starting(signum, frame):  # before main() takes over (and after it hands back)
+        try:
+            sys.stdout.flush()
+        finally:
+            os.write(2, b"sunlit: interrupted\n")
+            os._exit(130)
+
+    signal.signal(signal.SIGINT, _interrupted_while_starting)
 
 # Numpy work here is many small matrix products (crop resampling); OpenBLAS threads spinning against torch's
 # and Cycles' threads made them up to 100x slower on 2 cores. Torch keeps its own thread pool.
@@ -14,9 +27,9 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
 import json  # noqa: E402
-import sys  # noqa: E402
 
 from . import package_version  # noqa: E402
+from .bounds import MAX_SKY_WIDTH, int_arg  # noqa: E402
 from .core.errors import SunlitError  # noqa: E402
 
 # what a missing module means: the install profile (extra) that brings it
@@ -39,6 +52,8 @@ def _cmd_sun_position(args) -> int:
 
 
 def _cmd_sky(args) -> int:
+    import numpy as np
+
     from .core.geometry import sun_vector
     from .core.sky import LMParams, check_turbidity, render_lm, render_preetham
     from .exr import write_exr
@@ -46,6 +61,11 @@ def _cmd_sky(args) -> int:
     if not str(args.out).lower().endswith(".exr"):
         raise SunlitError(f"--out: {args.out} must be an .exr file")
     check_turbidity(args.turbidity)
+    if not -90.0 <= args.sun_elevation <= 90.0:
+        raise SunlitError(f"--sun-elevation: {args.sun_elevation:g} is outside [-90, 90] degrees")
+    if args.sun_elevation < 0:  # Preetham's zenith luminance turns negative there; LM's sky term is Preetham's
+        raise SunlitError(f"--sun-elevation: {args.sun_elevation:g} puts the sun below the horizon, where the "
+                          f"{args.model} sky has no daylight (its radiance turns negative); give 0 to 90 degrees")
     if args.model == "preetham":
         img = render_preetham(args.width, sun_vector(args.sun_elevation, args.sun_azimuth), args.turbidity)
     else:
@@ -56,13 +76,22 @@ def _cmd_sky(args) -> int:
                           args.beta if args.beta is not None else defaults.beta,
                           args.kappa if args.kappa is not None else defaults.kappa)
         img = render_lm(args.width, params)
+    if not np.isfinite(img).all():
+        raise SunlitError(f"the {args.model} sky at elevation {args.sun_elevation:g} deg, turbidity "
+                          f"{args.turbidity:g} has non-finite radiance; nothing written")
+    negative = img < 0
+    if negative.any():  # Preetham's xyY lies outside the sRGB gamut near a low sun: light is never negative
+        print(f"warning: clamped {int(negative.any(axis=-1).sum())} of {img.shape[0] * img.shape[1]} pixels with "
+              f"negative linear sRGB radiance (down to {float(img.min()):.3g}, colours outside the sRGB gamut) to 0",
+              file=sys.stderr)
+        img = np.maximum(img, 0)
     path = write_exr(args.out, img)
     print(f"wrote {path} ({img.shape[1]}x{img.shape[0]}, {args.model})")
     return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="sunlit",
         description="Estimate where the sun is from ordinary outdoor footage, render synthetic training data "
                     "with Blender, and compute sun positions and skies. Angles are in degrees; the world "
@@ -96,7 +125,8 @@ def build_parser() -> argparse.ArgumentParser:
     sk.add_argument("--w-sky", type=float, nargs=3, metavar=("R", "G", "B"), help="LM sky colour weight")
     sk.add_argument("--beta", type=float, help="LM sun-shape beta (> 0)")
     sk.add_argument("--kappa", type=float, help="LM sun-shape kappa (> 0)")
-    sk.add_argument("--width", type=int, required=True, help="image width in pixels (even); height is W/2")
+    sk.add_argument("--width", type=int_arg(4, MAX_SKY_WIDTH), required=True,
+                    help=f"image width in pixels (even, 4 to {MAX_SKY_WIDTH}); height is W/2")
     sk.add_argument("--out", required=True, help="output .exr file")
     sk.set_defaults(func=_cmd_sky)
 
@@ -124,15 +154,86 @@ def _optional_commands() -> list:
     return [e.load() for e in eps]
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its refusals on one line, like every other error of the command line."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _on_sigint(signum, frame):
+    """Ctrl-C: recorded (so that one swallowed on its way up, e.g. in a finaliser, still ends the command with
+    130 and no outputs moved into place), then raised as KeyboardInterrupt for :func:`main` to report."""
+    from .outputs import note_interrupt
+
+    note_interrupt()
+    raise KeyboardInterrupt
+
+
+def _quiet_interrupts(hook):
+    """A ``sys.unraisablehook`` that says nothing of a KeyboardInterrupt raised in a finaliser (CPython prints
+    "Exception ignored in ..." and goes on; :func:`main` reports the interrupt itself)."""
+    def quiet(unraisable):
+        if not isinstance(unraisable.exc_value, KeyboardInterrupt):
+            hook(unraisable)
+    return quiet
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if not getattr(args, "func", None):
-        parser.print_help()
-        return 0
+    """Run one command; its refusals are one line on stderr (exit 2), and a Ctrl-C at any moment, while the
+    subcommands' modules are imported included, is one line and exit 130."""
+    import signal
+    import threading
+
+    from .outputs import clear_interrupt
+
+    clear_interrupt()
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    old_handler = signal.signal(signal.SIGINT, _on_sigint) if in_main_thread else None
+    old_hook = sys.unraisablehook
+    sys.unraisablehook = _quiet_interrupts(old_hook)
+    command, debug = None, os.environ.get("SUNLIT_DEBUG", "") not in ("", "0")
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        command, debug = args.command, debug or args.debug
+        if not getattr(args, "func", None):
+            parser.print_help()
+            return 0
+        return _run(args)
+    except KeyboardInterrupt:
+        if debug:
+            raise
+        print(f"sunlit{' ' + command if command else ''}: interrupted", file=sys.stderr)
+        return 130
+    finally:
+        sys.unraisablehook = old_hook
+        if old_handler is not None:
+            signal.signal(signal.SIGINT, old_handler)
+
+
+def _call(args) -> int:
+    """The command's exit status; a Ctrl-C that a library swallowed, or turned into another exception on its way
+    up (a killed subprocess, a worker's error), is a KeyboardInterrupt again."""
+    from .outputs import interrupted
+
+    try:
+        code = int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        raise
+    except BaseException as exc:
+        if interrupted():
+            raise KeyboardInterrupt from exc
+        raise
+    if interrupted():
+        raise KeyboardInterrupt
+    return code
+
+
+def _run(args) -> int:
     debug = args.debug or os.environ.get("SUNLIT_DEBUG", "") not in ("", "0")
     try:
-        return int(args.func(args) or 0)
+        return _call(args)
     except SunlitError as exc:
         if debug:
             raise
@@ -146,10 +247,7 @@ def main(argv: list[str] | None = None) -> int:
               f"pip install 'sunlit[{EXTRAS[top]}]'", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        if debug:
-            raise
-        print(f"sunlit {args.command}: interrupted", file=sys.stderr)
-        return 130
+        raise
     except OSError as exc:  # a file system refused something the checks could not foresee
         if debug:
             raise

@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 
+from .bounds import MAX_CROPS, int_arg, seed_arg
 from .core.errors import InputError
 from .core.inference import card_work_width
 from .training import add_train_arguments
@@ -36,10 +37,10 @@ def register(sub, groups: dict) -> None:
     e.add_argument("--model", help="model file: .onnx (ONNX Runtime) or a training checkpoint .pt (torch); "
                                    "default: the shipped model")
     e.add_argument("--json", dest="json_out", help="write the result as JSON to this file")
-    e.add_argument("--seed", type=int, default=0, help="seed of the crop sampling (default 0)")
-    e.add_argument("--crops", type=int, default=32, help="four-stage: crops per frame (default 32); e2e uses the "
-                                                          "model's own count")
-    e.add_argument("--max-frames", type=int, default=64,
+    e.add_argument("--seed", type=seed_arg(), default=0, help="seed of the crop sampling (default 0)")
+    e.add_argument("--crops", type=int_arg(1, MAX_CROPS), default=32,
+                   help=f"four-stage: crops per frame (default 32, at most {MAX_CROPS}); e2e uses the model's own count")
+    e.add_argument("--max-frames", type=int_arg(1), default=64,
                    help="frames to sample at most (default 64; e2e uses the model's frame count, at most 16, "
                         "spread over these)")
     e.add_argument("--plot", help="write a PNG of the per-frame estimates and the result on the sky")
@@ -82,7 +83,7 @@ def register(sub, groups: dict) -> None:
     ve.add_argument("--data", nargs="+", required=True,
                     help="datagen dataset folders holding sequences, or panoramas (8-frame sequences are cut "
                          "from each, Sec. 4.3.2)")
-    ve.add_argument("--panorama-every", type=int, default=1,
+    ve.add_argument("--panorama-every", type=int_arg(1), default=1,
                     help="use every N-th panorama by index (10 = the training run's validation split)")
     ve.add_argument("--model", help="model file (default: the shipped model)")
     ve.add_argument("--method", choices=["four-stage", "e2e", "fused"], default="four-stage",
@@ -93,8 +94,9 @@ def register(sub, groups: dict) -> None:
     ve.add_argument("--calibrate", action="store_true",
                     help="with --method fused on the validation split: choose the fusion's calibration")
     ve.add_argument("--out", default="eval-estimator", help="report folder (default eval-estimator)")
-    ve.add_argument("--crops", type=int, default=32, help="crops per frame (default 32)")
-    ve.add_argument("--seed", type=int, default=0)
+    ve.add_argument("--crops", type=int_arg(1, MAX_CROPS), default=32, help=f"crops per frame (default 32, at most "
+                                                                             f"{MAX_CROPS})")
+    ve.add_argument("--seed", type=seed_arg(), default=0)
     ve.add_argument("--ray", nargs="?", const="local", metavar="ADDRESS",
                     help="run the sequences as Ray tasks (the sunlit[ray] extra); without ADDRESS a local Ray "
                          "instance is started, with one the cluster is joined (same figures either way)")

@@ -2,6 +2,9 @@
 
 Unknown keys are refused with a message naming the key (dotted path). The resolved configuration is a plain
 dict (:func:`to_dict`) that is saved beside every dataset and every training run.
+
+Values are checked for type and, by what their names say, for range: every integer is a count, size or seed
+(>= 0), a ``*_probability`` lies in [0, 1], and a pair of numbers is a ``[low, high]`` range (low <= high).
 """
 
 from __future__ import annotations
@@ -74,11 +77,30 @@ def from_dict(cls, data: dict, where: str = ""):
         path = f"{where}.{name}" if where else name
         tp = hints[name]
         if dataclasses.is_dataclass(tp):
+            if data[name] is not None and not isinstance(data[name], dict):
+                keys = ", ".join(f.name for f in dataclasses.fields(tp))
+                raise InputError(f"config key '{path}': expected a mapping of its keys ({keys}), got {data[name]!r}")
             base = to_dict(getattr(cls(), name)) if _has_defaults(cls) else {}
             kwargs[name] = from_dict(tp, {**base, **(data[name] or {})}, path)
         else:
-            kwargs[name] = _coerce(tp, data[name], path)
+            kwargs[name] = _check_range(name, _coerce(tp, data[name], path), path)
     return cls(**kwargs)
+
+
+def _check_range(name: str, value, where: str):
+    """The ranges that the names say (see the module docstring); ``value`` is already of the field's type."""
+    if isinstance(value, int) and not isinstance(value, bool) and value < 0:
+        raise InputError(f"config key '{where}': must be >= 0 (a count, size or seed), got {value}")
+    if name.endswith("_probability") and isinstance(value, float) and not 0.0 <= value <= 1.0:
+        raise InputError(f"config key '{where}': a probability must lie in [0, 1], got {value:g}")
+    if isinstance(value, tuple) and value and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                  for v in value):
+        for i, v in enumerate(value):
+            if isinstance(v, int) and v < 0:
+                raise InputError(f"config key '{where}[{i}]': must be >= 0 (a count), got {v}")
+        if len(value) == 2 and value[0] > value[1]:
+            raise InputError(f"config key '{where}': the range's low {value[0]:g} is above its high {value[1]:g}")
+    return value
 
 
 def _has_defaults(cls) -> bool:

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from .core.errors import InputError
+from .outputs import final_mode
 
 
 def write_exr(path: str | Path, image: np.ndarray) -> Path:
@@ -33,6 +34,7 @@ def write_exr(path: str | Path, image: np.ndarray) -> Path:
     try:
         with OpenEXR.File(header, channels) as f:
             f.write(tmp)
+        os.chmod(tmp, final_mode(path))  # mkstemp made it 0600; a PNG or JSON beside it gets the umask's mode
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):

@@ -5,6 +5,10 @@
 - :class:`PendingOutputs` stages every file of a command beside its destination and moves them into place
   together at the end; if anything fails first, nothing is left behind. Each move keeps the mode of the file
   it replaces (a new file gets the mode the umask gives) and writes through a symbolic link to its target.
+- :func:`check_distinct` refuses, before any work, an output that is one of the command's inputs or another of
+  its outputs (compared after resolving symbolic links, and by inode for hard links).
+- :func:`note_interrupt` / :func:`interrupted`: the command line records a Ctrl-C here, and
+  :meth:`PendingOutputs.commit` refuses to move files into place after one.
 """
 
 from __future__ import annotations
@@ -36,12 +40,16 @@ def _check_creatable(p: Path, real: Path, start: Path, flag: str) -> None:
         raise InputError(f"{flag}: cannot write {p}: {anc} is not writable")
 
 
-def check_output_file(path, flag: str) -> Path:
-    """``path`` as it will be written (symbolic links followed); InputError naming ``flag`` when it can't."""
+def check_output_file(path, flag: str, suffixes=None) -> Path:
+    """``path`` as it will be written (symbolic links followed); InputError naming ``flag`` when it can't.
+    ``suffixes`` (lower case, with the dot), when given, are the file types the command can write."""
     p = Path(path)
     real = Path(os.path.realpath(p))
     if real.is_dir():
         raise InputError(f"{flag}: {p} is a folder; give a file name")
+    if suffixes is not None and p.suffix.lower() not in suffixes:
+        raise InputError(f"{flag}: {p}: cannot write a {p.suffix or 'file without an extension'!r} file; use "
+                         f"{', '.join(sorted(suffixes))}")
     _check_creatable(p, real, real.parent, flag)
     if real.exists() and not os.access(real, os.W_OK):
         raise InputError(f"{flag}: cannot write {p}: the file is read-only")
@@ -58,10 +66,76 @@ def check_output_dir(path, flag: str) -> Path:
     return real
 
 
+def _file_key(path) -> tuple:
+    """What identifies a file: its path with every symbolic link resolved, and (st_dev, st_ino) when it exists,
+    so two hard links to one file are one file."""
+    real = os.path.realpath(path)
+    try:
+        st = os.stat(real)
+        return real, (st.st_dev, st.st_ino)
+    except OSError:
+        return real, None
+
+
+def check_distinct(outputs, inputs=()) -> None:
+    """Refuse, before any work, an output that would land on an input or on another output of the command.
+
+    ``outputs`` are ``(path, flag)`` pairs (a None path is skipped); ``inputs`` are ``(path, what)`` pairs, e.g.
+    ``(frame, "PATH frame")``. Paths are compared after resolving symbolic links (and by inode, for hard links)."""
+    def same(a, b):
+        return a[0] == b[0] or (a[1] is not None and a[1] == b[1])
+
+    seen: list[tuple[tuple, str, str]] = []
+    for path, flag in outputs:
+        if path is None:
+            continue
+        key = _file_key(path)
+        for other_key, other_path, other_flag in seen:
+            if same(key, other_key):
+                raise InputError(f"{flag}: {path} is also the output of {other_flag} ({other_path}); give each "
+                                 f"output its own file name")
+        seen.append((key, str(path), flag))
+    if not seen:
+        return
+    for path, what in inputs:
+        if path is None:
+            continue
+        key = _file_key(path)
+        for out_key, out_path, flag in seen:
+            if same(key, out_key):
+                raise InputError(f"{flag}: {out_path} is an input ({what} {path}); writing it would destroy that "
+                                 f"input, so pick another file name")
+
+
+_INTERRUPT = {"seen": False}
+
+
+def note_interrupt() -> None:
+    """Record a Ctrl-C (the command line's SIGINT handler calls this)."""
+    _INTERRUPT["seen"] = True
+
+
+def interrupted() -> bool:
+    return _INTERRUPT["seen"]
+
+
+def clear_interrupt() -> None:
+    _INTERRUPT["seen"] = False
+
+
 def _umask_mode() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return 0o666 & ~mask
+
+
+def final_mode(dest) -> int:
+    """The mode a file moved onto ``dest`` should get: the mode of the file it replaces, else the one the umask
+    gives a new file (a temporary file from :func:`tempfile.mkstemp` is 0600 whatever the umask)."""
+    try:
+        return os.stat(dest).st_mode & 0o7777
+    except OSError:
+        return _umask_mode()
 
 
 class PendingOutputs:
@@ -81,9 +155,10 @@ class PendingOutputs:
         return Path(tmp)
 
     def commit(self) -> None:
+        if interrupted():  # a Ctrl-C that some library swallowed: leave every destination as it was
+            raise KeyboardInterrupt
         for tmp, real in self._staged:
-            mode = (real.stat().st_mode & 0o7777) if real.exists() else _umask_mode()
-            os.chmod(tmp, mode)
+            os.chmod(tmp, final_mode(real))
             os.replace(tmp, real)
         self._staged = []
 
