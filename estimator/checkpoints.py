@@ -17,6 +17,37 @@ from .core.errors import ModelError
 from .core.inference import load_model as load_onnx_model
 from .core.inference import model_method as onnx_model_method
 
+KIND_NAMES = {"four-stage": "the four-stage single-image sun network", "e2e": "the end-to-end sun model",
+              "intrinsic": "the intrinsic-decomposition network (sunlit decompose)"}
+
+
+def checkpoint_kind(ck, path, want: str | None = None) -> str:
+    """``four-stage``, ``e2e`` or ``intrinsic``: which network a loaded training checkpoint holds. A ModelError in
+    words when it is no sunlit checkpoint (a saved tensor, a torch file without a model configuration) or, with
+    ``want``, another network than that."""
+    if not isinstance(ck, dict):
+        raise ModelError(f"model file {path} holds a saved {type(ck).__name__}, not a sunlit training checkpoint "
+                         f"(a run's best.pt)")
+    if "model" not in ck or "model_config" not in ck:
+        raise ModelError(f"model file {path} is a torch file without a model configuration ('model_config') or "
+                         f"weights ('model'): not a sunlit training checkpoint (a run's best.pt)")
+    if (ck.get("card") or {}).get("kind") == "e2e":
+        kind = "e2e"
+    elif "w_recon" in (ck.get("train_config") or {}):
+        kind = "intrinsic"
+    else:
+        kind = "four-stage"
+    if want and kind != want:
+        hint = {"e2e": " (pass --method e2e)", "four-stage": " (pass --method four-stage)"}.get(kind, "")
+        raise ModelError(f"model file {path} holds {KIND_NAMES[kind]}, not {KIND_NAMES[want]}"
+                         f"{hint if want != 'intrinsic' else ''}")
+    return kind
+
+
+def _not_a_folder(path) -> None:
+    if Path(path).is_dir():
+        raise ModelError(f"model file {path} is a folder; give the model file in it (best.pt or model.onnx)")
+
 
 class TorchSunNet:
     """A torch SunNet from a training checkpoint (``RUN_DIR/best.pt``)."""
@@ -31,6 +62,7 @@ class TorchSunNet:
             ck = torch.load(self.path, map_location="cpu", weights_only=False)
         except Exception as exc:
             raise ModelError(f"{self.path}: not a readable checkpoint ({exc})") from exc
+        checkpoint_kind(ck, self.path, "four-stage")
         self.model = build_sunnet(ck["model_config"])
         self.model.load_state_dict(ck["model"])
         self.model.eval()
@@ -79,6 +111,8 @@ class TorchE2ENet(OnnxE2ENet):
 
 def load_model(path: str | Path | None = None, threads: int = 0):
     """The four-stage network: torch for a ``.pt`` checkpoint, ONNX Runtime otherwise (and the shipped one)."""
+    if path:
+        _not_a_folder(path)
     if path and str(path).endswith(".pt"):
         return TorchSunNet(path, threads)
     return load_onnx_model(path, threads)
@@ -86,6 +120,8 @@ def load_model(path: str | Path | None = None, threads: int = 0):
 
 def load_e2e_model(path: str | Path | None = None, threads: int = 0):
     """The end-to-end model: torch for a ``.pt`` checkpoint, ONNX Runtime otherwise (and the shipped one)."""
+    if path:
+        _not_a_folder(path)
     if path and str(path).endswith(".pt"):
         return TorchE2ENet(path, threads)
     return load_onnx_e2e_model(path, threads)
@@ -94,6 +130,7 @@ def load_e2e_model(path: str | Path | None = None, threads: int = 0):
 def model_method(path: str | Path) -> str:
     """``e2e`` or ``four-stage``: which estimator a model file (.onnx with its card, or a .pt checkpoint) is for."""
     path = Path(path)
+    _not_a_folder(path)
     if path.suffix == ".pt":
         import torch
 
@@ -101,7 +138,10 @@ def model_method(path: str | Path) -> str:
             ck = torch.load(path, map_location="cpu", weights_only=False)
         except Exception as exc:
             raise ModelError(f"{path}: not a readable checkpoint ({exc})") from exc
-        return "e2e" if (ck.get("card") or {}).get("kind") == "e2e" else "four-stage"
+        kind = checkpoint_kind(ck, path)
+        if kind == "intrinsic":
+            raise ModelError(f"model file {path} holds {KIND_NAMES['intrinsic']}, not a sun estimator")
+        return kind
     return onnx_model_method(path)
 
 

@@ -116,9 +116,15 @@ def cmd_estimate(args) -> int:
     from .outputs import PendingOutputs, check_output_file
 
     t_start = time.perf_counter()
+    from .footage import footage_inputs
+    from .outputs import check_distinct
+    from .plots import PLOT_SUFFIXES
+
     for path, flag in ((args.json_out, "--json"), (args.plot, "--plot")):  # before any work
         if path:
-            check_output_file(path, flag)
+            check_output_file(path, flag, PLOT_SUFFIXES if flag == "--plot" else None)
+    check_distinct([(args.json_out, "--json"), (args.plot, "--plot")],  # no output onto an input, or onto another
+                   footage_inputs(args.path, args.poses) + model_inputs(args.model, "--model"))
     network, fused = plan_method(args.method, model_method(args.model) if args.model else None, args.network)
     if network == "e2e":
         from .checkpoints import load_e2e_model
@@ -169,6 +175,15 @@ def cmd_estimate(args) -> int:
         if path:
             print(f"wrote {path}")
     return 0
+
+
+def model_inputs(path, flag: str) -> list:
+    """A model file and the card beside it, as inputs for :func:`estimator.outputs.check_distinct`."""
+    if not path:
+        return []
+    from pathlib import Path
+
+    return [(Path(path), flag), (Path(path).with_suffix(".json"), f"{flag} card")]
 
 
 def cmd_train_single(args) -> int:

@@ -54,7 +54,8 @@ def read_image(path: Path, work_width: int) -> tuple[np.ndarray, tuple[int, int]
     """Decode one image as RGB uint8 at most ``work_width`` wide, as a viewer shows it (EXIF orientation
     applied). JPEGs decode at a reduced scale (draft mode) and other formats are reduced by an integer factor
     before they become arrays, so memory stays near the decoded file's own size. Frames above
-    :data:`MAX_MEGAPIXELS` are refused. Raises InputError if unreadable."""
+    :data:`MAX_MEGAPIXELS` are refused. Returns the array and the (width, height) the frame is shown at. Raises
+    InputError if unreadable."""
     import warnings
 
     from PIL import ImageOps
@@ -67,6 +68,8 @@ def read_image(path: Path, work_width: int) -> tuple[np.ndarray, tuple[int, int]
             try:
                 with Image.open(path) as im:
                     size = im.size
+                    if im.getexif().get(0x0112, 1) in (5, 6, 7, 8):  # shown turned by 90 degrees
+                        size = size[::-1]
                     mp = size[0] * size[1] / 1e6
                     ceiling = max_megapixels()
                     if mp > ceiling:
@@ -108,6 +111,10 @@ def _read_video(path: Path, work_width: int, max_frames: int, warn=print) -> tup
         try:
             fr = video_frame(path, int(i), info.fps, work_width)
         except Exception as exc:
+            from .outputs import interrupted
+
+            if interrupted():  # ffmpeg stopped by the same Ctrl-C: not a bad frame
+                raise KeyboardInterrupt from exc
             warn(f"warning: skipping {path.name}#{i}: {ffmpeg_message(exc)}")
             continue
         if fr is None:  # past the real end: the container's duration overstated the clip
@@ -155,19 +162,25 @@ def load_footage(path: str | Path, poses: str | Path | None = None, hfov_deg: fl
     if int(max_frames) < 1:
         raise InputError(f"--max-frames: must be at least 1, got {max_frames}")
     skipped: list[tuple[str, str]] = []
+    one_hfov: list[Path] = []  # the frames that share one field of view (not their own hfov_deg): one size
     if poses:
         entries, hfovs, poses_dir = _read_poses(Path(poses), hfov_deg)
         files = [poses_dir / e["image"] for e in entries]
         Rs = [e["R"] for e in entries]
-        missing = [str(f) for f in files if not f.exists()]
+        missing = [f"{f} (a broken or looping symbolic link)" if f.is_symlink() else str(f)
+                   for f in files if not f.exists()]
         if missing:
             raise InputError(f"--poses: {Path(poses).name} does not match the frames: missing {missing[:3]}"
                              + (f" and {len(missing) - 3} more" if len(missing) > 3 else ""))
         _match_poses(path, Path(poses), files, allow_unposed, warn)
+        one_hfov = [f for f, e in zip(files, entries) if not e["own_hfov"]]
+        if len(files) > max_frames:  # as for a folder without poses: spread over the sequence
+            keep = video_frame_indices(len(files), max_frames)
+            files, Rs, hfovs = [files[i] for i in keep], [Rs[i] for i in keep], [hfovs[i] for i in keep]
         static = False
     else:
         if path.is_dir():
-            files = sorted(p for p in path.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_EXTS)
+            files = sorted(p for p in path.iterdir() if (p.is_file() or p.is_symlink()) and p.suffix.lower() in IMAGE_EXTS)
             others = [p.name for p in path.iterdir() if p.is_file() and p.suffix.lower() not in IMAGE_EXTS]
             if not files:
                 what = f"only non-image files ({', '.join(others[:3])}...)" if others else "nothing"
@@ -195,7 +208,7 @@ def load_footage(path: str | Path, poses: str | Path | None = None, hfov_deg: fl
         static = True
         warn("warning: no --poses given: the camera is taken as static and the world frame is the first "
              "frame's camera frame")
-    frames, names, keep_R, keep_h, sizes = [], [], [], [], []
+    frames, names, keep_R, keep_h, sizes, files_read = [], [], [], [], [], []
     for f, R, h in zip(files, Rs, hfovs):
         try:
             img, size = read_image(f, work_width)
@@ -208,10 +221,28 @@ def load_footage(path: str | Path, poses: str | Path | None = None, hfov_deg: fl
         keep_R.append(R)
         keep_h.append(h)
         sizes.append(size)
+        files_read.append(f)
     if not frames:
         raise InputError(f"{path}: no frame could be read ({len(skipped)} tried; the first: {skipped[0][1]})"
                          if skipped else f"{path}: no frame could be read")
+    shared = set(one_hfov)
+    _check_one_size(names, sizes, [f in shared for f in files_read], poses, hfov_deg)
     return Footage(frames, names, keep_R, keep_h, static, skipped, sizes)
+
+
+def _check_one_size(names, sizes, shared, poses, hfov_deg) -> None:
+    """Frames that share one horizontal field of view must be one size: a frame of another size under the same
+    hfov is another camera (or a crop), and its rays would be wrong. A frame with its own ``hfov_deg`` may differ."""
+    seen: dict = {}
+    for name, size, sh in zip(names, sizes, shared):
+        if sh:
+            seen.setdefault(tuple(size), name)
+    if len(seen) > 1:
+        (s0, n0), (s1, n1) = list(seen.items())[:2]
+        where = f"--hfov {hfov_deg:g}" if hfov_deg is not None else f"the top-level hfov_deg of {Path(poses).name}"
+        raise InputError(f"--poses: frames of different sizes share {where}: {n0} is {s0[0]}x{s0[1]}, {n1} is "
+                         f"{s1[0]}x{s1[1]}; give each frame its own hfov_deg in {Path(poses).name}"
+                         + (" (without --hfov)" if hfov_deg is not None else ""))
 
 
 def _need_hfov(hfov_deg) -> float:
@@ -231,6 +262,9 @@ def _valid_hfov(v, where) -> float:
 
 
 def _read_poses(path: Path, hfov_override: float | None):
+    if path.is_dir():
+        hint = f"; give the file, e.g. {path / 'poses.json'}" if (path / "poses.json").is_file() else ""
+        raise InputError(f"--poses: {path} is a folder, not a poses file{hint}")
     if not path.is_file():
         raise InputError(f"--poses: {path} does not exist")
     try:
@@ -243,10 +277,18 @@ def _read_poses(path: Path, hfov_override: float | None):
     if top is not None and hfov_override is None:
         top = _valid_hfov(top, f"--poses: {path.name} hfov_deg")
     entries, hfovs = [], []
+    first: dict[str, int] = {}  # each frame's file (links resolved) -> the entry that names it first
     for i, fr in enumerate(data["frames"]):
         where = f"--poses: {path.name} frame {i}"
         if not isinstance(fr, dict) or "image" not in fr or "R_world_from_camera" not in fr:
             raise InputError(f"{where}: needs 'image' and 'R_world_from_camera'")
+        if not isinstance(fr["image"], str) or not fr["image"]:
+            raise InputError(f"{where}: 'image' must be a file name relative to {path.name}, got {fr['image']!r}")
+        key = os.path.realpath(path.parent / fr["image"])
+        if key in first:
+            raise InputError(f"{where}: {fr['image']} is listed twice (frames {first[key]} and {i}); each frame "
+                             f"must appear once")
+        first[key] = i
         try:
             R = check_rotation(fr["R_world_from_camera"], "R_world_from_camera")
         except InputError as exc:
@@ -263,8 +305,29 @@ def _read_poses(path: Path, hfov_override: float | None):
             raise InputError(f"--poses: {path.name}: missing hfov_deg (set it at the top level, per frame, or "
                              f"pass --hfov)")
         hfovs.append(_valid_hfov(h, "--hfov" if hfov_override is not None else where))
-        entries.append({"image": fr["image"], "R": R})
+        entries.append({"image": fr["image"], "R": R, "own_hfov": hfov_override is None and "hfov_deg" in fr})
     return entries, hfovs, path.parent
+
+
+def footage_inputs(path, poses=None) -> list[tuple[Path, str]]:
+    """What ``sunlit estimate`` reads, as ``(path, what)`` pairs for :func:`estimator.outputs.check_distinct`:
+    PATH, its frames (the images under a folder) and the poses file with the frames it names. Cheap: it lists,
+    it reads no image."""
+    path = Path(path)
+    out = [(path, "PATH")]
+    if path.is_dir():
+        listing = path.rglob("*") if poses else path.iterdir()
+        out += [(p, "PATH frame") for p in listing if p.suffix.lower() in IMAGE_EXTS]
+    if poses:
+        poses = Path(poses)
+        out.append((poses, "--poses"))
+        try:
+            frames = json.loads(poses.read_text()).get("frames") or []
+            out += [(poses.parent / fr["image"], "--poses frame") for fr in frames
+                    if isinstance(fr, dict) and isinstance(fr.get("image"), str)]
+        except (OSError, UnicodeDecodeError, ValueError, AttributeError):
+            pass  # the poses file's own check says what is wrong with it
+    return out
 
 
 def eprint(msg: str) -> None:

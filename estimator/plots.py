@@ -8,6 +8,9 @@ import numpy as np
 
 from .core.geometry import elevation_azimuth
 
+# what matplotlib writes with the Agg backend and Pillow, checked before the work (``--plot``)
+PLOT_SUFFIXES = {".png", ".pdf", ".svg", ".svgz", ".eps", ".ps", ".jpg", ".jpeg", ".tif", ".tiff", ".webp"}
+
 
 def save_figure(fig, out: str | Path) -> Path:
     """Lay out, write (creating the folder) and close a matplotlib figure."""

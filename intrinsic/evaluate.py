@@ -9,6 +9,7 @@ grid of image / predicted albedo / predicted shading / ground truth.
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -142,37 +143,85 @@ def record_card(report: dict, card_path: Path) -> dict:
     return card
 
 
+OUTPUT_SUFFIXES = ("_albedo.exr", "_shading.exr", "_albedo.png", "_shading.png")
+MIN_SIDE = 32  # pixels on the short side: below it an image holds too little to decompose
+
+
+def decompose_outputs(images, out_dir) -> list[tuple[Path, str]]:
+    """Every file ``sunlit decompose`` writes, as ``(path, what)`` pairs: four per image and decompose.json."""
+    out = Path(out_dir)
+    files = [(out / f"{Path(img).stem}{suffix}", f"--out ({Path(img).name})")
+             for img in images for suffix in OUTPUT_SUFFIXES]
+    return files + [(out / "decompose.json", "--out")]
+
+
+def _read_input(path: Path, model):
+    """The network input of one image, refused in words when it is too small or one flat colour."""
+    from estimator.exr import read_exr
+
+    from .infer import read_photo
+
+    if path.suffix.lower() == ".exr":
+        img, linear = read_exr(path)[..., :3], True
+        if img.shape[-1] == 1:
+            img = np.repeat(img, 3, axis=-1)
+    else:
+        img, linear = read_photo(path, model.input_size), False
+    h, w = img.shape[:2]
+    if min(h, w) < MIN_SIDE:
+        raise InputError(f"{path}: {w}x{h} pixels is too small to decompose (at least {MIN_SIDE} on the short side)")
+    if not np.isfinite(img).all():
+        raise InputError(f"{path}: holds NaN or infinite pixels")
+    if float(np.ptp(img.reshape(-1, 3), axis=0).max()) <= (1e-6 if linear else 1.0 / 255):
+        raise InputError(f"{path}: the image is one flat colour; it has no shading to read a sun from")
+    return model.prepare(img, linear=linear)
+
+
 def decompose(images, checkpoint, out_dir) -> list[dict]:
     """Albedo and shading images plus the sun estimate (camera frame) for any sRGB or EXR image, with the
-    shipped model (``checkpoint`` None), an exported ``model.onnx`` or a ``.pt`` checkpoint."""
+    shipped model (``checkpoint`` None), an exported ``model.onnx`` or a ``.pt`` checkpoint.
+
+    Before any work, no output may land on an input or on another output (two images with one name); the
+    files are staged and moved into place together at the end, so a failure on any image leaves none."""
     from PIL import Image
 
-    from estimator.exr import read_exr, write_exr
+    from estimator.exr import write_exr
+    from estimator.outputs import PendingOutputs, check_distinct
 
     from .infer import load
 
-    model = load(checkpoint)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    results = []
-    for path in map(Path, images):
+    paths = [Path(p) for p in images]
+    for path in paths:
+        if path.is_dir():
+            raise InputError(f"{path}: is a folder; give image files")
         if not path.is_file():
             raise InputError(f"{path}: no such image")
-        if path.suffix.lower() == ".exr":
-            x = model.prepare(read_exr(path), linear=True)
-        else:
-            try:
-                img = np.asarray(Image.open(path).convert("RGB"), dtype=np.float32) / 255.0
-            except OSError as exc:
-                raise InputError(f"{path}: unreadable image ({exc})") from exc
-            x = model.prepare(img, linear=False)
-        A, S, v = model.predict(x[None])
-        stem = out / path.stem
-        write_exr(f"{stem}_albedo.exr", A[0].transpose(1, 2, 0))
-        write_exr(f"{stem}_shading.exr", S[0].transpose(1, 2, 0))
-        Image.fromarray(_to_u8(A[0])).save(f"{stem}_albedo.png")
-        Image.fromarray(_to_u8(S[0], 0.5)).save(f"{stem}_shading.png")
-        sun = v[0] / max(float(np.linalg.norm(v[0])), 1e-9)
-        results.append({"image": str(path), "sun_camera": [float(s) for s in sun], "model": model.source})
-    (out / "decompose.json").write_text(json.dumps(results, indent=2))
+    by_stem: dict = {}
+    for i, path in enumerate(paths):
+        if any(os.path.realpath(path) == os.path.realpath(q) for q in paths[:i]):
+            raise InputError(f"{path}: is listed twice; give each image once")
+        other = by_stem.setdefault(path.stem, path)
+        if other != path:
+            raise InputError(f"{other} and {path} would both write {path.stem}_albedo and {path.stem}_shading in "
+                             f"--out {out_dir}; rename one of them (or decompose them into two folders)")
+    inputs = [(p, "image") for p in paths]
+    if checkpoint:
+        inputs += [(Path(checkpoint), "--checkpoint"), (Path(checkpoint).with_suffix(".json"), "--checkpoint card")]
+    check_distinct(decompose_outputs(paths, out_dir), inputs)
+    model = load(checkpoint)
+    out = Path(out_dir)
+    results = []
+    with PendingOutputs() as pending:
+        for path in paths:
+            x = _read_input(path, model)
+            A, S, v = model.predict(x[None])
+            stem = out / path.stem
+            write_exr(pending.stage(f"{stem}_albedo.exr", "--out"), A[0].transpose(1, 2, 0))
+            write_exr(pending.stage(f"{stem}_shading.exr", "--out"), S[0].transpose(1, 2, 0))
+            Image.fromarray(_to_u8(A[0])).save(pending.stage(f"{stem}_albedo.png", "--out"), format="PNG")
+            Image.fromarray(_to_u8(S[0], 0.5)).save(pending.stage(f"{stem}_shading.png", "--out"), format="PNG")
+            sun = v[0] / max(float(np.linalg.norm(v[0])), 1e-9)
+            results.append({"image": str(path), "sun_camera": [float(s) for s in sun], "model": model.source})
+        pending.stage(out / "decompose.json", "--out").write_text(json.dumps(results, indent=2))
+        pending.commit()
     return results

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from estimator.core.crops import resample, srgb_decode, srgb_encode
-from estimator.core.errors import InputError
+from estimator.core.errors import InputError, ModelError
 
 from .data import exposure_scale, input_white
 
@@ -56,6 +56,27 @@ class IntrinsicModel:
         return resample(x, w, h).transpose(2, 0, 1).astype(np.float32)
 
 
+def read_photo(path: Path, short: int) -> np.ndarray:
+    """An sRGB photo as float32 (H, W, 3) in 0..1, decoded as ``sunlit estimate`` decodes frames
+    (:func:`estimator.footage.read_image`: EXIF orientation applied, a large JPEG read in draft mode at a reduced
+    scale, so a 108 MP photo never sits in memory at full size) and no wider than the network input whose short
+    side is ``short``."""
+    from PIL import Image, UnidentifiedImageError
+
+    from estimator.footage import read_image
+
+    try:
+        with Image.open(path) as im:
+            w, h = im.size
+            if im.getexif().get(0x0112, 1) in (5, 6, 7, 8):
+                w, h = h, w
+    except (OSError, UnidentifiedImageError, SyntaxError, ValueError) as exc:
+        raise InputError(f"{path}: unreadable image ({exc})") from exc
+    _, net_w = network_shape(h, w, short)
+    arr, _ = read_image(Path(path), max(net_w, 1))
+    return arr.astype(np.float32) / 255.0
+
+
 def network_shape(height: int, width: int, short: int, multiple: int = 16, max_ratio: float = 4.0) -> tuple[int, int]:
     """(h, w) for an image of ``height`` x ``width``: the short side ``short``, the long side the multiple of
     ``multiple`` nearest to the same aspect ratio, capped at ``max_ratio`` times the short side."""
@@ -68,25 +89,55 @@ def _card_for(onnx_path: Path) -> dict:
     card = onnx_path.with_suffix(".json")
     if not card.is_file():
         raise InputError(f"--checkpoint: {onnx_path} has no card {card.name} beside it (written by sunlit train intrinsic)")
-    return json.loads(card.read_text())
+    try:
+        data = json.loads(card.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ModelError(f"--checkpoint: {card} is not a readable model card ({exc})") from exc
+    missing = [k for k in ("input_size", "input") if not isinstance(data, dict) or k not in data]
+    if missing:
+        raise ModelError(f"--checkpoint: {card} is not an intrinsic model's card (no {', '.join(missing)}); "
+                         f"give a `sunlit train intrinsic` run's model.onnx")
+    return data
 
 
 def load(checkpoint: str | Path | None = None) -> IntrinsicModel:
     """The shipped model (``checkpoint`` None), an exported ``.onnx`` with its card, or a ``.pt`` checkpoint."""
     path = SHIPPED if checkpoint is None else Path(checkpoint)
+    if path.is_dir():
+        raise InputError(f"--checkpoint: {path} is a folder; give the model file in it (model.onnx or best.pt)")
     if not path.is_file():
         if checkpoint is None:
             raise InputError(f"no shipped intrinsic model at {path}; pass --checkpoint (a run's best.pt or model.onnx)")
         raise InputError(f"--checkpoint: {path}: no such file")
     if path.suffix == ".onnx":
-        import onnxruntime as ort
+        from estimator.core.inference import check_onnx_kind, onnx_session
 
-        sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+        try:
+            sess = onnx_session(path)  # a truncated or corrupt file: a ModelError in words
+        except ModelError as exc:
+            raise ModelError(f"--checkpoint: {exc}") from exc
+        try:
+            check_onnx_kind(sess, path, "intrinsic")
+        except ModelError as exc:
+            raise ModelError(f"--checkpoint: {exc}") from exc
         return IntrinsicModel(_card_for(path), lambda x: tuple(sess.run(None, {"image": x})), str(path))
+    if path.suffix != ".pt":
+        raise InputError(f"--checkpoint: {path} is neither a model.onnx nor a best.pt checkpoint")
     import torch  # a missing sunlit[train] extra is the CLI's one-line error
+
+    from estimator.checkpoints import checkpoint_kind
+    from estimator.training import load_checkpoint
 
     from .train import card_of, load_model
 
+    try:
+        ck = load_checkpoint(path)
+    except Exception as exc:  # torch raises pickle, zip and runtime errors for files that are not checkpoints
+        raise ModelError(f"--checkpoint: {path} is not a readable torch checkpoint ({exc})") from exc
+    try:
+        checkpoint_kind(ck, path, "intrinsic")
+    except ModelError as exc:
+        raise ModelError(f"--checkpoint: {exc}") from exc
     model, ck = load_model(path)
 
     def run(x):

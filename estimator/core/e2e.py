@@ -145,10 +145,11 @@ class OnnxE2ENet:
     """ONNX Runtime session of an exported end-to-end model: ``predict(crops (T,3,S,S), posenc (T,W)) -> (T, 12)``."""
 
     def __init__(self, path: str | Path, threads: int = 0):
-        from .inference import model_card, onnx_session
+        from .inference import check_onnx_kind, model_card, onnx_session
 
         self.path = Path(path)
         self.session = onnx_session(self.path, threads)
+        check_onnx_kind(self.session, self.path, "e2e")
         self.card = model_card(self.path)
         if self.card.get("kind") != "e2e":
             raise ModelError(f"{self.path}: its model card does not describe an end-to-end model "

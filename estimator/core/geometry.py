@@ -12,7 +12,9 @@ import numpy as np
 
 from .errors import InputError
 
-_ORTHO_TOL = 1e-4
+# Largest |R R^T - I| entry accepted in a pose: a rotation written with 4 decimals is off by up to 1.8e-4 (each
+# entry by 5e-5), well inside; a shear of 1e-3 is 0.06 deg. Accepted poses are snapped to the nearest rotation.
+ROTATION_TOL = 1e-3
 
 
 def as_unit(v, name: str = "vector") -> np.ndarray:
@@ -79,14 +81,22 @@ def rotation_z(deg: float) -> np.ndarray:
 
 
 def check_rotation(R, name: str = "R_world_from_camera") -> np.ndarray:
-    """Return R as a float array after checking it is a finite, orthonormal, right-handed 3x3 matrix."""
+    """Return R as a float array after checking it is a finite, orthonormal (within :data:`ROTATION_TOL`),
+    right-handed 3x3 matrix; one within the tolerance comes back as the nearest exact rotation."""
     R = np.asarray(R, dtype=np.float64)
     if R.shape != (3, 3):
         raise InputError(f"{name}: expected a 3x3 matrix, got shape {R.shape}")
     if not np.all(np.isfinite(R)):
         raise InputError(f"{name}: contains NaN or infinite values")
-    if np.abs(R @ R.T - np.eye(3)).max() > _ORTHO_TOL or np.linalg.det(R) < 0:
-        raise InputError(f"{name}: not an orthonormal right-handed rotation (R R^T != I or det < 0)")
+    dev = float(np.abs(R @ R.T - np.eye(3)).max())
+    if dev > ROTATION_TOL:
+        raise InputError(f"{name}: not an orthonormal rotation: the largest entry of |R R^T - I| is {dev:.2g}, above "
+                         f"the tolerance {ROTATION_TOL:g} (entries rounded to 4 decimals are within it)")
+    if np.linalg.det(R) < 0:
+        raise InputError(f"{name}: not an orthonormal right-handed rotation: det(R) < 0 (a reflection)")
+    if dev > 1e-12:  # rounded entries: the nearest rotation, so that R^T is its inverse downstream
+        u, _, vt = np.linalg.svd(R)
+        R = u @ vt
     return R
 
 

@@ -99,6 +99,8 @@ def onnx_session(path: Path, threads: int = 0):
     """An ONNX Runtime CPU session of ``path``, with a clear error for a missing or corrupt file."""
     import onnxruntime as ort
 
+    if Path(path).is_dir():
+        raise ModelError(f"model file {path} is a folder; give the model file in it (model.onnx or best.pt)")
     if not Path(path).is_file():
         raise ModelError(f"model file {path} does not exist")
     opts = ort.SessionOptions()
@@ -111,12 +113,37 @@ def onnx_session(path: Path, threads: int = 0):
         raise ModelError(f"model file {path} is not a valid ONNX model ({exc})") from exc
 
 
+# what each of the project's ONNX networks takes: its input names (estimator/checkpoints.py, intrinsic/train.py)
+ONNX_INPUTS = {"four-stage": ("crops",), "e2e": ("crops", "posenc"), "intrinsic": ("image",)}
+ONNX_KIND_NAMES = {"four-stage": "the four-stage single-image sun network", "e2e": "the end-to-end sun model",
+                   "intrinsic": "the intrinsic-decomposition network (sunlit decompose)"}
+
+
+def onnx_kind(session) -> str | None:
+    """Which of the project's networks an ONNX Runtime session runs, from its input names (None: none of them)."""
+    names = tuple(i.name for i in session.get_inputs())
+    return next((k for k, v in ONNX_INPUTS.items() if v == names), None)
+
+
+def check_onnx_kind(session, path, want: str) -> None:
+    """ModelError, in words, when the ONNX file at ``path`` is not the ``want`` network."""
+    kind = onnx_kind(session)
+    if kind == want:
+        return
+    what = ONNX_KIND_NAMES.get(kind) or ("a network with inputs "
+                                         + ", ".join(i.name for i in session.get_inputs()))
+    hint = {"e2e": " (use it with --method e2e or auto, its model.json card beside it)",
+            "four-stage": " (pass --method four-stage)"}.get(kind, "") if want != "intrinsic" else ""
+    raise ModelError(f"model file {path} holds {what}, not {ONNX_KIND_NAMES[want]}{hint}")
+
+
 class OnnxSunNet:
     """ONNX Runtime session of an exported SunNet: ``predict((N, 3, S, S) float32) -> (N, 3)``."""
 
     def __init__(self, path: str | Path | None = None, threads: int = 0):
         self.path = Path(path) if path else DEFAULT_MODEL
         self.session = onnx_session(self.path, threads)
+        check_onnx_kind(self.session, self.path, "four-stage")
         inp = self.session.get_inputs()[0]
         self.input_name = inp.name
         shape = inp.shape
