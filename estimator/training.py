@@ -17,16 +17,55 @@ from pathlib import Path
 
 from .core.errors import InputError
 
+# what a run writes before its first checkpoint: without last.pt beside them they hold nothing to resume
+START_FILES = ("config.yaml", "log.csv")
+
 
 def prepare_run_dir(run_dir: str | Path, resume: bool) -> Path:
+    """The run folder: empty or new for a fresh run (leftovers of a run that stopped before its first checkpoint,
+    only :data:`START_FILES`, are cleared), holding last.pt for ``resume``."""
     run_dir = Path(run_dir)
     if resume:
         if not (run_dir / "last.pt").is_file():
             raise InputError(f"--resume: {run_dir} holds no last.pt checkpoint")
     elif run_dir.exists() and any(run_dir.iterdir()):
-        raise InputError(f"--out: {run_dir} already holds a run; pass --resume to continue it or pick a new folder")
+        if _only_start_files(run_dir):
+            _remove_start_files(run_dir)
+        else:
+            raise InputError(f"--out: {run_dir} already holds a run; pass --resume to continue it or pick a new "
+                             f"folder")
     run_dir.mkdir(parents=True, exist_ok=True)
     return run_dir
+
+
+def _only_start_files(run_dir: Path) -> bool:
+    """True when ``run_dir`` holds only what a run writes before its first checkpoint, its config.yaml being a
+    run's (with the data folders recorded), not some other file of that name."""
+    import yaml
+
+    if not {p.name for p in run_dir.iterdir()} <= set(START_FILES):
+        return False
+    try:
+        was = yaml.safe_load((run_dir / "config.yaml").read_text()) if (run_dir / "config.yaml").is_file() else {}
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return False
+    return isinstance(was, dict) and (not was or "data" in was)
+
+
+def _remove_start_files(run_dir: Path) -> None:
+    for name in START_FILES:
+        (run_dir / name).unlink(missing_ok=True)
+
+
+def abandon_fresh_run(run_dir: str | Path, created: bool) -> None:
+    """After a fresh run failed before its first checkpoint: remove what it wrote (config.yaml, log.csv, and the
+    folder when the run created it), so that the corrected command is not refused as "already holds a run"."""
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir() or (run_dir / "last.pt").exists():
+        return
+    _remove_start_files(run_dir)
+    if created and not any(run_dir.iterdir()):
+        run_dir.rmdir()
 
 
 # keys that describe the machine or the session, not the run: --resume may change them (e.g. a larger time
@@ -248,9 +287,15 @@ def run_train_command(args, load_config, train) -> int:
     import sys
     from dataclasses import replace
 
-    from .outputs import check_output_dir
+    from .outputs import check_distinct, check_output_dir
 
-    check_output_dir(args.out, "--out")
+    out = check_output_dir(args.out, "--out")
+    check_distinct([(out / name, "--out") for name in (*START_FILES, "last.pt", "best.pt", "model.onnx", "model.json",
+                                                       "summary.json")],
+                   [(args.config, "CONFIG")] if args.config else [])
+    for d in args.data:
+        if os.path.realpath(d) == str(out):
+            raise InputError(f"--out: {args.out} is also a --data folder; write the run into a folder of its own")
     cfg = load_config(args.config, args.preset)
     if args.device:
         cfg = replace(cfg, device=args.device)
@@ -337,7 +382,20 @@ def fit(task: TrainTask, cfg, data_dirs, run_dir: str | Path, resume: bool = Fal
         log=print) -> dict:
     """Run ``task`` under ``cfg`` (its epochs, patience, max_minutes, seed, threads, device, workers): the run
     folder, resume, the epochs with their producer threads and progress bar, validation, the CSV log,
-    checkpoints, early stopping and the time budget, then the export of best.pt. Returns the task's card."""
+    checkpoints, early stopping and the time budget, then the export of best.pt. Returns the task's card.
+    A fresh run that fails (or is interrupted) before its first checkpoint leaves nothing behind that would
+    block the corrected command."""
+    created = not Path(run_dir).exists()
+    started: list = []
+    try:
+        return _fit(task, cfg, data_dirs, run_dir, resume, progress, log, started)
+    except BaseException:
+        if started and not resume:
+            abandon_fresh_run(run_dir, created)
+        raise
+
+
+def _fit(task: TrainTask, cfg, data_dirs, run_dir, resume: bool, progress: bool, log, started: list) -> dict:
     import time
 
     import numpy as np
@@ -347,6 +405,7 @@ def fit(task: TrainTask, cfg, data_dirs, run_dir: str | Path, resume: bool = Fal
     from . import config as _cfg
 
     run_dir = start_run(run_dir, resume, task.section, cfg, data_dirs, cfg.threads, cfg.seed)
+    started.append(run_dir)  # from here on, this run's own files are in run_dir
     task.device = resolve_device(getattr(cfg, "device", "cpu"))
     workers = loader_workers(getattr(cfg, "workers", 0))
     task.setup(resume, log)

@@ -41,7 +41,10 @@ def parse_time(text: str) -> _dt.datetime:
     except ValueError as exc:
         raise InputError(f"--time: not an ISO 8601 time: {text!r}") from exc
     if t.tzinfo is None or t.utcoffset() is None:
-        raise InputError(f"--time: {text!r} has no UTC offset; write e.g. {text}+00:00 or {text}-07:00")
+        # suggest what parses: a date alone gains its time of day, so "2024-06-21" becomes 2024-06-21T00:00:00+00:00
+        base = t.isoformat()
+        hint = " (a date alone is midnight: give the time of day too)" if ":" not in text else ""
+        raise InputError(f"--time: {text!r} has no UTC offset; write e.g. {base}+00:00 or {base}-07:00{hint}")
     if t.year > SPA_YEARS[1]:  # Python's dates start at year 1, inside SPA's lower bound
         raise InputError(f"--time: year {t.year} is outside the years {SPA_YEARS[0]} to {SPA_YEARS[1]} for which "
                          f"the solar position algorithm (SPA) is valid")

@@ -41,12 +41,33 @@ def video_info(path: str | Path) -> VideoInfo:
         meta = next(gen)
         gen.close()
     except Exception as exc:  # imageio-ffmpeg raises a variety of errors for broken files
+        streams = video_streams(path)
+        if streams and "Video" not in streams:
+            held = f" (it holds {', '.join(sorted(set(streams)))} only)"
+            raise InputError(f"{path}: the file has no video stream{held}; give a video, a folder of frames or an "
+                             f"image") from exc
         raise InputError(f"{path}: cannot read video ({ffmpeg_message(exc)})") from exc
     fps, dur = float(meta.get("fps") or 0), float(meta.get("duration") or 0)
     n = int(round(fps * dur)) if fps > 0 and dur > 0 else 0
     if n < 1:
         raise InputError(f"{path}: the video reports no frames (duration {dur:g} s at {fps:g} fps)")
     return VideoInfo(fps, dur, n, tuple(int(x) for x in meta.get("size", (0, 0))))
+
+
+def video_streams(path: str | Path) -> list[str] | None:
+    """The kinds of the streams in a media file (``Video``, ``Audio``, ``Subtitle``, ``Data``) as ffmpeg lists
+    them; None when ffmpeg cannot be asked."""
+    import re
+    import subprocess
+
+    import imageio_ffmpeg
+
+    try:
+        r = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-i", str(path)], capture_output=True,
+                           text=True, timeout=30)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return re.findall(r"^\s*Stream #\S+.*?: (Video|Audio|Subtitle|Data|Attachment):", r.stderr, re.M)
 
 
 def frame_at_time(path: str | Path, t: float, scale_width: int) -> np.ndarray | None:
