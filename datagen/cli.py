@@ -67,7 +67,11 @@ def run(args) -> int:
     from .config import load_config
     from .render import parse_shard, render_dataset
 
-    check_output_dir(args.develop or args.out, "--develop" if args.develop else "--out")
+    out = check_output_dir(args.develop or args.out, "--develop" if args.develop else "--out")
+    if args.config:  # the recipe is an input: the dataset's own files must not replace it
+        from estimator.outputs import check_distinct
+
+        check_distinct([(out / "dataset.yaml", "--develop" if args.develop else "--out")], [(args.config, "CONFIG")])
 
     cfg = load_config(args.config, args.preset)
     if not args.develop:

@@ -201,19 +201,29 @@ def cmd_train_e2e(args) -> int:
 
 
 def cmd_train_soup(args) -> int:
-    from .outputs import check_output_dir
+    from pathlib import Path
+
+    from .outputs import check_distinct, check_output_dir
     from .soup import make_soup
 
-    check_output_dir(args.out, "--out")
+    out = check_output_dir(args.out, "--out")
+    runs = [Path(r) for r in args.runs]  # a run's best.pt and card are inputs: --out must not be one of the runs
+    check_distinct([(out / n, "--out") for n in ("model.onnx", "best.pt", "model.json")],
+                   [(r / "best.pt" if r.is_dir() else r, "run") for r in runs]
+                   + [((r if r.is_dir() else r.parent) / "model.json", "run card") for r in runs])
     make_soup(args.runs, args.out)
     return 0
 
 
 def cmd_eval_estimator(args) -> int:
+    import os
+
     from .evaluate import evaluate_sequences
     from .outputs import check_output_dir
 
-    check_output_dir(args.out, "--out")
+    out = check_output_dir(args.out, "--out")
+    if any(os.path.realpath(d) == str(out) for d in args.data):
+        raise InputError(f"--out: {args.out} is also a --data folder; write the report into a folder of its own")
 
     if args.method == "fused":
         from .eval_fused import evaluate_fused

@@ -42,11 +42,15 @@ def cmd_train(args) -> int:
 
 
 def cmd_eval(args) -> int:
+    import os
     from pathlib import Path
 
+    from estimator.core.errors import InputError
     from estimator.outputs import check_output_dir
 
-    check_output_dir(args.out, "--out")
+    out = check_output_dir(args.out, "--out")
+    if any(os.path.realpath(d) == str(out) for d in args.data):
+        raise InputError(f"--out: {args.out} is also a --data folder; write the report into a folder of its own")
     from .evaluate import evaluate, record_card
 
     report = evaluate(args.checkpoint, args.data, args.out)
