@@ -9,7 +9,10 @@ from __future__ import annotations
 import os
 import sys
 
-if __name__ == "__main__" or os.path.basename(sys.argv[0] if sys.argv else "") == "sunlit":
+# Run as a program (the ``sunlit`` script or ``python -m estimator.cli``), not imported by a test or a library:
+# a Ctrl-C before main() takes over, or after it is done, is then one line and exit 130 too.
+_SCRIPT = __name__ == "__main__" or os.path.splitext(os.path.basename(sys.argv[0] if sys.argv else ""))[0] == "sunlit"
+if _SCRIPT:
     import signal
 
     def _interrupted_while_starting(signum, frame):  # before main() takes over (and after it hands back)
@@ -181,7 +184,42 @@ def _quiet_interrupts(hook):
 
 def main(argv: list[str] | None = None) -> int:
     """Run one command; its refusals are one line on stderr (exit 2), and a Ctrl-C at any moment, while the
-    subcommands' modules are imported included, is one line and exit 130."""
+    subcommands' modules are imported included, is one line and exit 130.
+
+    Run as a program, it ends the process itself once the command is done (atexit callbacks run, output flushed):
+    the interpreter's own teardown of torch, ONNX Runtime and the rest took 0.3 to 0.5 s of a 5 s estimate, and a
+    Ctrl-C in it was lost (exit 0) or killed the process without a word."""
+    if not _SCRIPT:
+        return _main(argv)
+    try:
+        code = _main(argv)
+    except SystemExit as exc:  # argparse's --help, --version and refusals
+        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+        if isinstance(exc.code, str):
+            print(exc.code, file=sys.stderr)
+    _exit_now(code)
+
+
+def _exit_now(code: int) -> None:
+    import atexit
+
+    from .outputs import interrupted
+
+    try:
+        atexit._run_exitfuncs()  # what the interpreter would run first at exit (e.g. Ray's shutdown)
+        if interrupted() and code == 0:  # a Ctrl-C after the command's own end (its outputs are in place)
+            print("sunlit: interrupted", file=sys.stderr)
+            code = 130
+    finally:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        os._exit(code)
+
+
+def _main(argv: list[str] | None) -> int:
     import signal
     import threading
 

@@ -106,8 +106,8 @@ def _read_video(path: Path, work_width: int, max_frames: int, warn=print) -> tup
     info = video_info(path)
     pick = video_frame_indices(info.frames, max_frames)
     frames, names = [], []
-    for i in tqdm(pick, desc=f"reading {path.name}", unit="frame", disable=len(pick) < PROGRESS_FRAMES,
-                  leave=False):
+    for i in tqdm(pick, desc=f"reading {path.name}", unit="frame", leave=False,
+                  disable=True if len(pick) < PROGRESS_FRAMES else None):  # None: only on a terminal
         try:
             fr = video_frame(path, int(i), info.fps, work_width)
         except Exception as exc:
