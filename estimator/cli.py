@@ -11,7 +11,8 @@ import sys
 
 # Run as a program (the ``sunlit`` script or ``python -m estimator.cli``), not imported by a test or a library:
 # a Ctrl-C before main() takes over, or after it is done, is then one line and exit 130 too.
-_SCRIPT = __name__ == "__main__" or os.path.splitext(os.path.basename(sys.argv[0] if sys.argv else ""))[0] == "sunlit"
+_SCRIPT = (__name__ == "__main__" or os.path.splitext(os.path.basename(sys.argv[0] if sys.argv else ""))[0] == "sunlit"
+           ) and "__mp_main__" not in sys.modules  # not in a multiprocessing worker that imports the script
 if _SCRIPT:
     import signal
 
@@ -63,6 +64,9 @@ def _cmd_sky(args) -> int:
 
     if not str(args.out).lower().endswith(".exr"):
         raise SunlitError(f"--out: {args.out} must be an .exr file")
+    from .outputs import check_output_file
+
+    check_output_file(args.out, "--out")  # a folder, a pseudo file system or a read-only place: before the work
     check_turbidity(args.turbidity)
     if not -90.0 <= args.sun_elevation <= 90.0:
         raise SunlitError(f"--sun-elevation: {args.sun_elevation:g} is outside [-90, 90] degrees")

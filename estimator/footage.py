@@ -225,7 +225,7 @@ def load_footage(path: str | Path, poses: str | Path | None = None, hfov_deg: fl
     if not frames:
         raise InputError(f"{path}: no frame could be read ({len(skipped)} tried; the first: {skipped[0][1]})"
                          if skipped else f"{path}: no frame could be read")
-    shared = set(one_hfov)
+    shared = set(one_hfov) if poses else set(files_read)  # without poses, every frame takes the one --hfov
     _check_one_size(names, sizes, [f in shared for f in files_read], poses, hfov_deg)
     return Footage(frames, names, keep_R, keep_h, static, skipped, sizes)
 
@@ -240,6 +240,10 @@ def _check_one_size(names, sizes, shared, poses, hfov_deg) -> None:
     if len(seen) > 1:
         (s0, n0), (s1, n1) = list(seen.items())[:2]
         where = f"--hfov {hfov_deg:g}" if hfov_deg is not None else f"the top-level hfov_deg of {Path(poses).name}"
+        if not poses:
+            raise InputError(f"--hfov: frames of different sizes cannot share one field of view ({n0} is "
+                             f"{s0[0]}x{s0[1]}, {n1} is {s1[0]}x{s1[1]}); give frames of one camera, or a poses.json "
+                             f"with each frame's own hfov_deg")
         raise InputError(f"--poses: frames of different sizes share {where}: {n0} is {s0[0]}x{s0[1]}, {n1} is "
                          f"{s1[0]}x{s1[1]}; give each frame its own hfov_deg in {Path(poses).name}"
                          + (" (without --hfov)" if hfov_deg is not None else ""))

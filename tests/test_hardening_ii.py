@@ -22,8 +22,9 @@ ASSETS = ROOT / "estimator/assets"
 
 
 def sunlit(*args, env=None, cwd=None):
+    # the timeout bounds a regression that would go on to render, train or loop
     return subprocess.run([sys.executable, "-m", "estimator.cli", *map(str, args)], check=False, capture_output=True,
-                          text=True, env={**os.environ, **(env or {})}, cwd=cwd)
+                          text=True, env={**os.environ, **(env or {})}, cwd=cwd, timeout=300)
 
 
 def one_line(r, *words, code=2):
@@ -167,11 +168,34 @@ def test_model_files_of_the_wrong_kind_are_named(shot, bad_models, tmp_path):
     ("sky: {cloud_probability: 7}", ["sky.cloud_probability", "[0, 1]"]),
     ("sky: {cloud_coverage: [0.6, 0.2]}", ["sky.cloud_coverage"]),
     ("image: {width: 100000}", ["image.width", "8192"]),
+    ("sun: {behind_cloud_probability: -0.5}", ["sun.behind_cloud_probability"]),
 ])
 def test_recipe_values_are_checked_in_the_loader(tmp_path, recipe, words):
+    from datagen.config import load_config
+    from estimator.core.errors import InputError
+
     cfg = tmp_path / "r.yaml"
     cfg.write_text(recipe + "\n")
-    one_line(sunlit("render", cfg, "--out", tmp_path / "ds"), *words)
+    with pytest.raises(InputError) as info:  # in the loader, so nothing is rendered when it would fail
+        load_config(cfg)
+    for w in words:
+        assert w in str(info.value), str(info.value)
+
+
+def test_a_training_recipe_value_out_of_range_is_named(tmp_path):
+    from estimator.core.errors import InputError
+    from estimator.train_single import load_train_config
+
+    cfg = tmp_path / "t.yaml"
+    cfg.write_text("epochs: -2\n")
+    with pytest.raises(InputError, match="epochs"):
+        load_train_config(cfg, None)
+
+
+def test_a_recipe_of_the_wrong_shape_is_one_line(tmp_path):
+    cfg = tmp_path / "r.yaml"
+    cfg.write_text("image: [1, 2, 3]\n")
+    one_line(sunlit("render", cfg, "--out", tmp_path / "ds"), "'image'", "mapping")
     assert not (tmp_path / "ds").exists()  # refused before the dataset folder is made
 
 
@@ -222,6 +246,14 @@ def test_frames_of_different_sizes_need_their_own_hfov(copy, tmp_path):
     r = sunlit("estimate", copy, "--poses", copy / "poses.json", "--method", "four-stage", "--json", tmp_path / "o.json")
     assert r.returncode == 0, r.stderr
     assert len(json.loads((tmp_path / "o.json").read_text())["frames"]) == 4
+
+
+def test_a_static_folder_of_frames_of_different_sizes_is_refused(copy, tmp_path):
+    static = tmp_path / "static"
+    static.mkdir()
+    shutil.copy(copy / "frame_00.png", static / "a.png")
+    Image.open(copy / "frame_01.png").resize((192, 144)).save(static / "b.png")
+    one_line(sunlit("estimate", static, "--hfov", "60"), "--hfov", "different sizes", "a.png", "b.png")
 
 
 def test_rounded_rotations_pass_and_the_tolerance_is_given(copy, tmp_path):
@@ -412,6 +444,7 @@ def test_a_swallowed_interrupt_still_ends_with_130_and_commits_nothing(tmp_path)
     assert not (tmp_path / "o.json").exists() and not list(tmp_path.iterdir())
 
 
+@pytest.mark.slow
 def test_ctrl_c_at_random_moments_of_an_estimate(shot, tmp_path):
     """Spread over an estimate (after the interpreter's own start-up, which no program can catch)."""
     results = []
@@ -453,6 +486,14 @@ def test_a_low_preetham_sun_is_clamped_and_says_so(tmp_path):
     assert r.returncode == 0, r.stderr
     assert "clamped" in r.stderr
     assert read_exr(out).min() >= 0
+
+
+def test_a_sky_output_that_cannot_be_written_is_refused_before_rendering(tmp_path):
+    folder = tmp_path / "x.exr"
+    folder.mkdir()
+    for out, words in ((folder, ["--out", "folder"]), ("/proc/sky.exr", ["--out", "pseudo"])):
+        one_line(sunlit("sky", "--model", "lm", "--sun-elevation", "30", "--sun-azimuth", "0", "--turbidity", "3",
+                        "--width", "64", "--out", out), *words)
 
 
 def test_new_exr_files_get_the_umask_mode(tmp_path):
