@@ -395,7 +395,7 @@ class Interrupt(importlib.abc.MetaPathFinder):
                 {handler}
 sys.meta_path.insert(0, Interrupt())
 from estimator.cli import main
-main(sys.argv[1:])
+sys.exit(main(sys.argv[1:]))
 """
 
 
@@ -417,7 +417,7 @@ def test_ctrl_c_after_the_command_is_still_130(shot, tmp_path):
     """A Ctrl-C in the last moments (here: in an atexit callback) was lost, exit 0."""
     code = ("import atexit, os, signal, sys, time; sys.argv[0] = 'sunlit'\n"
             "atexit.register(lambda: (os.kill(os.getpid(), signal.SIGINT), time.sleep(0.05)))\n"
-            "from estimator.cli import main\nmain(sys.argv[1:])\n")
+            "from estimator.cli import main\nsys.exit(main(sys.argv[1:]))\n")
     r = subprocess.run([sys.executable, "-c", code, "sun-position", "--lat", "40", "--lon", "0", "--time",
                         "2024-06-21T12:00:00+00:00"], check=False, capture_output=True, text=True)
     one_line(r, "interrupted", code=130)
