@@ -393,13 +393,13 @@ class RenderReport:
 def prepare_dataset(cfg: RenderConfig, out_dir: Path, count: int, seed: int, resume: bool, preset: str | None) -> None:
     """Create ``out_dir`` with ``dataset.yaml``, or check that an existing one matches (with --resume). A
     ``dataset.yaml`` without a single sample beside it (a run that failed or was killed before its first sample)
-    holds nothing to protect: it is replaced, so that the corrected command runs."""
+    holds nothing to protect: without --resume it is replaced, so that the corrected command runs."""
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise InputError(f"--seed: must be an integer >= 0, got {seed!r}")
     out_dir.mkdir(parents=True, exist_ok=True)
     meta_path = out_dir / "dataset.yaml"
-    if meta_path.exists() and not any(p.name.startswith(SAMPLE_PREFIX[k]) for k in SAMPLE_PREFIX
-                                      for p in out_dir.iterdir()):
+    if not resume and meta_path.exists() and not any(p.name.startswith(SAMPLE_PREFIX[k]) for k in SAMPLE_PREFIX
+                                                     for p in out_dir.iterdir()):
         meta_path.unlink()
     record = {"sunlit_version": code_version(), "seed": int(seed), "count": int(count), "preset": preset,
               "kind": cfg.output.kind, "config": _cfg.to_dict(cfg)}
