@@ -61,17 +61,25 @@ def read_photo(path: Path, short: int) -> np.ndarray:
     (:func:`estimator.footage.read_image`: EXIF orientation applied, a large JPEG read in draft mode at a reduced
     scale, so a 108 MP photo never sits in memory at full size) and no wider than the network input whose short
     side is ``short``."""
+    import warnings
+
     from PIL import Image, UnidentifiedImageError
 
     from estimator.footage import read_image
 
+    saved = Image.MAX_IMAGE_PIXELS
+    Image.MAX_IMAGE_PIXELS = None  # read_image's own ceiling, with a message that says what to do
     try:
-        with Image.open(path) as im:
-            w, h = im.size
-            if im.getexif().get(0x0112, 1) in (5, 6, 7, 8):
-                w, h = h, w
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            with Image.open(path) as im:
+                w, h = im.size
+                if im.getexif().get(0x0112, 1) in (5, 6, 7, 8):
+                    w, h = h, w
     except (OSError, UnidentifiedImageError, SyntaxError, ValueError) as exc:
         raise InputError(f"{path}: unreadable image ({exc})") from exc
+    finally:
+        Image.MAX_IMAGE_PIXELS = saved
     _, net_w = network_shape(h, w, short)
     arr, _ = read_image(Path(path), max(net_w, 1))
     return arr.astype(np.float32) / 255.0
