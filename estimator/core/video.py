@@ -63,11 +63,11 @@ def video_streams(path: str | Path) -> list[str] | None:
     import imageio_ffmpeg
 
     try:
-        r = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-i", str(path)], capture_output=True,
-                           text=True, timeout=30)
+        r = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-i", str(path)], check=False,
+                           capture_output=True, text=True, timeout=30)
     except (OSError, subprocess.SubprocessError):
         return None
-    return re.findall(r"^\s*Stream #\S+.*?: (Video|Audio|Subtitle|Data|Attachment):", r.stderr, re.M)
+    return re.findall(r"^\s*Stream #\S+.*?: (Video|Audio|Subtitle|Data|Attachment):", r.stderr, re.MULTILINE)
 
 
 def frame_at_time(path: str | Path, t: float, scale_width: int) -> np.ndarray | None:
