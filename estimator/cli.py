@@ -73,7 +73,11 @@ def _cmd_sky(args) -> int:
     if args.sun_elevation < 0:  # Preetham's zenith luminance turns negative there; LM's sky term is Preetham's
         raise SunlitError(f"--sun-elevation: {args.sun_elevation:g} puts the sun below the horizon, where the "
                           f"{args.model} sky has no daylight (its radiance turns negative); give 0 to 90 degrees")
-    if args.model == "preetham":
+    if args.model == "preetham":  # the Lalonde-Matthews parameters would do nothing: refused, not ignored
+        given = [f"--{k.replace('_', '-')}" for k in ("w_sun", "w_sky", "beta", "kappa") if getattr(args, k) is not None]
+        if given:
+            raise SunlitError(f"{given[0]}: a Lalonde-Matthews parameter; it needs --model lm (the Preetham sky takes "
+                              f"only --turbidity)")
         img = render_preetham(args.width, sun_vector(args.sun_elevation, args.sun_azimuth), args.turbidity)
     else:
         defaults = LMParams()

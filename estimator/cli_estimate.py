@@ -38,8 +38,9 @@ def register(sub, groups: dict) -> None:
                                    "default: the shipped model")
     e.add_argument("--json", dest="json_out", help="write the result as JSON to this file")
     e.add_argument("--seed", type=seed_arg(), default=0, help="seed of the crop sampling (default 0)")
-    e.add_argument("--crops", type=int_arg(1, MAX_CROPS), default=32,
-                   help=f"four-stage: crops per frame (default 32, at most {MAX_CROPS}); e2e uses the model's own count")
+    e.add_argument("--crops", type=int_arg(1, MAX_CROPS), default=None,
+                   help=f"four-stage: crops per frame (default 32, at most {MAX_CROPS}); refused where the network is "
+                        f"the end-to-end model, which uses its own count")
     e.add_argument("--max-frames", type=int_arg(1), default=64,
                    help="frames to sample at most (default 64; e2e uses the model's frame count, at most 16, "
                         "spread over these)")
@@ -126,6 +127,7 @@ def cmd_estimate(args) -> int:
     check_distinct([(args.json_out, "--json"), (args.plot, "--plot")],  # no output onto an input, or onto another
                    footage_inputs(args.path, args.poses) + model_inputs(args.model, "--model"))
     network, fused = plan_method(args.method, model_method(args.model) if args.model else None, args.network)
+    _honour_or_refuse(args, network)
     if network == "e2e":
         from .checkpoints import load_e2e_model
 
@@ -175,6 +177,20 @@ def cmd_estimate(args) -> int:
         if path:
             print(f"wrote {path}")
     return 0
+
+
+def _honour_or_refuse(args, network: str) -> None:
+    """Options that would do nothing here are refused, not ignored; ``--crops`` gets its default."""
+    from .core.inference import CROPS_PER_FRAME
+
+    if args.crops is not None and network == "e2e":
+        raise InputError(f"--crops: the network here is the end-to-end model (--method {args.method}), which cuts its "
+                         f"own crops per frame; --crops sets the four-stage network's count: drop it or pass "
+                         f"--method four-stage")
+    if args.allow_unposed and not args.poses:
+        raise InputError("--allow-unposed: only with --poses (it lets PATH hold frames that the poses file leaves out)")
+    if args.crops is None:
+        args.crops = CROPS_PER_FRAME
 
 
 def model_inputs(path, flag: str) -> list:

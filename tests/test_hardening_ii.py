@@ -303,6 +303,15 @@ def test_max_frames_is_honoured_with_poses(shot, tmp_path):
     assert [f["image"] for f in json.loads(out.read_text())["frames"]] == ["frame_00.png", "frame_03.png"]
 
 
+def test_options_that_would_do_nothing_are_refused(shot, tmp_path):
+    base = [shot, "--poses", shot / "poses.json"]
+    one_line(sunlit("estimate", *base, "--method", "e2e", "--crops", "64"), "--crops", "end-to-end")
+    one_line(sunlit("estimate", shot, "--hfov", "60", "--allow-unposed"), "--allow-unposed", "--poses")
+    one_line(sunlit("sky", "--model", "preetham", "--sun-elevation", "30", "--sun-azimuth", "0", "--turbidity", "3",
+                    "--beta", "50", "--width", "64", "--out", tmp_path / "s.exr"), "--beta", "--model lm")
+    assert not (tmp_path / "s.exr").exists()
+
+
 # ------------------------------------------------------------------ sizes, draft mode
 
 
