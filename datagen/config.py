@@ -120,6 +120,13 @@ class RenderConfig:
             raise InputError("config key 'sky.turbidity': must lie in [1.7, 10]")
         if self.image.width < 8 or self.image.height < 8 or self.image.samples < 1:
             raise InputError("config key 'image': width/height must be >= 8 and samples >= 1")
+        for name, value, limit in (("image.samples", self.image.samples, 65536),
+                                   ("image.light_bounces", self.image.light_bounces, 1024),  # Blender's own maximum
+                                   ("output.frames", self.output.frames, 1024),
+                                   ("scene.objects", self.scene.objects[1], 1000),
+                                   ("scene.user_mesh_count", self.scene.user_mesh_count[1], 100)):
+            if value > limit:
+                raise InputError(f"config key '{name}': {value} is above the limit of {limit}")
         for key in ("width", "height"):
             if getattr(self.image, key) > MAX_IMAGE_SIZE:
                 raise InputError(f"config key 'image.{key}': {getattr(self.image, key)} is above the limit of "

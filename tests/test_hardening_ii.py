@@ -169,6 +169,8 @@ def test_model_files_of_the_wrong_kind_are_named(shot, bad_models, tmp_path):
     ("sky: {cloud_coverage: [0.6, 0.2]}", ["sky.cloud_coverage"]),
     ("image: {width: 100000}", ["image.width", "8192"]),
     ("sun: {behind_cloud_probability: -0.5}", ["sun.behind_cloud_probability"]),
+    ("image: {samples: 100000000}", ["image.samples", "65536"]),
+    ("scene: {objects: [4, 1000000]}", ["scene.objects", "1000"]),
 ])
 def test_recipe_values_are_checked_in_the_loader(tmp_path, recipe, words):
     from datagen.config import load_config
