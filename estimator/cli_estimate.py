@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .bounds import MAX_CROPS, int_arg, seed_arg
 from .core.errors import InputError
 from .core.inference import card_work_width
 from .training import add_train_arguments
@@ -37,10 +38,11 @@ def register(sub, groups: dict) -> None:
     e.add_argument("--model", help="model file: .onnx (ONNX Runtime) or a training checkpoint .pt (torch); "
                                    "default: the shipped model")
     e.add_argument("--json", dest="json_out", help="write the result as JSON to this file")
-    e.add_argument("--seed", type=int, default=0, help="seed of the crop sampling (default 0)")
-    e.add_argument("--crops", type=int, default=32, help="four-stage: crops per frame (default 32); e2e uses the "
-                                                          "model's own count")
-    e.add_argument("--max-frames", type=int, default=64,
+    e.add_argument("--seed", type=seed_arg(), default=0, help="seed of the crop sampling (default 0)")
+    e.add_argument("--crops", type=int_arg(1, MAX_CROPS), default=None,
+                   help=f"four-stage: crops per frame (default 32, at most {MAX_CROPS}); refused where the network is "
+                        f"the end-to-end model, which uses its own count")
+    e.add_argument("--max-frames", type=int_arg(1), default=64,
                    help="frames to sample at most (default 64; e2e uses the model's frame count, at most 16, "
                         "spread over these)")
     e.add_argument("--plot", help="write a PNG of the per-frame estimates and the result on the sky")
@@ -102,7 +104,7 @@ def register(sub, groups: dict) -> None:
     ve.add_argument("--data", nargs="+", required=True,
                     help="datagen dataset folders holding sequences, or panoramas (8-frame sequences are cut "
                          "from each, Sec. 4.3.2)")
-    ve.add_argument("--panorama-every", type=int, default=1,
+    ve.add_argument("--panorama-every", type=int_arg(1), default=1,
                     help="use every N-th panorama by index (10 = the training run's validation split)")
     ve.add_argument("--model", help="model file (default: the shipped model)")
     ve.add_argument("--method", choices=["four-stage", "e2e", "fused"], default="four-stage",
@@ -113,8 +115,9 @@ def register(sub, groups: dict) -> None:
     ve.add_argument("--calibrate", action="store_true",
                     help="with --method fused on the validation split: choose the fusion's calibration")
     ve.add_argument("--out", default="eval-estimator", help="report folder (default eval-estimator)")
-    ve.add_argument("--crops", type=int, default=32, help="crops per frame (default 32)")
-    ve.add_argument("--seed", type=int, default=0)
+    ve.add_argument("--crops", type=int_arg(1, MAX_CROPS), default=32, help=f"crops per frame (default 32, at most "
+                                                                             f"{MAX_CROPS})")
+    ve.add_argument("--seed", type=seed_arg(), default=0)
     ve.add_argument("--ray", nargs="?", const="local", metavar="ADDRESS",
                     help="run the sequences as Ray tasks (the sunlit[ray] extra); without ADDRESS a local Ray "
                          "instance is started, with one the cluster is joined (same figures either way)")
@@ -135,9 +138,15 @@ def cmd_estimate(args) -> int:
     from .outputs import PendingOutputs, check_output_file
 
     t_start = time.perf_counter()
+    from .footage import footage_inputs
+    from .outputs import check_distinct
+    from .plots import PLOT_SUFFIXES
+
     for path, flag in ((args.json_out, "--json"), (args.plot, "--plot")):  # before any work
         if path:
-            check_output_file(path, flag)
+            check_output_file(path, flag, PLOT_SUFFIXES if flag == "--plot" else None)
+    check_distinct([(args.json_out, "--json"), (args.plot, "--plot")],  # no output onto an input, or onto another
+                   footage_inputs(args.path, args.poses) + model_inputs(args.model, "--model"))
     shadows = [parse_shadow_spec(t) for t in args.shadow or []]
     if not (args.click_px >= 0 and np.isfinite(args.click_px)):
         raise InputError(f"--click-px: must be a number >= 0, got {args.click_px}")
@@ -156,6 +165,7 @@ def cmd_estimate(args) -> int:
             raise InputError(f"--shadow: a shadow is a cue of the fused estimate; use --method fused (with "
                              f"--network {network}) or auto, not {args.method}")
         fused = True
+    _honour_or_refuse(args, network)
     if network == "e2e":
         from .checkpoints import load_e2e_model
 
@@ -304,6 +314,29 @@ def _place(res, footage, level, lat, lon, when, pos) -> dict:
             "north_deg": north, "north_reference": ref}
 
 
+def _honour_or_refuse(args, network: str) -> None:
+    """Options that would do nothing here are refused, not ignored; ``--crops`` gets its default."""
+    from .core.inference import CROPS_PER_FRAME
+
+    if args.crops is not None and network == "e2e":
+        raise InputError(f"--crops: the network here is the end-to-end model (--method {args.method}), which cuts its "
+                         f"own crops per frame; --crops sets the four-stage network's count: drop it or pass "
+                         f"--method four-stage")
+    if args.allow_unposed and not args.poses:
+        raise InputError("--allow-unposed: only with --poses (it lets PATH hold frames that the poses file leaves out)")
+    if args.crops is None:
+        args.crops = CROPS_PER_FRAME
+
+
+def model_inputs(path, flag: str) -> list:
+    """A model file and the card beside it, as inputs for :func:`estimator.outputs.check_distinct`."""
+    if not path:
+        return []
+    from pathlib import Path
+
+    return [(Path(path), flag), (Path(path).with_suffix(".json"), f"{flag} card")]
+
+
 def cmd_train_single(args) -> int:
     from .train_single import load_train_config, train
     from .training import run_train_command
@@ -319,19 +352,29 @@ def cmd_train_e2e(args) -> int:
 
 
 def cmd_train_soup(args) -> int:
-    from .outputs import check_output_dir
+    from pathlib import Path
+
+    from .outputs import check_distinct, check_output_dir
     from .soup import make_soup
 
-    check_output_dir(args.out, "--out")
+    out = check_output_dir(args.out, "--out")
+    runs = [Path(r) for r in args.runs]  # a run's best.pt and card are inputs: --out must not be one of the runs
+    check_distinct([(out / n, "--out") for n in ("model.onnx", "best.pt", "model.json")],
+                   [(r / "best.pt" if r.is_dir() else r, "run") for r in runs]
+                   + [((r if r.is_dir() else r.parent) / "model.json", "run card") for r in runs])
     make_soup(args.runs, args.out)
     return 0
 
 
 def cmd_eval_estimator(args) -> int:
+    import os
+
     from .evaluate import evaluate_sequences
     from .outputs import check_output_dir
 
-    check_output_dir(args.out, "--out")
+    out = check_output_dir(args.out, "--out")
+    if any(os.path.realpath(d) == str(out) for d in args.data):
+        raise InputError(f"--out: {args.out} is also a --data folder; write the report into a folder of its own")
 
     if args.method == "fused":
         from .eval_fused import evaluate_fused

@@ -67,9 +67,14 @@ def test_static_camera_single_image_and_video(seq, tiny_model, tmp_path):
     frames = np.stack([np.asarray(Image.open(folder / f"frame_{k:02d}.png")) for k in range(4)] * 3)
     video = tmp_path / "clip.mp4"
     iio.imwrite(video, frames, fps=4, plugin="FFMPEG", macro_block_size=8)
+    # the clip jumps 20 deg between frames of a featureless sky: it cannot be registered, and says so
     r = run([video, "--hfov", 60, "--model", tiny_model, "--json", tmp_path / "v.json", "--max-frames", 5])
+    assert r.returncode == 2 and "cannot be registered" in r.stderr and "--assume-static" in r.stderr
+    r = run([video, "--hfov", 60, "--model", tiny_model, "--json", tmp_path / "v.json", "--max-frames", 5,
+             "--assume-static"])
     assert r.returncode == 0, r.stderr
-    assert len(json.loads((tmp_path / "v.json").read_text())["frames"]) == 5
+    res = json.loads((tmp_path / "v.json").read_text())
+    assert len(res["frames"]) == 5 and res["pose_source"] == "static (assumed)"
 
 
 def test_shipped_model_is_the_default_and_plots(seq, tmp_path):
