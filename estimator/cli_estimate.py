@@ -187,9 +187,9 @@ def cmd_estimate(args) -> int:
                    "total_s": time.perf_counter() - t_start}
     level = None
     if footage.pose_source != "given":  # the world is the first frame's camera frame: no up, no north
+        from .core.four_stage import in_world_frame
         from .core.fusion import cue_poses
         from .core.geometry import elevation_azimuth
-        from .core.four_stage import in_world_frame
 
         if footage.R_level_from_world is not None:  # estimated poses, leveled: back to the first camera's frame
             res = in_world_frame(res, footage.R_level_from_world.T)

@@ -83,7 +83,7 @@ def _pair_rotation(kp1, des1, kp2, des2, size, hfov_deg, names) -> tuple[np.ndar
     p2 = np.float32([kp2[m.trainIdx].pt for m in good])
     disp = float(np.median(np.linalg.norm(p2 - p1, axis=1)))
     f = 0.5 * w / np.tan(np.radians(hfov_deg) / 2)
-    H, mask = cv2.findHomography(p1, p2, cv2.RANSAC, 0.004 * w + 1.0)
+    _, mask = cv2.findHomography(p1, p2, cv2.RANSAC, 0.004 * w + 1.0)
     inl = mask.ravel().astype(bool) if mask is not None else np.zeros(len(good), bool)
     model, n_h = "rotation", int(inl.sum())
     if n_h < max(MIN_INLIERS, MIN_ROTATION_SHARE * len(good)):

@@ -51,7 +51,7 @@ def refine_vertical(sky: np.ndarray, up: np.ndarray, min_pixels: int = 200) -> t
     one. Too little sky leaves ``up`` as it is."""
     up = np.asarray(up, dtype=np.float64) / np.linalg.norm(up)
     before = sky_below_share(sky, up)
-    info = {"sky_pixels": int(len(sky)), "below_share_before": before, "tilt_deg": 0.0}
+    info = {"sky_pixels": len(sky), "below_share_before": before, "tilt_deg": 0.0}
     if len(sky) < min_pixels or before <= MAX_BELOW_SHARE:
         info["below_share_after"] = before
         return up, info
