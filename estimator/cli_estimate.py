@@ -27,7 +27,8 @@ def register(sub, groups: dict) -> None:
                     "docs/formats.md.")
     e.add_argument("path", help="folder of frames, one image, or a video file")
     e.add_argument("--poses", help="poses.json with R_world_from_camera per frame (docs/formats.md); PATH must hold the same frames")
-    e.add_argument("--hfov", type=float, help="horizontal field of view in degrees (overrides poses.json)")
+    e.add_argument("--hfov", type=float, help="horizontal field of view in degrees (overrides poses.json; without "
+                                               "either, a photo's EXIF 35 mm equivalent focal length is used)")
     e.add_argument("--method", choices=["four-stage", "e2e", "fused", "auto"], default="auto",
                    help="four-stage (Sec. 4.2.1), e2e (the Transformer of Sec. 4.2.2, which also estimates the "
                         "Lalonde-Matthews sky), fused (a network plus the physical cues: the visible sun and a "
@@ -177,9 +178,11 @@ def cmd_estimate(args) -> int:
     footage = load_footage(args.path, args.poses, hfov, work_width=work_width, max_frames=args.max_frames,
                            warn=eprint, allow_unposed=args.allow_unposed, register=not args.assume_static)
     t_decode = time.perf_counter()
-    if shadows and footage.static and all(np.allclose(R, np.eye(3)) for R in footage.poses):
-        eprint("warning: --shadow without --poses: the camera is taken as level (no roll, no tilt); the shadow's "
-               "elevation and azimuth are only as good as that assumption")
+    if shadows and footage.pose_source != "given":
+        what = ("the camera is taken as level (no roll, no tilt)" if footage.static else
+                "the average camera is taken as level (its rotations come from the frames)")
+        eprint(f"warning: --shadow without --poses: {what}; the shadow's elevation and azimuth are only as good as "
+               f"that assumption")
     res = run_estimate(footage, network, model, fused, args.seed, args.crops, shadows=shadows,
                        click_px=args.click_px)
     res.model = str(args.model) if args.model else res.model

@@ -9,7 +9,8 @@ import math
 from pathlib import Path
 
 GPS_IFD, EXIF_IFD = 0x8825, 0x8769
-DATETIME_ORIGINAL, OFFSET_TIME_ORIGINAL, FOCAL_35MM = 0x9003, 0x9011, 0xA405
+DATETIME_ORIGINAL, OFFSET_TIME_ORIGINAL, FOCAL_35MM, ORIENTATION = 0x9003, 0x9011, 0xA405, 0x0112
+FULL_FRAME_DIAGONAL_MM = math.hypot(36.0, 24.0)
 
 
 def _degrees(dms, ref) -> float | None:
@@ -23,8 +24,8 @@ def _degrees(dms, ref) -> float | None:
 
 def exif_metadata(path: str | Path) -> dict:
     """``latitude``, ``longitude`` (degrees), ``time`` (ISO 8601 with its UTC offset) and ``hfov_deg`` (from the
-    35 mm equivalent focal length, for the long side) where a photo records them; {} if it records none or
-    cannot be read."""
+    35 mm equivalent focal length, on the diagonal, for the width of the photo as shown) where a photo records
+    them; {} if it records none or cannot be read."""
     from PIL import Image, UnidentifiedImageError
 
     out: dict = {}
@@ -33,6 +34,9 @@ def exif_metadata(path: str | Path) -> dict:
             exif = im.getexif()
             gps = exif.get_ifd(GPS_IFD)
             sub = exif.get_ifd(EXIF_IFD)
+            w, h = im.size
+            if exif.get(ORIENTATION) in (5, 6, 7, 8):  # shown turned a quarter: as read_image gives it
+                w, h = h, w
     except (OSError, UnidentifiedImageError, ValueError, SyntaxError):
         return out
     lat, lon = _degrees(gps.get(2), gps.get(1)), _degrees(gps.get(4), gps.get(3))
@@ -53,9 +57,10 @@ def exif_metadata(path: str | Path) -> dict:
         pass
     f35 = sub.get(FOCAL_35MM)
     try:
-        if f35 and float(f35) > 0:
-            out["hfov_deg"] = math.degrees(2 * math.atan(36.0 / (2 * float(f35))))
-    except (TypeError, ValueError):
+        if f35 and float(f35) > 0:  # the 35 mm equivalent is defined on the diagonal (43.27 mm)
+            width_mm = FULL_FRAME_DIAGONAL_MM * w / math.hypot(w, h)
+            out["hfov_deg"] = math.degrees(2 * math.atan(width_mm / (2 * float(f35))))
+    except (TypeError, ValueError, ZeroDivisionError):
         pass
     return out
 

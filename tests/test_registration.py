@@ -129,10 +129,17 @@ def test_exif_place_time_and_focal_length(tmp_path):
     m = exif_metadata(_exif_photo(tmp_path / "a.jpg"))
     assert m["latitude"] == pytest.approx(48.8584, abs=1e-4) and m["longitude"] == pytest.approx(2.2945, abs=1e-4)
     assert m["time"] == "2024-06-21T09:30:00+02:00"
-    assert m["hfov_deg"] == pytest.approx(65.47, abs=0.01)  # 28 mm equivalent
+    # 28 mm equivalent on the 43.27 mm diagonal, for a 4:3 frame shown 320 wide: 2 atan(34.6 / 56) = 63.4 deg
+    assert m["hfov_deg"] == pytest.approx(63.44, abs=0.01)
     m = exif_metadata(_exif_photo(tmp_path / "b.jpg", with_offset=False))
     assert m["time"] == "2024-06-21T07:30:00+00:00"  # without an offset, the GPS clock (UTC)
     assert exif_metadata(FOOTAGE / "seq_000000" / "frame_00" / "image.png") == {}
+    # a portrait photo (stored landscape, shown turned a quarter): the narrow side is the width
+    im = Image.open(tmp_path / "a.jpg")
+    exif = im.getexif()
+    exif[0x0112] = 6
+    im.save(tmp_path / "c.jpg", exif=exif)
+    assert exif_metadata(tmp_path / "c.jpg")["hfov_deg"] == pytest.approx(49.74, abs=0.01)
 
 
 def test_place_and_time_fix_the_elevation_and_give_north(tmp_path):

@@ -218,3 +218,18 @@ def test_beside_a_shadow_a_sharp_pixel_cue_counts_at_most_a_sixteenth():
     fused = fuse([net, under_shadow(sharp, shadow), shadow])
     assert angular_error_deg(fused.sun_world, truth) < 2.0
     assert any(r.startswith("the sky and shadow cues disagree") for r in fused.reasons)
+
+
+def test_a_top_off_the_vertical_is_named_and_the_floor_does_not_shrink_with_more_shadows():
+    plate = sample_plate(np.random.default_rng(6), SIZE, HFOV)
+    R = plate.R_world_from_camera
+    exact = sun_from_shadow(R, clicks_of(plate), click_px=0.5)
+    assert exact.top_miss_px < 1e-6
+    leaning = ShadowClicks(plate.base_px, (plate.top_px[0] + 20.0, plate.top_px[1]), plate.tip_px, SIZE, HFOV)
+    off = sun_from_shadow(R, leaning, click_px=0.5)
+    assert off.top_miss_px > 15
+    _, _, notes = combine_shadows([off])
+    assert notes and "off the vertical through its base" in notes[0]
+    # the same exact shadow clicked ten times: the click part shrinks, the 1 deg floor (a shared error) stays
+    _, sigma, _ = combine_shadows([exact] * 10)
+    assert exact.floor_deg <= sigma < exact.sigma_deg

@@ -38,6 +38,7 @@ MODEL_FLOOR_DEG = 1.0  # what the clicks cannot see: uneven ground, a leaning ob
 MIN_BELOW_HORIZON = 1e-3  # a ground point's ray must point at least this far down (sine of its depression)
 MIN_SHADOW_PX = 2.0  # base and tip closer than this (in the image) are the same point
 DISAGREE_SIGMAS = 3.0
+TOP_MISS_PX = 6.0  # a top clicked further than this from the vertical through its base is named
 
 
 @dataclass(frozen=True)
@@ -67,13 +68,16 @@ class ShadowSun:
     height_ratio: float  # the object's height over the camera's height above the ground
     shadow_ratio: float  # the shadow's length over the object's height (1 / tan(elevation))
     frame: str = ""
+    clicks_sigma_deg: float = 0.0  # the part of sigma_deg that the click precision gives (without the floor)
+    floor_deg: float = MODEL_FLOOR_DEG  # the part that clicks cannot see, shared by every shadow of one scene
+    top_miss_px: float = 0.0  # how far the top click lies from the vertical through the base, in pixels
 
     def as_json(self) -> dict:
         return {"frame": self.frame, "sun_world": [float(x) for x in self.sun_world],
                 "sigma_deg": float(self.sigma_deg), "elevation_deg": float(self.elevation_deg),
                 "azimuth_deg": float(self.azimuth_deg), "elevation_sigma_deg": float(self.elevation_sigma_deg),
                 "azimuth_sigma_deg": float(self.azimuth_sigma_deg), "height_ratio": float(self.height_ratio),
-                "shadow_ratio": float(self.shadow_ratio)}
+                "shadow_ratio": float(self.shadow_ratio), "top_miss_px": float(self.top_miss_px)}
 
 
 def _point(p, name: str, size: tuple[int, int]) -> np.ndarray:
@@ -115,7 +119,7 @@ def _construct(R: np.ndarray, pts: np.ndarray, size: tuple[int, int], hfov_deg: 
         if H <= 0:
             raise InputError("shadow top: the top lies below the base; click the base (the foot, on the ground) "
                              "first, then the top of the object")
-    return (B - T) + np.array([0.0, 0.0, H]), float(H), float(np.linalg.norm((B - T)[:2]))
+    return (B - T) + np.array([0.0, 0.0, H]), float(H), float(np.linalg.norm((B - T)[:2])), B + [0.0, 0.0, H]
 
 
 def _tangent_basis(v: np.ndarray) -> np.ndarray:
@@ -150,7 +154,7 @@ def sun_from_shadow(R_world_from_camera, clicks: ShadowClicks, click_px: float =
                          f"shadow needs a length (click its far end)")
     if np.linalg.norm(pts[0] - pts[1]) < MIN_SHADOW_PX:
         raise InputError("shadow: the base and the top are the same point; click the top of the object")
-    v, H, L = _construct(R, pts, size, clicks.hfov_deg, check=True)
+    v, H, L, top_point = _construct(R, pts, size, clicks.hfov_deg, check=True)
     sun = v / np.linalg.norm(v)
     # propagate the click noise: the Jacobian of the sun's tangent-plane angles w.r.t. the six coordinates
     E = _tangent_basis(sun)
@@ -159,8 +163,8 @@ def sun_from_shadow(R_world_from_camera, clicks: ShadowClicks, click_px: float =
     for k in range(6):
         dp = np.zeros(6)
         dp[k] = step
-        vp, _, _ = _construct(R, pts + dp.reshape(3, 2), size, clicks.hfov_deg, check=False)
-        vm, _, _ = _construct(R, pts - dp.reshape(3, 2), size, clicks.hfov_deg, check=False)
+        vp = _construct(R, pts + dp.reshape(3, 2), size, clicks.hfov_deg, check=False)[0]
+        vm = _construct(R, pts - dp.reshape(3, 2), size, clicks.hfov_deg, check=False)[0]
         up, um = vp / np.linalg.norm(vp), vm / np.linalg.norm(vm)
         J[:, k] = E.T @ (up - um) / (2 * step)
     C = click_px**2 * J @ J.T  # (2, 2) in rad^2: azimuth-like and elevation-like tangent directions
@@ -170,21 +174,30 @@ def sun_from_shadow(R_world_from_camera, clicks: ShadowClicks, click_px: float =
     sigma = float(np.degrees(np.sqrt(np.trace(C) / 2 + floor)))
     el, az = elevation_azimuth(sun)
     cos_el = max(float(np.cos(np.radians(el))), 1e-6)
+    miss = float(np.linalg.norm(project_point(R, top_point, size, clicks.hfov_deg) - pts[1]))
     return ShadowSun(sun, sigma, float(el), float(az), sd_el, min(sd_az / cos_el, 180.0), H, L / H,
-                     clicks.frame)
+                     clicks.frame, float(np.degrees(np.sqrt(np.trace(C) / 2))), float(floor_deg), miss)
 
 
 def combine_shadows(suns: list[ShadowSun]) -> tuple[np.ndarray, float, list[str]]:
-    """(sun_world, sigma_deg, disagreements) of several shadows: the product of their von Mises-Fisher
-    likelihoods (precision-weighted mean direction); a pair further apart than ``DISAGREE_SIGMAS`` times
-    their combined width is named."""
+    """(sun_world, sigma_deg, notes) of several shadows: the product of their von Mises-Fisher likelihoods by
+    their click precision (precision-weighted mean direction), with the model floor added once afterwards (an
+    uneven ground or a wrong pose is shared by every shadow of a scene, so it does not shrink with their
+    number). A pair further apart than ``DISAGREE_SIGMAS`` times their combined width is named, and so is a
+    top clicked off the vertical through its base."""
     if not suns:
         raise ValueError("combine_shadows: no shadow")
-    kappas = np.array([1.0 / np.radians(s.sigma_deg) ** 2 for s in suns])
+    clicks = np.array([max(s.clicks_sigma_deg, 0.05) for s in suns])
+    kappas = 1.0 / np.radians(clicks) ** 2
     m = sum(k * s.sun_world for k, s in zip(kappas, suns))
     sun = m / np.linalg.norm(m)
-    sigma = float(np.degrees(1.0 / np.sqrt(kappas.sum())))
+    floor = max(s.floor_deg for s in suns)
+    sigma = float(np.sqrt(np.degrees(1.0 / np.sqrt(kappas.sum())) ** 2 + floor**2))
     notes = []
+    for i, s in enumerate(suns):
+        if s.top_miss_px > TOP_MISS_PX:
+            notes.append(f"shadow {i + 1}: the top lies {s.top_miss_px:.0f} px off the vertical through its base "
+                         f"(a leaning object, or a camera pose that is off)")
     for i in range(len(suns)):
         for j in range(i + 1, len(suns)):
             a, b = suns[i], suns[j]
@@ -198,16 +211,10 @@ def combine_shadows(suns: list[ShadowSun]) -> tuple[np.ndarray, float, list[str]
 
 def shadow_cue(suns: list[ShadowSun]):
     """The fusion's ``shadow`` cue (:class:`estimator.core.cues.Cue`) from one or more shadows."""
-    from .cues import Cue
+    from .cues import Cue, vmf_loglik
 
     sun, sigma, notes = combine_shadows(suns)
-    kappas = [1.0 / np.radians(s.sigma_deg) ** 2 for s in suns]
-    mus = np.stack([s.sun_world for s in suns])
-    offset = float(sum(k * (mu @ sun - 1.0) for k, mu in zip(kappas, mus)))
-
-    def loglik(dirs):
-        d = np.asarray(dirs, dtype=np.float64)
-        return sum(k * (d @ mu - 1.0) for k, mu in zip(kappas, mus)) - offset
+    loglik = vmf_loglik(sun, sigma)
 
     return Cue("shadow", True, sun, sigma, {"shadows": [s.as_json() for s in suns], "count": len(suns),
                                             "disagreements": notes}, loglik)
@@ -271,7 +278,8 @@ def frame_index(names: list[str], frame: str) -> int:
         i = int(frame)
     except ValueError:
         raise InputError(f"--shadow: no frame {frame!r} among the {len(names)} frames read (e.g. "
-                         f"{names[0]!r}); give its image name as in poses.json, or its index") from None
+                         f"{names[0]!r}; --max-frames or an unreadable file may have left it out); give its image "
+                         f"name as in poses.json, or its index") from None
     if not 0 <= i < len(names):
         raise InputError(f"--shadow: frame index {i} is outside the {len(names)} frames read (0 to "
                          f"{len(names) - 1})")
@@ -290,5 +298,6 @@ def footage_shadows(footage, specs: list[ShadowSpec], poses, click_px: float = D
         try:
             out.append(sun_from_shadow(poses[i], clicks, click_px))
         except InputError as exc:
-            raise InputError(f"--shadow on {footage.names[i]}: {str(exc).removeprefix('shadow ')}") from exc
+            text = str(exc).removeprefix("shadow ").removeprefix("shadow: ")
+            raise InputError(f"--shadow on {footage.names[i]}: {text}") from exc
     return out
