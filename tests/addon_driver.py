@@ -287,6 +287,7 @@ elif scenario == "solve":
     # a real camera solve of a rendered walk (detect, track, solve), then every pose source of the add-on
     from bl_ext.user_default.sunlit import frames as fr  # noqa: E402
     from bl_ext.user_default.sunlit.estimator.core.geometry import level_from_cameras  # noqa: E402
+    from bl_ext.user_default.sunlit.estimator.core.horizon import world_is_unoriented  # noqa: E402
 
     truth = [np.asarray(f["R_world_from_camera"]) for f in poses["frames"]]
     win = bpy.context.window_manager.windows[0]
@@ -326,7 +327,8 @@ elif scenario == "solve":
     cam.matrix_world = Matrix.Identity(4)
     P, static, source = fr.frame_poses(bpy.context, clip, frames_all)
     L, tilt = level_from_cameras(P)
-    out["unoriented"] = {"source": source, "tilt": tilt, "leveled": L is not None, "rel_err": rel_err(P)}
+    out["unoriented"] = {"source": source, "tilt": tilt, "leveled": L is not None, "rel_err": rel_err(P),
+                         "verdict": world_is_unoriented(P)[0]}
     if L is not None:  # how far the leveled cameras' tilt is from the true cameras' tilt
         out["unoriented"]["tilt_err"] = [abs(float(np.degrees(np.arccos(np.clip((L @ R)[2, 1], -1, 1))))
                                              - float(np.degrees(np.arccos(np.clip(T[2, 1], -1, 1)))))
@@ -336,7 +338,7 @@ elif scenario == "solve":
     R_rec0 = np.asarray(P[0])
     cam.matrix_world = matrix(truth[0] @ R_rec0.T)
     P, static, source = fr.frame_poses(bpy.context, clip, frames_all)
-    out["oriented"] = {"source": source, "abs_err": abs_err(P)}
+    out["oriented"] = {"source": source, "abs_err": abs_err(P), "verdict": world_is_unoriented(P)[0]}
     # the same through the Camera Solver constraint
     con = cam.constraints.new("CAMERA_SOLVER")
     con.use_active_clip = False

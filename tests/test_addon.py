@@ -236,6 +236,7 @@ def test_a_real_camera_solve_through_every_pose_source(built, tmp_path):
     assert res["solve"]["valid"] and res["solve"]["error_px"] < 2.0 and res["solve"]["cameras"] == 24, res["solve"]
     un = res["unoriented"]
     assert un["source"].startswith("camera solve (reconstruction") and un["leveled"] and un["tilt"] > 80
+    assert un["verdict"] is True and res["oriented"]["verdict"] is False
     assert max(un["rel_err"]) < 3.0, un["rel_err"]  # the solve's own rotations
     assert np.median(un["tilt_err"]) < 4.0  # the average camera taken as level: the walk pitches +-2 deg
     assert max(res["oriented"]["abs_err"]) < 3.0

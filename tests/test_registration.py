@@ -190,3 +190,21 @@ def test_the_sky_tilts_an_assumed_vertical_that_puts_it_below_the_horizon():
     assert info["below_share_after"] <= 0.02 and 0 < info["tilt_deg"] <= 12.5
     assert angular_error_deg(up, wrong @ true_up) < angular_error_deg(true_up, wrong @ true_up)
     assert ups[2] > 0.9  # the committed footage is near level
+
+
+def test_an_unoriented_world_is_told_from_a_camera_looking_down():
+    """A camera at the identity is a solve's own frame; cameras leaning 40 deg are a camera looking down where
+    their sky stays above the horizon, and a wrongly oriented world where it falls below."""
+    from estimator.core.horizon import world_is_unoriented
+
+    frames, Rs, hfov, _ = _seq("seq_000003")
+    rel = [Rs[0].T @ R for R in Rs]
+    assert world_is_unoriented(rel)[0] is True
+    assert world_is_unoriented(Rs)[0] is False
+    tilted = [camera_pose(0.0, -40.0), camera_pose(10.0, -42.0)]  # looking 40 deg down
+    assert world_is_unoriented(tilted)[0] is None  # only the frames can tell
+    from estimator.core.geometry import rotation_x
+
+    wrong = [rotation_x(40.0) @ R for R in Rs]  # the same footage in a world turned 40 deg
+    verdict, why = world_is_unoriented(wrong, frames, [hfov] * len(frames))
+    assert verdict is True and "below the horizon" in why

@@ -201,12 +201,20 @@ def apply_result(scene, props, result, static: bool, headline: str | None = None
     notes = []
     warnings = []
     placement = None
+    horizon_up = np.asarray(getattr(result, "up_world", (0.0, 0.0, 1.0)), dtype=np.float64)
+    leveled = not np.allclose(horizon_up, (0.0, 0.0, 1.0), atol=1e-9)
+    if leveled:  # the scene's +Z is not up: what needs a vertical cannot be set in it
+        wants = [w for w, on in (("'Place and time'", props.use_place_time),
+                                 ("'New Sunlit Sky'", props.world_mode == "NEW"),
+                                 ("'Turn the HDRI'", props.world_mode == "ALIGN")) if on]
+        if wants:
+            raise InputError(f"{' and '.join(wants)} need an oriented scene, and this camera solve is not oriented: "
+                             f"Set Floor in the Movie Clip Editor (Solve > Orientation) first, or turn them off")
     if props.use_place_time:
         placement = place_by_time(props, result.sun_world)
         notes.append(f"solar elevation {placement.solar_elevation_deg:.1f}° at the footage's azimuth; north "
                      f"{placement.north_deg:.1f}° clockwise from +Y")
     sun_world = placement.sun_world if placement else result.sun_world
-    horizon_up = np.asarray(getattr(result, "up_world", (0.0, 0.0, 1.0)), dtype=np.float64)
     below = float(np.degrees(np.arcsin(np.clip(np.dot(np.asarray(sun_world, dtype=np.float64), horizon_up), -1, 1))))
     if below < 0:
         warnings.append(f"the sun is set {-below:.1f}° below the horizon: check the camera's orientation (Set "
@@ -243,8 +251,13 @@ def apply_result(scene, props, result, static: bool, headline: str | None = None
     if props.world_mode == "NEW":
         new_sky_world(scene, sun_world, props.turbidity)
         notes.append(f"world '{SUNLIT_SKY}'")
-    if props.match_lamp:
-        lamp_fit, energy = match_lamp(lamp, sun_world, props.turbidity, sky, hdri_e)
+    if props.match_lamp:  # the strength and colour follow the elevation: about the footage's own vertical
+        level_sun = np.asarray(sun_world, dtype=np.float64)
+        if leveled:
+            from .estimator.core.geometry import rotation_between
+
+            level_sun = rotation_between(horizon_up, np.array([0.0, 0.0, 1.0])) @ level_sun
+        lamp_fit, energy = match_lamp(lamp, level_sun, props.turbidity, sky, hdri_e)
         notes.append(f"lamp {energy:.2f} W/m², {lamp_fit.angle_deg:.2f}° across, from {lamp_fit.source}")
     if props.add_shadow_catcher:
         add_shadow_catcher(scene)

@@ -18,6 +18,7 @@ from .estimator.core.e2e import load_e2e_model
 from .estimator.core.errors import SunlitError
 from .estimator.core.fusion import plan_method, run_estimate
 from .estimator.core.geometry import level_from_cameras
+from .estimator.core.horizon import world_is_unoriented
 from .estimator.core.inference import OnnxSunNet, card_work_width, model_method
 
 READ_SHARE = 0.5  # of the progress bar, for reading the frames
@@ -51,15 +52,12 @@ class EstimateJob:
         self.poses, self.static, self.pose_source = frames.frame_poses(context, self.clip, self.frame_numbers)
         self.pose_warnings: list = []
         self.R_level = None  # R_level_from_scene where the poses' world is not oriented (no floor set)
+        self._orientation_pending = False
         if not self.static:
-            self.R_level, tilt = level_from_cameras(self.poses)
-            if self.R_level is not None:
-                self.poses = [self.R_level @ R for R in self.poses]
-                self.pose_source += "; not oriented, leveled from the footage"
-                self.pose_warnings.append(
-                    f"the cameras' up axis leans {tilt:.0f}° from the scene's vertical, so the solve is not "
-                    f"oriented: the average camera is taken as level and the sun expressed in the solve's frame; "
-                    f"Set Floor (Movie Clip Editor > Solve > Orientation) makes it exact")
+            verdict, self._orientation_why = world_is_unoriented(self.poses)
+            if verdict:
+                self._level()
+            self._orientation_pending = verdict is None  # the sky in the frames decides
         self.hfov = frames.clip_hfov_deg(self.clip, context.scene)
         if props.use_place_time and not props.time_text:  # fill place and time from the file, where it has them
             frames.fill_place_time(self.clip, props)
@@ -144,6 +142,15 @@ class EstimateJob:
         return frames.ClipFootage(self.images, names, self.poses, [self.hfov] * len(self.images), self.static,
                                   self.frame_numbers)
 
+    def _level(self) -> None:
+        """Take the average camera as level (the world is not oriented) and say so."""
+        self.R_level, tilt = level_from_cameras(self.poses, max_tilt_deg=-1.0)
+        self.poses = [self.R_level @ R for R in self.poses]
+        self.pose_source += "; not oriented, leveled from the footage"
+        self.pose_warnings.append(
+            f"the solve is not oriented ({self._orientation_why}): the average camera is taken as level and the "
+            f"sun expressed in the solve's frame; Set Floor (Movie Clip Editor > Solve > Orientation) makes it exact")
+
     def _refine_vertical(self) -> None:
         """For leveled poses, the sky in the frames read so far tilts the assumed vertical where it would fall
         below the horizon (estimator.core.horizon)."""
@@ -158,6 +165,11 @@ class EstimateJob:
             self.pose_source += f" (vertical tilted {info['tilt_deg']:.0f}° to keep the sky above the horizon)"
 
     def _start_worker(self) -> None:
+        if self._orientation_pending:
+            verdict, self._orientation_why = world_is_unoriented(self.poses, self.images,
+                                                                 [self.hfov] * len(self.images))
+            if verdict:
+                self._level()
         if self.R_level is not None:
             self._refine_vertical()
         footage = self._footage()

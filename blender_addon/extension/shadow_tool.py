@@ -31,17 +31,23 @@ def within_probability(sigma_deg: float, radius_deg: float = CONFIDENCE_RADIUS_D
 
 
 def shadow_estimate(context, props, clip, frame: int, base, top, tip, click_px: float = DEFAULT_CLICK_PX):
-    """(ShadowSun, pose source) for clicks on scene frame ``frame`` of ``clip``."""
-    poses, static, source = frames.frame_poses(context, clip, [frame])
-    if not static:  # an unoriented solve: the ground plane is unknown, so a shadow cannot be read
-        from .estimator.core.geometry import level_from_cameras
+    """(ShadowSun, pose source, static) for clicks on scene frame ``frame`` of ``clip``. The ground plane must
+    be known: an unoriented solve is refused (estimator.core.horizon.world_is_unoriented, judged on this
+    frame's camera and sky); a static clip without a scene camera is taken to be level, and says so."""
+    from .estimator.core.cues import level_pose
+    from .estimator.core.horizon import world_is_unoriented
 
-        spread = frames.sample_frame_numbers(clip, min(8, clip.frame_duration))  # the shot's cameras, not one
-        R_level, tilt = level_from_cameras(frames.frame_poses(context, clip, spread)[0])
-        if R_level is not None:
-            raise SunlitError(f"Sun from Shadow needs the ground plane: the cameras' up axis leans {tilt:.0f}° from "
-                              f"the scene's vertical (an unoriented solve); Set Floor in the Movie Clip Editor "
-                              f"(Solve > Orientation) first")
+    poses, static, source = frames.frame_poses(context, clip, [frame])
+    if static and context.scene.camera is None:
+        poses, source = [level_pose()], "no scene camera: the camera is taken as level"
+    elif not static:
+        verdict, why = world_is_unoriented(poses)
+        if verdict is None:  # a camera leaning far: its sky decides
+            verdict, why = world_is_unoriented(poses, [frames.read_frame(clip, frame, 160)],
+                                               [frames.clip_hfov_deg(clip, context.scene)])
+        if verdict:
+            raise SunlitError(f"Sun from Shadow needs the ground plane, and this camera solve is not oriented "
+                              f"({why}): Set Floor in the Movie Clip Editor (Solve > Orientation) first")
     hfov = frames.clip_hfov_deg(clip, context.scene)
     w, h = clip.size
     if w == 0 or h == 0:
@@ -170,31 +176,32 @@ class SUNLIT_OT_sun_from_shadow(bpy.types.Operator):
         except SunlitError as exc:
             return self._fail(str(exc))
         self._points = []
-        self._mouse = None
         self._kind = area.type
+        self._area = area
+        # the panel's button runs in the sidebar: clicks and drawing belong to the area's main region
+        self._region = next(r for r in area.regions if r.type == "WINDOW")
         space = type(context.space_data)
         self._space = space
+        self._space_data = context.space_data
         self._handle = space.draw_handler_add(self._draw, (context,), "WINDOW", "POST_PIXEL")
         self._prompt(context)
         context.window_manager.modal_handler_add(self)
         return {"RUNNING_MODAL"}
 
-    def _prompt(self, context):
+    def _prompt(self, context, note: str = ""):
         n = len(self._points)
-        context.area.header_text_set(f"Sun from Shadow: click the {STEPS[n]}; right-click undoes a point, Esc "
-                                     f"cancels")
+        self._area.header_text_set(f"Sun from Shadow: click the {STEPS[n]}; right-click undoes a point, Esc "
+                                   f"cancels" + (f" ({note})" if note else ""))
 
     def _to_pixel(self, context, mx, my):
-        region = context.region
         if self._kind == "CLIP_EDITOR":
-            return clip_editor_pixel(region, self._clip, mx, my)
-        return camera_view_pixel(context, region, context.space_data.region_3d, self._clip, mx, my)
+            return clip_editor_pixel(self._region, self._clip, mx, my)
+        return camera_view_pixel(context, self._region, self._space_data.region_3d, self._clip, mx, my)
 
     def _to_region(self, context, px):
-        region = context.region
         if self._kind == "CLIP_EDITOR":
-            return clip_editor_region(region, self._clip, px)
-        return camera_view_region(context, region, context.space_data.region_3d, self._clip, px)
+            return clip_editor_region(self._region, self._clip, px)
+        return camera_view_region(context, self._region, self._space_data.region_3d, self._clip, px)
 
     def _draw(self, context):
         import gpu
@@ -219,16 +226,20 @@ class SUNLIT_OT_sun_from_shadow(bpy.types.Operator):
             batch_for_shader(shader, "LINES", {"pos": [pts[0], pts[1]]}).draw(shader)  # the object
         if len(pts) >= 3:
             batch_for_shader(shader, "LINES", {"pos": [pts[0], pts[2], pts[1], pts[2]]}).draw(shader)  # shadow, ray
+        gpu.state.point_size_set(1.0)
+        gpu.state.line_width_set(1.0)
 
     def _end(self, context):
         if getattr(self, "_handle", None) is not None:
             self._space.draw_handler_remove(self._handle, "WINDOW")
             self._handle = None
-        context.area.header_text_set(None)
-        context.area.tag_redraw()
+        area = getattr(self, "_area", None)
+        if area is not None:
+            area.header_text_set(None)
+            area.tag_redraw()
 
     def modal(self, context, event):
-        context.area.tag_redraw()
+        self._area.tag_redraw()
         if event.type == "ESC":
             self._end(context)
             self.report({"INFO"}, "Sun from Shadow cancelled; the scene is unchanged")
@@ -239,8 +250,17 @@ class SUNLIT_OT_sun_from_shadow(bpy.types.Operator):
                 self._prompt(context)
             return {"RUNNING_MODAL"}
         if event.type == "LEFTMOUSE" and event.value == "PRESS":
-            px = self._to_pixel(context, event.mouse_region_x, event.mouse_region_y)
-            if px is None:
+            r = self._region
+            mx, my = event.mouse_x - r.x, event.mouse_y - r.y
+            if not (0 <= mx < r.width and 0 <= my < r.height):
+                return {"PASS_THROUGH"}  # a click on the sidebar, the header or another editor
+            if self._kind == "VIEW_3D" and self._space_data.region_3d.view_perspective != "CAMERA":
+                self._prompt(context, "look through the camera again (Numpad 0): clicks count only there")
+                return {"RUNNING_MODAL"}
+            px = self._to_pixel(context, mx, my)
+            w, h = self._clip.size
+            if px is None or not (0 <= px[0] <= w and 0 <= px[1] <= h):
+                self._prompt(context, "that click lies outside the frame")
                 return {"RUNNING_MODAL"}
             self._points.append(px)
             if len(self._points) < 3:

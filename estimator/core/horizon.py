@@ -78,3 +78,35 @@ def refine_vertical(sky: np.ndarray, up: np.ndarray, min_pixels: int = 200) -> t
 def leveling_rotation(up: np.ndarray) -> np.ndarray:
     """R_level_from_world taking ``up`` onto +Z."""
     return rotation_between(up, np.array([0.0, 0.0, 1.0]))
+
+
+IMPLAUSIBLE_BELOW_SHARE = 0.1  # a world where this share of the sky lies below the horizon has no real vertical
+IDENTITY_DEG = 1.0
+
+
+def world_is_unoriented(poses, frames=None, hfovs=None, max_tilt_deg: float = 30.0) -> tuple[bool | None, str]:
+    """(verdict, why) for the world frame of camera poses from a solve or an animation: True where it has no
+    real vertical, False where it has, None where only the frames can tell (``frames`` not given).
+
+    - a camera at the identity: the world is that camera's own frame (an unoriented solve: no floor set);
+    - cameras leaning less than ``max_tilt_deg`` on average: oriented;
+    - cameras leaning more: oriented if their sky lies above the horizon (a camera looking down), unoriented if
+      it falls below (a solve whose camera object kept some other transform, e.g. Setup Tracking Scene
+      without Set Floor)."""
+    from .geometry import cameras_up
+
+    for R in poses:
+        if np.degrees(np.arccos(np.clip((np.trace(np.asarray(R)) - 1) / 2, -1.0, 1.0))) < IDENTITY_DEG:
+            return True, "a camera sits at the identity: the world is the solve's own frame"
+    tilt = float(np.degrees(np.arccos(np.clip(cameras_up(poses)[2], -1.0, 1.0))))
+    if tilt <= max_tilt_deg:
+        return False, f"the cameras lean {tilt:.0f}° on average"
+    if frames is None:
+        return None, f"the cameras lean {tilt:.0f}° on average"
+    sky = sky_directions(frames, poses, hfovs)
+    if len(sky) < 200:
+        return False, f"the cameras lean {tilt:.0f}° on average, and too little sky is in view to doubt it"
+    share = sky_below_share(sky, np.array([0.0, 0.0, 1.0]))
+    if share > IMPLAUSIBLE_BELOW_SHARE:
+        return True, f"the cameras lean {tilt:.0f}° on average and {100 * share:.0f} % of the sky falls below the horizon"
+    return False, f"the cameras lean {tilt:.0f}° on average, and the sky stays above the horizon"
