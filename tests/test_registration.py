@@ -92,9 +92,11 @@ def test_estimate_without_poses_registers_a_moving_camera(tmp_path):
     assert r.returncode == 0, r.stderr
     posed = np.asarray(json.loads(ref.read_text())["sun_world"])
     assert angular_error_deg(Rs[0] @ np.asarray(res["sun_world"]), posed) < 10.0  # 7.0 measured
-    # elevation_deg is the level-camera elevation, not asin(z) of the first camera's frame
+    # elevation_deg is the elevation above the footage's own horizon (the average camera's, refined by the
+    # sky), near the true one; asin(z) of the first camera's frame would be far from it
+    posed_el = json.loads(ref.read_text())["elevation_deg"]
     z_cam = float(np.degrees(np.arcsin(res["sun_world"][2])))
-    assert abs(res["elevation_deg"] - z_cam) > 5
+    assert abs(res["elevation_deg"] - posed_el) < 10.0 < abs(z_cam - posed_el)
 
 
 def test_estimate_of_a_still_folder_is_static(tmp_path):

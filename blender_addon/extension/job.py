@@ -144,7 +144,7 @@ class EstimateJob:
 
     def _level(self) -> None:
         """Take the average camera as level (the world is not oriented) and say so."""
-        self.R_level, tilt = level_from_cameras(self.poses, max_tilt_deg=-1.0)
+        self.R_level, _ = level_from_cameras(self.poses, max_tilt_deg=-1.0)
         self.poses = [self.R_level @ R for R in self.poses]
         self.pose_source += "; not oriented, leveled from the footage"
         self.pose_warnings.append(
