@@ -28,6 +28,7 @@ def main(argv=None) -> int:
 
     from datagen import blender_scene as bs
     from datagen._bpy import import_bpy
+    from estimator.core.defaults import CROPS_PER_FRAME
     from estimator.core.four_stage import estimate_sequence
     from estimator.core.geometry import angular_error_deg
     from estimator.core.inference import card_work_width, load_model
@@ -39,7 +40,7 @@ def main(argv=None) -> int:
     meta = json.loads(((seq / fr["image"]).parent / "meta.json").read_text())
     model = load_model()
     fo = load_footage(seq, seq / "poses.json", work_width=card_work_width(model), warn=lambda m: None)
-    res = estimate_sequence(fo, model, 32, 0)
+    res = estimate_sequence(fo, model, CROPS_PER_FRAME, 0)
     truth = np.asarray(meta["sun_world"])
     suns = {"this frame's estimate": res.frames[a.frame].sun_world, "aggregated estimate": res.sun_world,
             "true sun": truth}

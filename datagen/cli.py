@@ -7,7 +7,7 @@ from pathlib import Path
 
 from estimator.core.errors import InputError
 
-from .config import preset_names
+from .preset_list import preset_names
 
 
 def register(sub, groups: dict) -> None:

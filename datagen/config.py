@@ -138,11 +138,7 @@ class RenderConfig:
         return self
 
 
-PRESET_DIR = Path(__file__).with_name("presets")
-
-
-def preset_names() -> list[str]:
-    return sorted(p.stem for p in PRESET_DIR.glob("*.yaml"))
+from .preset_list import PRESET_DIR, preset_names  # noqa: E402  (light: `sunlit render`'s registration reads it)
 
 
 def load_config(path: str | Path | None = None, preset: str | None = None) -> RenderConfig:

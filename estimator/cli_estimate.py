@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import json
 
-import numpy as np
-
+from .cli_args import add_train_arguments
+from .core.defaults import CROPS_PER_FRAME
 from .core.errors import InputError
-from .core.inference import card_work_width
-from .training import add_train_arguments
+
+# Registering these commands imports nothing heavy (numpy, the models, the training loop): each command's
+# modules are imported by the command when it runs, so the other commands start fast.
 
 
 def register(sub, groups: dict) -> None:
@@ -37,8 +38,8 @@ def register(sub, groups: dict) -> None:
                                    "default: the shipped model")
     e.add_argument("--json", dest="json_out", help="write the result as JSON to this file")
     e.add_argument("--seed", type=int, default=0, help="seed of the crop sampling (default 0)")
-    e.add_argument("--crops", type=int, default=32, help="four-stage: crops per frame (default 32); e2e uses the "
-                                                          "model's own count")
+    e.add_argument("--crops", type=int, default=CROPS_PER_FRAME,
+                   help=f"four-stage: crops per frame (default {CROPS_PER_FRAME}); e2e uses the model's own count")
     e.add_argument("--max-frames", type=int, default=64,
                    help="frames to sample at most (default 64; e2e uses the model's frame count, at most 16, "
                         "spread over these)")
@@ -93,7 +94,7 @@ def register(sub, groups: dict) -> None:
     ve.add_argument("--calibrate", action="store_true",
                     help="with --method fused on the validation split: choose the fusion's calibration")
     ve.add_argument("--out", default="eval-estimator", help="report folder (default eval-estimator)")
-    ve.add_argument("--crops", type=int, default=32, help="crops per frame (default 32)")
+    ve.add_argument("--crops", type=int, default=CROPS_PER_FRAME, help=f"crops per frame (default {CROPS_PER_FRAME})")
     ve.add_argument("--seed", type=int, default=0)
     ve.add_argument("--ray", nargs="?", const="local", metavar="ADDRESS",
                     help="run the sequences as Ray tasks (the sunlit[ray] extra); without ADDRESS a local Ray "
@@ -108,8 +109,11 @@ def register(sub, groups: dict) -> None:
 def cmd_estimate(args) -> int:
     import time
 
+    import numpy as np
+
     from .checkpoints import load_model, model_method
     from .core.fusion import describe_cues, plan_method, run_estimate
+    from .core.inference import card_work_width
     from .footage import eprint, load_footage
     from .outputs import PendingOutputs, check_output_file
 

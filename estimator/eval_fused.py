@@ -15,28 +15,14 @@ from pathlib import Path
 
 import numpy as np
 
+from .core.defaults import CROPS_PER_FRAME, WORK_WIDTH
 from .core.errors import InputError
-from .core.geometry import angular_error_deg, camera_to_world, elevation_azimuth, sun_vector
-from .core.inference import fusion_card, fusion_card_path
+from .core.geometry import angular_error_deg, elevation_azimuth
+from .core.inference import choose_default_method, fusion_card, fusion_card_path
 
 BANDS = ((0.0, 15.0, "el < 15"), (15.0, 35.0, "15 <= el < 35"), (35.0, 91.0, "el >= 35"))
 SIGMA_GRID = {"four-stage": (25.0, 40.0, 60.0, 90.0), "e2e": (20.0, 30.0, 45.0, 60.0, 90.0)}
 TEMPERATURE_GRID = (1.0, 3.0, 10.0, 30.0)
-
-
-def naive_rule(frames, poses, hfovs) -> np.ndarray:
-    """The maintainers' naive rule: the centroid of the saturated pixels (mean over frames, in the world),
-    else 20 deg up due north."""
-    from .evaluate import naive_sun
-
-    v = []
-    for img, R, hf in zip(frames, poses, hfovs):
-        if np.sum(np.all(np.asarray(img) >= 250, axis=-1)) >= 3:
-            v.append(camera_to_world(naive_sun(img, hf), R))
-    if not v:
-        return sun_vector(20.0, 0.0)
-    m = np.mean(v, axis=0)
-    return m / np.linalg.norm(m)
 
 
 def _one(s: Path, fs_model, e2e_model, seed: int) -> dict:
@@ -44,12 +30,12 @@ def _one(s: Path, fs_model, e2e_model, seed: int) -> dict:
     from .core.e2e import estimate_sequence_e2e
     from .core.four_stage import estimate_sequence
     from .core.fusion import physical_cues
-    from .evaluate import load_eval_sequence
+    from .evaluate import load_eval_sequence, naive_rule
 
-    fo, truth, _, path_kind = load_eval_sequence(s, seed, 160)
-    fo_e = fo if e2e_model.work_width == 160 else load_eval_sequence(s, seed, e2e_model.work_width)[0]
+    fo, truth, _, path_kind = load_eval_sequence(s, seed, WORK_WIDTH)
+    fo_e = fo if e2e_model.work_width == WORK_WIDTH else load_eval_sequence(s, seed, e2e_model.work_width)[0]
     t0 = time.perf_counter()
-    fs = estimate_sequence(fo, fs_model, 32, seed)
+    fs = estimate_sequence(fo, fs_model, CROPS_PER_FRAME, seed)
     t1 = time.perf_counter()
     e2 = estimate_sequence_e2e(fo_e, e2e_model, seed)
     t2 = time.perf_counter()
@@ -76,12 +62,10 @@ def _one(s: Path, fs_model, e2e_model, seed: int) -> dict:
 def _fuse_one(r: dict, net: str, sigma: float, temperature: float):
     """The fusion of one sequence's cached network result and cues, as :func:`estimator.core.fusion.run_estimate`
     makes it with this calibration (the same :meth:`estimator.core.cues.Cue.tempered` widening of the sky)."""
-    import copy
-
     from .core.fusion import apply_cues
 
-    cues = [copy.copy(c.tempered(temperature) if c.name == "sky" else c) for c in r["cues"]]
-    return apply_cues(copy.copy(r["nets"][net]), r["footage"], network_sigma_deg=sigma, cues=cues)
+    cues = [c.tempered(temperature) if c.name == "sky" else c for c in r["cues"]]
+    return apply_cues(r["nets"][net], r["footage"], network_sigma_deg=sigma, cues=cues)
 
 
 def _summary(err: np.ndarray) -> dict:
@@ -124,44 +108,23 @@ def _fused_errors(rows, net, sigma, temperature):
     return fused, err, conf
 
 
-def evaluate_fused(
-    data_dirs,
-    out_dir="eval-fused",
-    seed: int = 0,
-    progress: bool = True,
-    calibrate: bool = False,
-    record: str | None = None,
-    split_name: str | None = None,
-) -> dict:
-    """The report (see the module docstring). ``record``: ``validation`` (with ``calibrate``) or ``test``."""
-    from tqdm import tqdm
-
-    from .core.e2e import load_e2e_model
-    from .core.inference import load_model
-    from .evaluate import find_sequences
-    from .plots import save_figure
-    from .stats import plot_cumulative
-
+def check_record_arguments(calibrate: bool, record: str | None) -> None:
+    """The split rules of ``--calibrate`` and ``--record-fusion-card``: validation chooses, test only reports."""
     if record not in (None, "validation", "test"):
-        raise InputError("--record-card: validation or test")
+        raise InputError("--record-fusion-card: validation or test")
     if record == "validation" and not calibrate:
-        raise InputError("--record-card validation: only with --calibrate (the validation split chooses)")
+        raise InputError("--record-fusion-card validation: only with --calibrate (the validation split chooses)")
     if record == "test" and calibrate:
         raise InputError("--calibrate on the test split: the test split is reported, never chosen on")
-    fs_model, e2e_model = load_model(None), load_e2e_model(None)
-    seqs = find_sequences(data_dirs)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    rows = [
-        _one(s, fs_model, e2e_model, seed)
-        for s in tqdm(seqs, desc="eval fused", unit="seq", disable=not progress)
-    ]
+
+
+def method_errors(rows: list[dict]) -> tuple[dict, dict]:
+    """(errors in degrees per method: each network, the naive rule, each cue where it fired; which sequences
+    each cue fired on)."""
     truth = [r["truth"] for r in rows]
     errs: dict[str, np.ndarray] = {}
     for net in ("four-stage", "e2e"):
-        errs[net] = np.array(
-            [float(angular_error_deg(r["nets"][net].sun_world, t)) for r, t in zip(rows, truth)]
-        )
+        errs[net] = np.array([float(angular_error_deg(r["nets"][net].sun_world, t)) for r, t in zip(rows, truth)])
     errs["naive rule"] = np.array([float(angular_error_deg(r["naive"], t)) for r, t in zip(rows, truth)])
     fired = {}
     for name in ("visible_sun", "glare", "sky"):
@@ -172,207 +135,252 @@ def evaluate_fused(
         cue_err = np.array(cue_err)
         fired[name] = ~np.isnan(cue_err)
         errs[f"{name} (where fired)"] = cue_err[fired[name]]
+    return errs, fired
 
-    card = dict(fusion_card())
-    calibration = []
-    if calibrate:
-        for net in ("four-stage", "e2e"):
-            for sigma in SIGMA_GRID[net]:
-                for temp in TEMPERATURE_GRID:
-                    _, e, c = _fused_errors(rows, net, sigma, temp)
-                    calibration.append(
-                        {
-                            "network": net,
-                            "network_sigma_deg": sigma,
-                            "sky_temperature": temp,
-                            "median_deg": float(np.median(e)),
-                            "mean_deg": float(np.mean(e)),
-                            "spearman_error_vs_uncertainty": _spearman(e, 1 - c),
-                        }
-                    )
-        # accuracy first (the mean of the median and the mean error: a median of 48 sequences alone jumps by
-        # degrees between neighbouring settings); among settings within 0.5 deg of the best, the best-ranking
-        # confidence, then the e2e network (it keeps the default estimate under 1.5 s)
-        for c in calibration:
-            c["score_deg"] = 0.5 * (c["median_deg"] + c["mean_deg"])
-        best = min(c["score_deg"] for c in calibration)
-        near = [c for c in calibration if c["score_deg"] <= best + 0.5]
-        choice = max(
-            near,
-            key=lambda c: (
-                np.nan_to_num(c["spearman_error_vs_uncertainty"], nan=-1),
-                c["network"] == "e2e",
-                -c["score_deg"],
-            ),
-        )
-        card.update(
-            {
-                "network": choice["network"],
-                "network_sigma_deg": {
-                    n: (
-                        choice["network_sigma_deg"]
-                        if n == choice["network"]
-                        else min(
-                            (
-                                c
-                                for c in calibration
-                                if c["network"] == n and c["sky_temperature"] == choice["sky_temperature"]
-                            ),
-                            key=lambda c: c["score_deg"],
-                        )["network_sigma_deg"]
-                    )
-                    for n in ("four-stage", "e2e")
-                },
-                "sky_temperature": choice["sky_temperature"],
-            }
-        )
+
+def calibration_grid(rows: list[dict]) -> list[dict]:
+    """Every setting of :data:`SIGMA_GRID` x :data:`TEMPERATURE_GRID` fused on ``rows``, with its errors and
+    the confidence's rank correlation."""
+    grid = []
+    for net in ("four-stage", "e2e"):
+        for sigma in SIGMA_GRID[net]:
+            for temp in TEMPERATURE_GRID:
+                _, e, c = _fused_errors(rows, net, sigma, temp)
+                grid.append({"network": net, "network_sigma_deg": sigma, "sky_temperature": temp,
+                             "median_deg": float(np.median(e)), "mean_deg": float(np.mean(e)),
+                             "spearman_error_vs_uncertainty": _spearman(e, 1 - c)})
+    return grid
+
+
+def choose_calibration(grid: list[dict], near_deg: float = 0.5) -> dict:
+    """The fusion's calibration from a :func:`calibration_grid` (validation only): accuracy first, scored by
+    :func:`estimator.core.inference.method_score_deg` (the mean of the median and the mean error: a median of
+    48 sequences alone jumps by degrees between neighbouring settings); among settings within ``near_deg`` of
+    the best, the best-ranking confidence, then the e2e network (it keeps the default estimate fast). The other
+    network gets its best width at the chosen sky temperature. Returns the card's ``network``,
+    ``network_sigma_deg`` and ``sky_temperature``."""
+    from .core.inference import method_score_deg
+
+    score = {id(c): method_score_deg({"median": c["median_deg"], "mean": c["mean_deg"]}) for c in grid}
+    best = min(score.values())
+    near = [c for c in grid if score[id(c)] <= best + near_deg]
+    choice = max(near, key=lambda c: (np.nan_to_num(c["spearman_error_vs_uncertainty"], nan=-1),
+                                      c["network"] == "e2e", -score[id(c)]))
+    temp = choice["sky_temperature"]
+    sigmas = {}
+    for n in ("four-stage", "e2e"):
+        if n == choice["network"]:
+            sigmas[n] = choice["network_sigma_deg"]
+        else:
+            same_temp = [c for c in grid if c["network"] == n and c["sky_temperature"] == temp]
+            sigmas[n] = min(same_temp, key=lambda c: score[id(c)])["network_sigma_deg"]
+    for c in grid:
+        c["score_deg"] = score[id(c)]
+    return {"network": choice["network"], "network_sigma_deg": sigmas, "sky_temperature": temp}
+
+
+def data_provenance(data_dirs) -> list[dict]:
+    """What each evaluated folder is, from its ``dataset.yaml``: recipe (where recorded), seed, count, preset,
+    the code version and a hash of the resolved configuration, so that a report names its split by seeds and
+    count, not by a folder name that has named different splits."""
+    import hashlib
+
+    from .config import read_yaml
+
+    out = []
+    for d in data_dirs:
+        d = Path(d)
+        rec = {"path": str(d)}
+        meta = d / "dataset.yaml"
+        if meta.is_file():
+            y = read_yaml(meta)
+            rec.update({k: y.get(k) for k in ("recipe", "seed", "count", "preset", "kind", "sunlit_version")})
+            rec["config_sha256"] = hashlib.sha256(json.dumps(y.get("config"), sort_keys=True).encode()).hexdigest()
+        out.append(rec)
+    return out
+
+
+def _fused_block(rows: list[dict], errs: dict, card: dict) -> dict:
+    """Both fusions with the card's calibration: their errors (into ``errs``), confidences and results, the
+    default's uncertain flags and the rank correlations."""
     net_default = card.get("network", "e2e")
     sigmas = card.get("network_sigma_deg", {})
     temp = float(card.get("sky_temperature", 1.0))
-    fused_res = {}
-    conf = {}
+    fused_res, conf = {}, {}
     for net in ("four-stage", "e2e"):
         f, e, c = _fused_errors(rows, net, float(sigmas.get(net, 40.0)), temp)
-        errs[f"fused ({net})"] = e
-        conf[net] = c
-        fused_res[net] = f
+        errs[f"fused ({net})"], conf[net], fused_res[net] = e, c, f
     key = f"fused ({net_default})"
-    uncertain = np.array([f.uncertain for f in fused_res[net_default]])
     rank = {
         f"{key}: error vs 1 - confidence": _spearman(errs[key], 1 - conf[net_default]),
-        "four-stage: error vs spread_deg": _spearman(
-            errs["four-stage"], [r["nets"]["four-stage"].spread_deg for r in rows]
-        ),
+        "four-stage: error vs spread_deg": _spearman(errs["four-stage"],
+                                                     [r["nets"]["four-stage"].spread_deg for r in rows]),
         "e2e: error vs spread_deg": _spearman(errs["e2e"], [r["nets"]["e2e"].spread_deg for r in rows]),
     }
-    per = {k: _breakdown(rows, v) for k, v in errs.items() if len(v) == len(rows)}
-    summary_cues = {k: _summary(v) for k, v in errs.items() if len(v) != len(rows)}
-    split = split_name or ("validation" if calibrate else "test" if record == "test" else "evaluation")
+    return {"network": net_default, "sigmas": sigmas, "temperature": temp, "key": key, "results": fused_res[net_default],
+            "confidence": conf[net_default], "uncertain": np.array([f.uncertain for f in fused_res[net_default]]),
+            "rank": rank}
+
+
+def _report_lines(rows, split, per, summary_cues, fired, fb, errs, t) -> list[str]:
+    key, uncertain = fb["key"], fb["uncertain"]
     lines = [
         f"fused estimator on {len(rows)} sequences ({split}; {int(sum(r['static'] for r in rows))} static, "
         f"{int(sum(r['sun_in_view'] for r in rows))} with the sun in view, "
         f"{int(sum(r['elevation'] < 15 for r in rows))} with the sun below 15 deg)",
-        f"fusion: network {net_default}, network sigma {sigmas}, sky temperature {temp}",
+        f"fusion: network {fb['network']}, network sigma {fb['sigmas']}, sky temperature {fb['temperature']}",
         "",
         "sequence error, degrees: median / mean / % within 15 / % within 30",
     ]
-    groups = [
-        "all",
-        *[b[2] for b in BANDS],
-        "static camera",
-        "moving camera",
-        "sun in view",
-        "sun not in view",
-    ]
+    groups = ["all", *[b[2] for b in BANDS], "static camera", "moving camera", "sun in view", "sun not in view"]
     for k, br in per.items():
         a = br["all"]
-        lines.append(
-            f"  {k:<20} all {a['median']:.1f}/{a['mean']:.1f}/{a['within_15']:.0f}/{a['within_30']:.0f}"
-        )
-    lines += ["", "by group (median, degrees; n):"]
-    header = f"  {'':<20} " + " ".join(f"{g[:15]:>16}" for g in groups)
-    lines.append(header)
+        lines.append(f"  {k:<20} all {a['median']:.1f}/{a['mean']:.1f}/{a['within_15']:.0f}/{a['within_30']:.0f}")
+    lines += ["", "by group (median, degrees; n):", f"  {'':<20} " + " ".join(f"{g[:15]:>16}" for g in groups)]
     for k, br in per.items():
-        lines.append(
-            f"  {k:<20} "
-            + " ".join(
-                f"{br[g]['median']:>10.1f} ({br[g]['n']:>2d})" if br[g]["n"] else f"{'-':>16}" for g in groups
-            )
-        )
+        lines.append(f"  {k:<20} " + " ".join(
+            f"{br[g]['median']:>10.1f} ({br[g]['n']:>2d})" if br[g]["n"] else f"{'-':>16}" for g in groups))
     lines += ["", "cues where they fired:"]
     for name in ("visible_sun", "glare", "sky"):
         s_ = summary_cues.get(f"{name} (where fired)", {"n": 0})
-        lines.append(
-            f"  {name:<12} fired on {int(fired[name].sum())} of {len(rows)}"
-            + (
-                f": median {s_['median']:.1f}, mean {s_['mean']:.1f}, {s_['within_15']:.0f} % within 15, "
-                f"{s_['within_30']:.0f} % within 30"
-                if s_["n"]
-                else ""
-            )
-        )
+        lines.append(f"  {name:<12} fired on {int(fired[name].sum())} of {len(rows)}" + (
+            f": median {s_['median']:.1f}, mean {s_['mean']:.1f}, {s_['within_15']:.0f} % within 15, "
+            f"{s_['within_30']:.0f} % within 30" if s_["n"] else ""))
     lines += ["", "rank correlation (Spearman) with the error:"]
-    lines += [f"  {k}: {v:.2f}" for k, v in rank.items()]
+    lines += [f"  {k}: {v:.2f}" for k, v in fb["rank"].items()]
     lines.append(
         f"  uncertain: {int(uncertain.sum())} of {len(rows)}; median error "
         f"{np.median(errs[key][uncertain]) if uncertain.any() else float('nan'):.1f} where uncertain, "
-        f"{np.median(errs[key][~uncertain]) if (~uncertain).any() else float('nan'):.1f} where not"
-    )
-    t = {k: float(np.mean([r["time"][k] for r in rows])) for k in rows[0]["time"]}
+        f"{np.median(errs[key][~uncertain]) if (~uncertain).any() else float('nan'):.1f} where not")
     lines.append("time per sequence: " + ", ".join(f"{k[:-2]} {1000 * v:.0f} ms" for k, v in t.items()))
-    plot_cumulative(
-        {k: v for k, v in errs.items() if len(v) == len(rows)},
-        out / "cumulative_error.png",
-        f"Cues and fusion on {split} footage: cumulative angular error",
-    )
-    _plot_confidence(errs[key], conf[net_default], uncertain, out / "confidence.png", key, save_figure)
-    lines.append(
-        f"plots: {out / 'cumulative_error.png'}, {out / 'confidence.png'}; report: {out / 'report.json'}"
-    )
-    seq_rows = []
+    return lines
+
+
+def _sequence_rows(rows, errs, fb) -> list[dict]:
+    out = []
     for i, r in enumerate(rows):
-        f = fused_res[net_default][i]
-        seq_rows.append(
-            {
-                "sequence": r["name"],
-                "elevation_deg": r["elevation"],
-                "static": r["static"],
-                "sun_in_view": r["sun_in_view"],
-                "path": r["path"],
-                **{f"{k}_deg": float(v[i]) for k, v in errs.items() if len(v) == len(rows)},
-                "confidence": float(f.confidence),
-                "uncertain": bool(f.uncertain),
-                "cues": {
-                    c.name: {"fired": bool(c.fired), "sigma_deg": float(c.sigma_deg)} for c in r["cues"]
-                },
-            }
-        )
+        f = fb["results"][i]
+        out.append({
+            "sequence": r["name"], "elevation_deg": r["elevation"], "static": r["static"],
+            "sun_in_view": r["sun_in_view"], "path": r["path"],
+            **{f"{k}_deg": float(v[i]) for k, v in errs.items() if len(v) == len(rows)},
+            "confidence": float(f.confidence), "uncertain": bool(f.uncertain),
+            "cues": {c.name: {"fired": bool(c.fired), "sigma_deg": float(c.sigma_deg)} for c in r["cues"]},
+        })
+    return out
+
+
+def evaluate_fused(
+    data_dirs,
+    out_dir="eval-fused",
+    seed: int = 0,
+    progress: bool = True,
+    calibrate: bool = False,
+    record: str | None = None,
+    split_name: str | None = None,
+) -> dict:
+    """The report (see the module docstring). ``record``: ``validation`` (with ``calibrate``) or ``test``:
+    the cards this split would change are proposed beside the report (:func:`propose_cards`), never written
+    over the shipped ones."""
+    from tqdm import tqdm
+
+    from .core.e2e import load_e2e_model
+    from .core.inference import load_model
+    from .evaluate import find_sequences
+    from .plots import save_figure
+    from .stats import plot_cumulative
+
+    check_record_arguments(calibrate, record)
+    fs_model, e2e_model = load_model(None), load_e2e_model(None)
+    seqs = find_sequences(data_dirs)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = [_one(s, fs_model, e2e_model, seed) for s in tqdm(seqs, desc="eval fused", unit="seq", disable=not progress)]
+    errs, fired = method_errors(rows)
+    card = dict(fusion_card())
+    calibration = calibration_grid(rows) if calibrate else []
+    if calibrate:
+        card.update(choose_calibration(calibration))
+    fb = _fused_block(rows, errs, card)
+    per = {k: _breakdown(rows, v) for k, v in errs.items() if len(v) == len(rows)}
+    summary_cues = {k: _summary(v) for k, v in errs.items() if len(v) != len(rows)}
+    split = split_name or ("validation" if calibrate else "test" if record == "test" else "evaluation")
+    t = {k: float(np.mean([r["time"][k] for r in rows])) for k in rows[0]["time"]}
+    lines = _report_lines(rows, split, per, summary_cues, fired, fb, errs, t)
+    plot_cumulative({k: v for k, v in errs.items() if len(v) == len(rows)}, out / "cumulative_error.png",
+                    f"Cues and fusion on {split} footage: cumulative angular error")
+    _plot_confidence(errs[fb["key"]], fb["confidence"], fb["uncertain"], out / "confidence.png", fb["key"], save_figure)
+    lines.append(f"plots: {out / 'cumulative_error.png'}, {out / 'confidence.png'}; report: {out / 'report.json'}")
     report = {
         "split": split,
         "data": [str(d) for d in data_dirs],
+        "provenance": {"data": data_provenance(data_dirs), "sequences": len(rows), "eval_seed": int(seed)},
         "by_group": per,
         "cues": summary_cues,
         "fired": {k: int(v.sum()) for k, v in fired.items()},
-        "rank_correlation": rank,
-        "uncertain": int(uncertain.sum()),
+        "rank_correlation": fb["rank"],
+        "uncertain": int(fb["uncertain"].sum()),
         "calibration": calibration,
-        "fusion": {"network": net_default, "network_sigma_deg": sigmas, "sky_temperature": temp},
+        "fusion": {"network": fb["network"], "network_sigma_deg": fb["sigmas"], "sky_temperature": fb["temperature"]},
         "timing_ms": {k: 1000 * v for k, v in t.items()},
-        "sequences": seq_rows,
+        "sequences": _sequence_rows(rows, errs, fb),
         "evaluated": time.strftime("%Y-%m-%d %H:%M"),
     }
     (out / "report.json").write_text(json.dumps(report, indent=2))
+    if record:
+        lines += ["", *propose_cards(card, record, report, fb["key"], out)]
     report["text"] = "\n".join(lines)
     (out / "report.txt").write_text(report["text"] + "\n")
-    if record:
-        _record(card, record, report, key)
     return report
 
 
-def _record(card: dict, split: str, report: dict, key: str) -> None:
-    """Validation or test figures of every method into the fusion card (``--method auto`` compares the test
-    figures of the fused estimator with the networks' alone)."""
+def proposed_fusion_card(card: dict, split: str, report: dict, key: str) -> dict:
+    """The fusion card with this split's figures: ``validation`` (with the calibration already in ``card``)
+    also names ``default_method`` by :func:`estimator.core.inference.choose_default_method`; ``test`` only adds
+    its figures and where they came from (it chooses nothing)."""
+    card = dict(card)
     card[f"{split}_figures"] = {k: v["all"] for k, v in report["by_group"].items()}
     card[f"{split}_rank_correlation"] = report["rank_correlation"]
     card[f"{split}_data"] = report["data"]
+    card[f"{split}_provenance"] = report["provenance"]
     card["fused_key"] = key
-    _write_json(fusion_card_path(), card)
-    record_network_cards(report, split)
+    if split == "validation":
+        card["default_method"] = choose_default_method(card["validation_figures"], key)
+    return card
 
 
-def record_network_cards(report: dict, split: str) -> None:
-    """Each shipped network's figures on this split (overall and by group: elevation band, static or moving
-    camera, sun in view) into its own model card under ``validation`` or ``test``; ``--method auto``
-    compares the networks' test figures."""
+def proposed_network_card(card: dict, report: dict, split: str, method: str) -> dict:
+    """A shipped network's card with its figures on this split (overall and by group: elevation band, static
+    or moving camera, sun in view) under ``validation`` or ``test``."""
+    return {**card, split: {"data": report["data"], "provenance": report.get("provenance"),
+                            "evaluated": report["evaluated"], "by_group": report["by_group"][method]}}
+
+
+def propose_cards(card: dict, split: str, report: dict, key: str, out: Path) -> list[str]:
+    """``--record-fusion-card``: write the fusion card and each shipped network's card as this split would
+    make them beside the report (``proposed-<name>.json``) and return the lines that show the difference from
+    the shipped ones and how to ship them. The shipped cards are left alone: what ``--method auto`` runs
+    changes only when a person copies a proposal over ``estimator/assets/`` and commits it."""
+    import difflib
+
     from .core.inference import model_card, shipped_model
 
+    proposals = [(fusion_card_path(), proposed_fusion_card(card, split, report, key))]
     for method in ("four-stage", "e2e"):
         path = shipped_model(method)
-        if path is None or method not in report["by_group"]:
-            continue
-        card = model_card(path)
-        card[split] = {"data": report["data"], "evaluated": report["evaluated"], "by_group": report["by_group"][method]}
-        _write_json(path.with_suffix(".json"), card)
+        if path is not None and method in report["by_group"]:
+            proposals.append((path.with_suffix(".json"), proposed_network_card(model_card(path), report, split, method)))
+    lines = [f"proposed cards ({split} split); the shipped ones are unchanged:"]
+    for shipped, new in proposals:
+        target = Path(out) / f"proposed-{shipped.name}"
+        _write_json(target, new)
+        old = shipped.read_text().splitlines() if shipped.is_file() else []
+        diff = list(difflib.unified_diff(old, json.dumps(new, indent=2).splitlines(), str(shipped), str(target),
+                                         lineterm="", n=1))
+        lines += diff or [f"  {target}: the same as {shipped}"]
+        if diff:
+            lines.append(f"  to ship it: cp {target} {shipped} (then commit; --method auto reads default_method)")
+    return lines
 
 
 def _write_json(path: Path, data: dict) -> None:

@@ -17,22 +17,37 @@ from . import dataset
 from .checkpoints import load_model
 from .core.aggregate import aggregate
 from .core.crops import resize_to_width
+from .core.defaults import CLIP_LEVEL
 from .core.errors import InputError
 from .core.four_stage import estimate_sequence
-from .core.geometry import angular_error_deg, camera_to_world, pixel_direction_camera
+from .core.geometry import angular_error_deg, camera_to_world, pixel_direction_camera, sun_vector
 from .core.inference import card_work_width
 from .footage import load_footage
 from .stats import error_stats, plot_cumulative
 
+NAIVE_GUESS = (20.0, 0.0)  # the naive rule's guess without clipped pixels: (elevation, azimuth) in degrees
 
-def naive_sun(frame: np.ndarray, hfov_deg: float) -> np.ndarray:
-    """Naive rule: the centroid of saturated pixels, else 45 deg above the view direction; camera frame."""
-    sat = np.all(frame >= 250, axis=-1)
+
+def naive_sun(frame: np.ndarray, hfov_deg: float) -> np.ndarray | None:
+    """The centroid of one frame's clipped pixels (at least 3 at ``CLIP_LEVEL``) as a direction in the camera
+    frame, or None where none clip."""
+    sat = np.all(np.asarray(frame)[..., :3] >= CLIP_LEVEL, axis=-1)
     h, w = sat.shape
-    if sat.sum() >= 3:
-        ys, xs = np.nonzero(sat)
-        return pixel_direction_camera(xs.mean() + 0.5, ys.mean() + 0.5, w, h, hfov_deg)
-    return np.array([0.0, np.sin(np.radians(45)), -np.cos(np.radians(45))])
+    if sat.sum() < 3:
+        return None
+    ys, xs = np.nonzero(sat)
+    return pixel_direction_camera(xs.mean() + 0.5, ys.mean() + 0.5, w, h, hfov_deg)
+
+
+def naive_rule(frames, poses, hfovs) -> np.ndarray:
+    """The naive baseline of every report ("the sun is where the frames clip, else a fixed guess"): the mean
+    over frames of the clipped pixels' centroid, in the world; where no frame clips, ``NAIVE_GUESS`` (20 deg up
+    due north). One frame gives the single-image rule."""
+    v = [camera_to_world(d, R) for img, R, hf in zip(frames, poses, hfovs) if (d := naive_sun(img, hf)) is not None]
+    if not v:
+        return sun_vector(*NAIVE_GUESS)
+    m = np.mean(v, axis=0)
+    return m / np.linalg.norm(m)
 
 
 def find_sequences(data_dirs, panorama_every: int = 1) -> list[Path]:
@@ -103,7 +118,6 @@ def _four_stage_one(s: Path, model, crops: int, seed: int) -> dict:
     fo, truth, _, path_kind = load_eval_sequence(s, seed, work_width)
     res = estimate_sequence(fo, model, crops, seed)
     err = {k: [] for k in FOUR_STAGE_KEYS}
-    naive = []
     for f, fr, R, hf in zip(res.frames, fo.frames, fo.poses, fo.hfovs):
         err["single"] += list(angular_error_deg(f.crops_world, truth[None]))
         err["spatial"].append(float(angular_error_deg(f.sun_world, truth)))
@@ -111,10 +125,8 @@ def _four_stage_one(s: Path, model, crops: int, seed: int) -> dict:
         err["mean all"].append(float(angular_error_deg(a.mean_all, truth)))
         err["mean inliers"].append(float(angular_error_deg(a.mean_inliers, truth)))
         err["mean shift"].append(float(angular_error_deg(a.direction, truth)))
-        nv = camera_to_world(naive_sun(fr, hf), R)
-        naive.append(nv)
-        err["naive (frame)"].append(float(angular_error_deg(nv, truth)))
-    err["naive (sequence)"].append(float(angular_error_deg(np.mean(naive, axis=0), truth)))
+        err["naive (frame)"].append(float(angular_error_deg(naive_rule([fr], [R], [hf]), truth)))
+    err["naive (sequence)"].append(float(angular_error_deg(naive_rule(fo.frames, fo.poses, fo.hfovs), truth)))
     e = float(angular_error_deg(res.sun_world, truth))
     err["spatio-temporal"].append(e)
     crop_rms = float(np.sqrt(np.mean(angular_error_deg(np.concatenate([f.crops_world for f in res.frames]),

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, UnidentifiedImageError
 
-from .core.crops import resize_to_width
+from .core.crops import WORK_WIDTH, resize_to_width
 from .core.errors import InputError
 from .core.geometry import check_rotation
 from .core.video import ffmpeg_message, video_frame, video_info
@@ -148,7 +148,7 @@ def _match_poses(path: Path, poses: Path, files: list[Path], allow_unposed: bool
 
 
 def load_footage(path: str | Path, poses: str | Path | None = None, hfov_deg: float | None = None,
-                 work_width: int = 160, max_frames: int = 64, warn=print, allow_unposed: bool = False) -> Footage:
+                 work_width: int = WORK_WIDTH, max_frames: int = 64, warn=print, allow_unposed: bool = False) -> Footage:
     path = Path(path)
     if not path.exists():
         raise InputError(f"{path}: no such file or folder")

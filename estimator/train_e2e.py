@@ -19,6 +19,7 @@ import numpy as np
 
 from . import config as _cfg
 from .core.camera_pipeline import PipelineConfig
+from .core.defaults import WORK_WIDTH
 from .core.e2e import MAX_FRAMES, PARAM_GROUPS, ParamCodec, lm_vector, tokens_for_frames
 from .core.errors import InputError
 from .core.posenc import ENCODINGS
@@ -42,7 +43,7 @@ class TrainE2EConfig:
     threads: int = 0
     device: str = "auto"  # auto (a CUDA GPU when torch sees one), cpu or cuda
     workers: int = 0  # batch-making threads (0: 1 on up to 4 cores, else half the cores, at most 8)
-    work_width: int = 160
+    work_width: int = WORK_WIDTH
     aspect: tuple[float, ...] = (1.333, 1.5, 1.778)
     crop_frac: tuple[float, float] = (0.35, 0.7)
     hfov_deg: tuple[float, float] = (50.0, 80.0)

@@ -17,6 +17,7 @@ import numpy as np
 from . import config as _cfg
 from .core.camera_pipeline import PipelineConfig
 from .core.crops import cut_crops, perspective_from_equirect, sample_crops, sample_view
+from .core.defaults import CROPS_PER_FRAME, WORK_WIDTH
 from .core.errors import InputError
 from .exr import read_exr
 from .training import TrainTask, fit, split_by_index
@@ -37,7 +38,7 @@ class TrainSingleConfig:
     threads: int = 0  # torch threads (0: all cores)
     device: str = "auto"  # auto (a CUDA GPU when torch sees one), cpu or cuda
     workers: int = 0  # batch-making threads (0: 1 on up to 4 cores, else half the cores, at most 8)
-    work_width: int = 160  # frames are cut (and footage downscaled) to this width before cropping
+    work_width: int = WORK_WIDTH  # frames are cut (and footage downscaled) to this width before cropping
     crop_frac: tuple[float, float] = (0.35, 0.7)
     hfov_deg: tuple[float, float] = (50.0, 80.0)
     pitch_deg: tuple[float, float] = (-10.0, 10.0)
@@ -275,7 +276,7 @@ class SingleTask(TrainTask):
         cfg = self.cfg
         onnx_path = export_onnx(self.model, run_dir / "model.onnx", self.size)
         card = {"name": f"sunnet-{cfg.model}", "input_size": self.size, "work_width": cfg.work_width,
-                "crops_per_frame_default": 32, "sun_loss": cfg.sun_loss,
+                "crops_per_frame_default": CROPS_PER_FRAME, "sun_loss": cfg.sun_loss,
                 "val_median_deg": summary["best_metrics"].get("val_median_deg", summary["best"]),
                 "val_score": summary["best"], "epochs": summary["epochs"],
                 "train_seconds": summary["train_seconds"], "crops_seen": summary["seen"],

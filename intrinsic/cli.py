@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from estimator.training import add_train_arguments
+from estimator.cli_args import add_train_arguments
 
 
 def register(sub, groups: dict) -> None:

@@ -152,7 +152,8 @@ def test_a_confident_cue_dominates_the_fusion():
     sun = _cue("visible_sun", truth, 1.5)
     f = fuse([net, sun])
     assert angular_error_deg(f.sun_world, truth) < 1.0
-    assert sun.weight > 0.99 and not f.uncertain and f.confidence > 0.8
+    assert f.cues[1].weight > 0.99 and not f.uncertain and f.confidence > 0.8
+    assert sun.weight == 0.0 and net.weight == 0.0  # the cues given are left alone: the result holds copies
     alone = fuse([network_cue(sun_vector(60.0, 200.0), "e2e", 30.0)])
     assert alone.uncertain and alone.confidence < f.confidence  # no physical cue: uncertain, in words
     assert any("no physical cue" in r for r in alone.reasons)
@@ -180,3 +181,55 @@ def test_pixel_rays_of_the_blob_rule_match_the_pinhole_model():
     # detect_sun_blob reports pixel centres; pixel_direction_camera is the estimators' one pinhole model
     d = pixel_direction_camera(80.0, 60.0, 160, 120, 60.0)
     assert np.allclose(d, [0, 0, -1])
+
+
+# ---------------------------------------------------------------------------------------------- glare
+
+
+def test_glare_points_at_the_clipped_sky_and_ignores_an_overcast_one():
+    from estimator.core.cues import gather_sky, glare_cue
+
+    R = camera_pose(30.0, 10.0)
+    img = _sky_frame()
+    img[8:26, 104:134] = 255  # a large, ragged glare in the sky, too big for a sun disc
+    img[8:12, 134:140] = 255
+    cue = glare_cue(gather_sky([img], [R], [60.0]))
+    assert cue.fired and cue.detail["frames_with_glare"] == 1
+    ys, xs = np.nonzero(np.all(img[:60] == 255, axis=-1))
+    toward = R @ pixel_direction_camera(xs.mean() + 0.5, ys.mean() + 0.5, 160, 120, 60.0)
+    assert angular_error_deg(cue.sun_world, toward) < 2.0  # where the clipped sky is, not the frame centre
+    assert angular_error_deg(cue.sun_world, R @ np.array([0.0, 0.0, -1.0])) > 10.0
+    assert 3.0 < cue.sigma_deg < 60.0  # a broad cue: wider than a disc, but it says where
+    assert not glare_cue(gather_sky([_sky_frame()], [R], [60.0])).fired  # nothing clipped
+    overcast = np.full((120, 160, 3), 255, np.uint8)
+    overcast[70:] = (80, 85, 80)  # blown out from edge to edge: says nothing of the sun
+    assert not glare_cue(gather_sky([overcast], [R], [60.0])).fired
+
+
+def test_fusing_twice_gives_the_same_answer_and_leaves_its_inputs_alone():
+    """apply_cues returns a new result: the network result and the cues it is given keep their frame, so a
+    second fusion of the same inputs (the calibration fuses each sequence once per setting) is the same."""
+    from types import SimpleNamespace
+
+    from estimator.core.four_stage import SequenceResult
+    from estimator.core.fusion import apply_cues
+    from estimator.core.geometry import elevation_azimuth
+
+    truth = sun_vector(25.0, 140.0)
+    L = camera_pose(0.0, 0.0)  # a static, unposed camera: the fusion works in the level frame L
+    net_world = L.T @ sun_vector(50.0, 120.0)  # the network's answer in the footage's world (the camera's)
+    el, az = elevation_azimuth(net_world)
+    res = SequenceResult(net_world.copy(), float(el), float(az), 5.0, [], method="e2e", timings={"network_s": 0.1})
+    footage = SimpleNamespace(static=True, poses=[np.eye(3)] * 3)
+    cues = [_cue("visible_sun", truth, 2.0), _cue("sky", truth, 8.0)]
+    kept = [c.sun_world.copy() for c in cues]
+    a = apply_cues(res, footage, cues=cues, network_sigma_deg=20.0)
+    b = apply_cues(res, footage, cues=cues, network_sigma_deg=20.0)
+    assert a is not res and res.method == "e2e" and res.confidence is None
+    assert np.allclose(res.sun_world, net_world)
+    assert all(np.allclose(c.sun_world, k) for c, k in zip(cues, kept)) and all(c.weight == 0 for c in cues)
+    assert np.allclose(a.sun_world, b.sun_world) and a.confidence == b.confidence
+    assert angular_error_deg(L @ a.sun_world, truth) < 1.0  # the fused sun, back in the footage's frame
+    assert a.method == "fused" and a.network_method == "e2e"
+    vis = next(c for c in a.cues if c.name == "visible_sun")
+    assert angular_error_deg(vis.sun_world, L.T @ truth) < 1e-6  # cues reported in the footage's frame

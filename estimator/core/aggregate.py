@@ -16,7 +16,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.distance import pdist
 
 from .errors import InputError
 from .geometry import angular_error_deg, as_unit
@@ -80,6 +79,8 @@ def mean_shift_mode(v: np.ndarray) -> np.ndarray:
 
     if len(v) < 3:
         return _mean_dir(v)
+    from scipy.spatial.distance import pdist  # here, not at import: scipy.spatial costs 0.2 s of start-up
+
     bw = float(np.median(pdist(v)))
     if bw < 1e-6:
         return _mean_dir(v)

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .defaults import CROPS_PER_FRAME, WORK_WIDTH  # noqa: F401  (re-exported)
 from .errors import InputError
 from .geometry import camera_pose, rotation_x, rotation_y
 

@@ -38,14 +38,14 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .crops import srgb_decode
+from .defaults import CLIP_LEVEL, WORK_WIDTH  # noqa: F401  (CLIP_LEVEL: an 8-bit value at or above it is clipped)
 from .geometry import camera_pose, pixel_direction_camera
 from .sky import XYZ_TO_SRGB, ZENITH_x, ZENITH_y, luminance, perez_coefficients
 
-CLIP_LEVEL = 250  # an 8-bit value at or above this is clipped
 SUN_MAX_RADIUS_DEG = 14.0  # a clipped sun blob (disc plus glare) is at most this big at ordinary exposures
 SUN_MIN_COMPACTNESS = 0.6  # blob area / area of its enclosing circle
 SUN_MIN_RADIUS_DEG = 0.75  # a sun's clipped core with its glare is never smaller at ordinary exposures
-SUN_MIN_PIXELS = 4  # at the working width (160 px): single clipped pixels are noise and JPEG ringing
+SUN_MIN_PIXELS = 4  # at the working width (WORK_WIDTH px): single clipped pixels are noise and JPEG ringing
 SUN_SIGMA_DEG = 2.0  # angular uncertainty of a detected sun
 SKY_MIN_SIGMA_DEG = 3.0
 GRID_N = 600  # candidate suns of the sky fit's coarse search and of the fusion (one grid: evaluated once)
@@ -234,7 +234,7 @@ def sky_mask(frame_u8: np.ndarray, dirs_world: np.ndarray | None = None) -> np.n
     lum = np.log(np.maximum(_linear_luminance(frame_u8), 1e-4))
     sm = ndimage.uniform_filter(lum, 3)
     gy, gx = np.gradient(sm)
-    grad = np.hypot(gx, gy) * (w / 160.0)  # per pixel at the estimators' working width
+    grad = np.hypot(gx, gy) * (w / WORK_WIDTH)  # per pixel at the estimators' working width
     clipped = np.all(img >= CLIP_LEVEL / 255.0, axis=-1)
     ok = (grad < 0.12) | clipped
     ok &= v > 0.3

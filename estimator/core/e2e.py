@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .crops import cut_crops, sample_crops
+from .crops import WORK_WIDTH, cut_crops, sample_crops
 from .errors import InputError, ModelError
 from .four_stage import FrameResult, SequenceResult
 from .geometry import angular_error_deg, camera_yaw_deg, elevation_azimuth, world_to_camera
@@ -161,7 +161,7 @@ class OnnxE2ENet:
         self.input_size, self.width = int(c["input_size"]), int(c["width"])
         self.crops_per_frame, self.frames = int(c["crops_per_frame"]), int(c["frames"])
         self.posenc, self.alpha = c.get("posenc", "cyclic"), float(c.get("alpha", 1.0))
-        self.work_width = int(c.get("work_width", 160))
+        self.work_width = int(c.get("work_width", WORK_WIDTH))
         self.codec = ParamCodec.from_dict(c["param_stats"])
 
     def predict(self, crops: np.ndarray, posenc: np.ndarray) -> np.ndarray:

@@ -19,12 +19,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .aggregate import aggregate
-from .crops import cut_crops, sample_crops
+from .crops import CROPS_PER_FRAME, WORK_WIDTH, cut_crops, sample_crops
 from .errors import InputError
 from .geometry import angular_error_deg, camera_to_world, elevation_azimuth
 
-DEFAULT_CROPS = 32
-DEFAULT_WORK_WIDTH = 160
+DEFAULT_CROPS = CROPS_PER_FRAME
+DEFAULT_WORK_WIDTH = WORK_WIDTH
 
 
 @dataclass

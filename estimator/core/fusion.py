@@ -16,11 +16,12 @@ physical cue fired, when two fired cues disagree beyond their widths, or when th
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from .cues import GRID_MIN_ELEVATION_DEG, GRID_N, Cue, candidate_directions, cap_directions, vmf_loglik
+from .defaults import CROPS_PER_FRAME
 
 NETWORK_SIGMA_DEG = {"four-stage": 40.0, "e2e": 30.0}  # defaults; the fusion card's calibrated widths win
 OUTLIER = {"network": 0.05, "visible_sun": 0.2, "glare": 0.3, "sky": 0.25}  # chance that a fired cue is wrong
@@ -85,7 +86,8 @@ def _support(active: list[Cue], n_grid: int):
 
 
 def fuse(cues: list[Cue], n_grid: int = GRID_N) -> Fused:
-    """Fused sun, confidence and ``uncertain`` from cues (at least one must have fired)."""
+    """Fused sun, confidence and ``uncertain`` from cues (at least one must have fired). The cues given are
+    left as they are: ``Fused.cues`` holds copies with their ``weight`` set."""
     active = [c for c in cues if c.fired and c.loglik is not None]
     if not active:
         raise ValueError("fuse: no cue fired")
@@ -108,8 +110,7 @@ def fuse(cues: list[Cue], n_grid: int = GRID_N) -> Fused:
     conf = float(np.sum(p[ang <= np.radians(CONFIDENCE_RADIUS_DEG)]))
     # each cue's weight: its share of the precision at the fused sun
     prec = np.array([1.0 / max(c.sigma_deg, 0.5) ** 2 for c in active])
-    for c, w in zip(active, prec / prec.sum()):
-        c.weight = float(w)
+    weights = {id(c): float(w) for c, w in zip(active, prec / prec.sum())}
     reasons = []
     physical = [c for c in active if c.name != "network"]
     if not physical:
@@ -128,7 +129,8 @@ def fuse(cues: list[Cue], n_grid: int = GRID_N) -> Fused:
             f"the cues leave the sun uncertain (only {100 * conf:.0f} % probability of being within "
             f"{CONFIDENCE_RADIUS_DEG:.0f} deg)"
         )
-    return Fused(best, rms, conf, bool(reasons), reasons, list(cues))
+    weighted = [replace(c, weight=weights.get(id(c), 0.0)) for c in cues]
+    return Fused(best, rms, conf, bool(reasons), reasons, weighted)
 
 
 def cue_poses(footage) -> tuple[list[np.ndarray], np.ndarray]:
@@ -157,8 +159,9 @@ def physical_cues(footage, seed: int = 0, sky_temperature: float = 1.0) -> list[
 
 def apply_cues(result, footage, seed: int = 0, network_sigma_deg: float | None = None, cues=None):
     """Fuse a network's :class:`estimator.core.four_stage.SequenceResult` with the physical cues (``cues`` from
-    :func:`physical_cues`, computed here when not given); returns the same result, its sun replaced by the
-    fused one and ``confidence``, ``uncertain`` and ``cues`` filled in."""
+    :func:`physical_cues`, computed here when not given); returns a new result, the network's sun replaced by
+    the fused one and ``confidence``, ``uncertain`` and ``cues`` filled in. Neither ``result`` nor ``cues``
+    is changed, so the same network result and cues can be fused again (the calibration does, per setting)."""
     import time
 
     from .geometry import elevation_azimuth
@@ -170,18 +173,14 @@ def apply_cues(result, footage, seed: int = 0, network_sigma_deg: float | None =
     net = network_cue(R_f @ np.asarray(result.sun_world), result.method, network_sigma_deg)
     fused = fuse([net, *cues])
     sun = R_f.T @ fused.sun_world
-    for c in fused.cues:  # report every cue in the footage's world frame
-        if c.sun_world is not None:
-            c.sun_world = R_f.T @ c.sun_world
+    world_cues = [c if c.sun_world is None else replace(c, sun_world=R_f.T @ c.sun_world)
+                  for c in fused.cues]  # every cue reported in the footage's world frame
     el, az = elevation_azimuth(sun)
-    result.sun_world, result.elevation_deg, result.azimuth_deg = sun, float(el), float(az)
-    result.confidence, result.uncertain = fused.confidence, fused.uncertain
-    result.uncertain_reasons, result.cues = fused.reasons, fused.cues
-    result.expected_error_deg = fused.expected_error_deg
-    result.network_method = result.method
-    result.method = "fused"
-    result.timings = {**result.timings, "cues_s": t1 - t0, "fusion_s": time.perf_counter() - t1}
-    return result
+    return replace(
+        result, sun_world=sun, elevation_deg=float(el), azimuth_deg=float(az), confidence=fused.confidence,
+        uncertain=fused.uncertain, uncertain_reasons=fused.reasons, cues=world_cues,
+        expected_error_deg=fused.expected_error_deg, network_method=result.method, method="fused",
+        timings={**result.timings, "cues_s": t1 - t0, "fusion_s": time.perf_counter() - t1})
 
 
 def fusion_settings() -> dict:
@@ -217,7 +216,7 @@ def plan_method(method: str, model_kind: str | None = None, network: str | None 
     return method, False
 
 
-def run_estimate(footage, network: str, model, fused: bool, seed: int = 0, crops: int = 32, progress=None):
+def run_estimate(footage, network: str, model, fused: bool, seed: int = 0, crops: int | None = None, progress=None):
     """The one estimate that the CLI and the add-on run: the network's sequence estimate, then (fused) the
     physical cues and their fusion. ``progress(done, total)`` is called per frame (four-stage) or once."""
     from .e2e import estimate_sequence_e2e
@@ -228,11 +227,11 @@ def run_estimate(footage, network: str, model, fused: bool, seed: int = 0, crops
         if progress:
             progress(1, 1)
     else:
-        res = estimate_sequence(footage, model, crops, seed, progress)
+        res = estimate_sequence(footage, model, crops or CROPS_PER_FRAME, seed, progress)
     if fused:
         settings = fusion_settings()
         cues = physical_cues(footage, seed, settings["sky_temperature"])
-        apply_cues(res, footage, seed, settings["network_sigma_deg"].get(network), cues)
+        res = apply_cues(res, footage, seed, settings["network_sigma_deg"].get(network), cues)
     return res
 
 

@@ -39,31 +39,46 @@ def fusion_card() -> dict:
         raise ModelError(f"{card}: unreadable fusion card ({exc})") from exc
 
 
+DEFAULT_METHODS = ("fused", "e2e", "four-stage")  # what a fusion card's ``default_method`` may name
+
+
+def method_score_deg(figures: dict) -> float:
+    """The shipping rule's score of one method's figures (lower is better): the mean of the median and the
+    mean sequence error in degrees. The median alone of a hundred sequences jumps by degrees between close
+    settings; the mean alone is ruled by a few sequences that every method gets wrong."""
+    return 0.5 * (float(figures["median"]) + float(figures["mean"]))
+
+
+def choose_default_method(validation_figures: dict, fused_key: str = "fused (e2e)") -> str:
+    """The rule that picks what ``--method auto`` runs, from the *validation* figures of a fusion card (the
+    test split is reported, never chosen on): the method of :data:`DEFAULT_METHODS` with the lowest
+    :func:`method_score_deg`; ``fused`` is scored by the fusion with the card's network (``fused_key``). A
+    method must also beat the naive rule where the card has it, or it is not eligible; a tie goes to the
+    method listed first. ``ModelError`` when no method is eligible: then nothing should ship as the default."""
+    keys = {"fused": fused_key, "e2e": "e2e", "four-stage": "four-stage"}
+    naive = validation_figures.get("naive rule")
+    bar = method_score_deg(naive) if naive and naive.get("n") else float("inf")
+    scored = []
+    for rank, method in enumerate(DEFAULT_METHODS):
+        figs = validation_figures.get(keys[method]) or {}
+        if figs.get("n") and "median" in figs and "mean" in figs and method_score_deg(figs) < bar:
+            scored.append((method_score_deg(figs), rank, method))
+    if not scored:
+        raise ModelError("no method's validation figures beat the naive rule: no default to ship")
+    return min(scored)[2]
+
+
 def auto_method() -> str:
-    """``--method auto``: ``fused`` when the fusion card (``assets/fusion.json``) records test figures in
-    which the fused estimator's median beats both networks alone; otherwise the network choice below."""
-    figs = fusion_card().get("test_figures") or {}
-    if figs:
-        fused = [v["median"] for k, v in figs.items() if k.startswith("fused") and "median" in v]
-        nets = [figs[k]["median"] for k in ("four-stage", "e2e") if "median" in figs.get(k, {})]
-        if fused and nets and min(fused) < min(nets):
-            return "fused"
-    return auto_network()
-
-
-def auto_network() -> str:
-    """The end-to-end model when it ships and its card's test figures (``test``, written by ``sunlit eval
-    estimator --method fused --record-fusion-card test``) show a lower median error than the four-stage
-    card's for both moving and static cameras, so that auto never trades a loss on one kind of footage for a
-    gain on another; otherwise four-stage. Without test figures in both cards: four-stage."""
-    fs, e2e = shipped_model("four-stage"), shipped_model("e2e")
-    if e2e is None or fs is None:
-        return "four-stage" if fs is not None or e2e is None else "e2e"
-    a, b = (model_card(p).get("test", {}).get("by_group", {}) for p in (e2e, fs))
-    kinds = [k for k in ("moving camera", "static camera") if k in a and k in b] or [k for k in ("all",) if k in a and k in b]
-    if not kinds:
-        return "four-stage"
-    return "e2e" if all(a[k]["median"] < b[k]["median"] for k in kinds) else "four-stage"
+    """``--method auto``: the ``default_method`` that the fusion card (``assets/fusion.json``) names, chosen
+    on validation by :func:`choose_default_method` when the card was proposed and committed by a person.
+    Without such a card: the four-stage network where it ships, else e2e. A named network that does not ship
+    falls back the same way."""
+    name = fusion_card().get("default_method")
+    if name is not None and name not in DEFAULT_METHODS:
+        raise ModelError(f"{fusion_card_path()}: default_method {name!r} is not one of {', '.join(DEFAULT_METHODS)}")
+    if name == "fused" or (name and shipped_model(name) is not None):
+        return name
+    return "four-stage" if shipped_model("four-stage") is not None or shipped_model("e2e") is None else "e2e"
 
 
 def model_method(path: str | Path) -> str:
@@ -76,12 +91,11 @@ def model_method(path: str | Path) -> str:
     return "e2e" if model_card(path).get("kind") == "e2e" else "four-stage"
 
 
-WORK_WIDTH = 160  # frames are downscaled to this width before cropping, unless a model's card says otherwise
-CROPS_PER_FRAME = 32  # the four-stage default
+from .defaults import CROPS_PER_FRAME, WORK_WIDTH  # noqa: E402, F401  (written once, in defaults.py)
 
 
 def card_work_width(model) -> int:
-    """The width a model's frames are cut to (its card's ``work_width``; 160 for the shipped models)."""
+    """The width a model's frames are cut to (its card's ``work_width``; ``WORK_WIDTH`` for the shipped models)."""
     return int((getattr(model, "card", None) or {}).get("work_width", WORK_WIDTH))
 
 
