@@ -1,8 +1,9 @@
 """``sunlit demo``: the main job on built-in defaults.
 
 1. render a short synthetic sequence with a known sun (datagen, Blender);
-2. estimate the sun from its frames and poses with the default method (``--method auto``: the shipped
-   network, ONNX Runtime, fused with the physical cues where the fusion card's test figures say so);
+2. estimate the sun from its frames and poses with the default method (``--method auto``: the method that
+   the shipped fusion card names, chosen on validation footage: a shipped network with ONNX Runtime, fused
+   with the physical cues);
 3. print the estimate, the truth and the error;
 4. write a picture of the per-frame estimates and the result on the sky dome, next to the frames.
 """
@@ -12,8 +13,12 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+# The sun stands 20 to 45 deg high: high enough to light the street, low enough that its azimuth means
+# something (a sun near the zenith has almost none, and the first picture a user sees could not show whether
+# the tool works). tests/test_estimate_cli.py bounds the demo's error.
 DEMO_CONFIG = """\
 scene: {kind: realistic}
+sun: {elevation_deg: [20.0, 45.0]}
 output: {kind: sequence, frames: 8, path: pan}
 image: {width: 320, height: 240, samples: 16, denoise: true, normal: false, depth: false, filter_width_px: 1.5}
 """

@@ -31,7 +31,8 @@ def register(sub, groups: dict) -> None:
                    help="four-stage (Sec. 4.2.1), e2e (the Transformer of Sec. 4.2.2, which also estimates the "
                         "Lalonde-Matthews sky), fused (a network plus the physical cues: the visible sun and a "
                         "Preetham fit of the sky, with a confidence and an 'uncertain' flag) or auto (default: "
-                        "the fused estimator where its test figures beat the networks alone, see docs/cues.md)")
+                        "the method that the shipped fusion card names as its default, chosen on validation "
+                        "footage; see docs/cues.md)")
     e.add_argument("--network", choices=["four-stage", "e2e"],
                    help="fused: the network whose vote the cues are fused with (default: the fusion card's)")
     e.add_argument("--model", help="model file: .onnx (ONNX Runtime) or a training checkpoint .pt (torch); "
@@ -100,9 +101,11 @@ def register(sub, groups: dict) -> None:
                     help="run the sequences as Ray tasks (the sunlit[ray] extra); without ADDRESS a local Ray "
                          "instance is started, with one the cluster is joined (same figures either way)")
     ve.add_argument("--record-fusion-card", choices=["validation", "test"],
-                    help="with --method fused: write this split's figures into the fusion card "
-                         "(estimator/assets/fusion.json) and each network's into its model card; validation "
-                         "needs --calibrate; --method auto compares the test figures only")
+                    help="with --method fused: propose the fusion card and each network's card with this "
+                         "split's figures (validation, with --calibrate, also chooses the calibration and the "
+                         "default method; test chooses nothing): written beside the report as proposed-*.json "
+                         "with the difference from the shipped cards printed; shipping one is copying it over "
+                         "estimator/assets/ and committing it")
     ve.set_defaults(func=cmd_eval_estimator)
 
 

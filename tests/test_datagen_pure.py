@@ -75,6 +75,37 @@ def test_every_committed_estimator_recipe_loads():
     assert train_single.load_train_config(folder / "finetune-compact-v2-seed1.yaml").seed == 1
 
 
+def test_recipes_start_from_the_recorded_lineage_and_never_from_docs():
+    """Fine-tunes start from files beside the assets whose bytes SHA256SUMS records, not from report folders:
+    the docs are no build input, and a recipe gives the same run after newer networks ship."""
+    import hashlib
+
+    from estimator import train_e2e, train_single
+
+    root = Path(__file__).resolve().parents[1]
+    sums = {}
+    for f in (root / "estimator" / "assets").rglob("SHA256SUMS"):
+        for line in f.read_text().splitlines():
+            digest, name = line.split()
+            sums[(f.parent / name).resolve()] = digest
+    starts = set()
+    for p in sorted((root / "estimator" / "recipes").glob("*.yaml")):
+        if "panoramas" in p.name or "sequences" in p.name:
+            continue
+        cfg = (train_e2e if "e2e" in p.name else train_single).load_train_config(p)
+        if cfg.init_from:
+            assert not cfg.init_from.startswith("docs/"), (p.name, cfg.init_from)
+            assert cfg.init_from.startswith("estimator/assets/lineage/") or cfg.init_from.startswith(
+                "estimator/assets/v1/"), (p.name, cfg.init_from)  # never the shipped files, which change
+            path = (root / cfg.init_from).resolve()
+            assert path in sums, (p.name, cfg.init_from)
+            assert hashlib.sha256(path.read_bytes()).hexdigest() == sums[path]
+            assert path.with_suffix(".json").is_file()  # init_from needs the card beside the weights
+            starts.add(path.name)
+    assert {"sunnet-finetune-v2.onnx", "e2e-soup-v2.onnx", "sunnet-compact.onnx", "e2e-compact.onnx"} <= starts
+    assert not list((root / "docs").rglob("*.onnx"))  # candidate weights left the tree
+
+
 def test_resolved_config_roundtrips():
     cfg = load_config(preset="realistic")
     assert cfgmod.from_dict(RenderConfig, cfgmod.to_dict(cfg)) == cfg

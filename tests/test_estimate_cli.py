@@ -1,8 +1,16 @@
-"""``sunlit estimate`` end to end on small real footage, and its bad-input paths (tier 3)."""
+"""``sunlit estimate`` end to end on small real footage, and its bad-input paths (tier 3).
 
+Most runs go through the command line's ``main`` in this process (the parser, the checks, the output files
+and the messages, without paying Python's start-up per run); one test runs the installed-style
+``python -m estimator.cli`` as a user does."""
+
+import contextlib
+import io
 import json
 import subprocess
 import sys
+from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -11,6 +19,16 @@ from synthetic import sequence
 from estimator.core.geometry import angular_error_deg
 
 CLI = [sys.executable, "-m", "estimator.cli", "estimate"]
+FOOTAGE = Path(__file__).with_name("data") / "footage" / "seq_000000"  # a validation-recipe render, seed 90000
+# the shipped default's error on FOOTAGE at the commit that shipped the fusion card (tests/test_accuracy.py)
+DEFAULT_ERROR_DEG, MARGIN_DEG = 23.4, 3.0  # the sun overhead is 27.9 deg off, the naive rule 50.1
+# FOOTAGE's first frame alone, unposed: 40.5 deg off at that commit. Worse than posed footage (and than "straight
+# up in the camera", 27.9 deg off): one view of a sky with no sun in it says little. A frame error (the answer
+# left in the level frame the cues use) would put it about 90 deg off.
+STATIC_BOUND_DEG = 40.5 + 5.0
+# `sunlit demo` (seed 7): the truth 44.6 deg high, the default 20.4 deg off when the sun range was set; the sun
+# overhead would be 45.4 deg off. A fresh render differs within Cycles' noise, hence the wider margin.
+DEMO_ERROR_DEG, DEMO_MARGIN_DEG = 20.4, 10.0
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +51,17 @@ def seq(tmp_path_factory):
 
 
 def run(args):
-    return subprocess.run(CLI + [str(a) for a in args], capture_output=True, text=True)
+    """``sunlit estimate ARGS`` through :func:`estimator.cli.main`: (returncode, stdout, stderr)."""
+    from estimator.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(["estimate", *[str(a) for a in args]])
+    return SimpleNamespace(returncode=code, stdout=out.getvalue(), stderr=err.getvalue())
+
+
+def _truth(poses_file: Path) -> np.ndarray:
+    return np.asarray(json.loads(poses_file.read_text())["sun_world"])
 
 
 def test_estimate_with_poses_writes_contract_json(seq, tiny_model, tmp_path):
@@ -72,21 +100,59 @@ def test_static_camera_single_image_and_video(seq, tiny_model, tmp_path):
     assert len(json.loads((tmp_path / "v.json").read_text())["frames"]) == 5
 
 
-def test_shipped_model_is_the_default_and_plots(seq, tmp_path):
-    folder, truth = seq
-    r = run([folder, "--poses", folder / "poses.json", "--json", tmp_path / "d.json", "--plot", tmp_path / "d.png"])
+def test_the_default_finds_the_known_sun_of_committed_footage(tmp_path):
+    """The command a user runs, as a user runs it, on footage whose sun is known: the shipped default must
+    land within its recorded error (plus a margin), which neither the sun overhead nor the naive rule does."""
+    poses = FOOTAGE / "poses.json"
+    cmd = CLI + [str(FOOTAGE), "--poses", str(poses), "--json", str(tmp_path / "d.json"), "--plot", str(tmp_path / "d.png")]
+    r = subprocess.run(cmd, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     js = json.loads((tmp_path / "d.json").read_text())
     from estimator.core.fusion import plan_method
+    from estimator.evaluate import naive_rule
+    from estimator.footage import load_footage
 
-    network, fused = plan_method("auto")  # what the shipped cards make the default
+    network, fused = plan_method("auto")  # what the shipped fusion card names as the default
     assert js["method"] == ("fused" if fused else network)
     assert js["model"].startswith("e2e" if network == "e2e" else "sunnet")
+    truth = _truth(poses)
+    err = float(angular_error_deg(js["sun_world"], truth))
+    bound = DEFAULT_ERROR_DEG + MARGIN_DEG
+    assert err <= bound, err
+    fo = load_footage(FOOTAGE, poses, warn=lambda m: None)
+    for baseline in (np.array([0.0, 0.0, 1.0]), naive_rule(fo.frames, fo.poses, fo.hfovs)):
+        assert float(angular_error_deg(baseline, truth)) > bound  # the bound tells the tool from a guess
+    assert f"elevation {js['elevation_deg']:.1f} deg" in r.stdout
     if fused:
         assert 0 <= js["confidence"] <= 1 and isinstance(js["uncertain"], bool)
         assert set(js["cues"]) == {"network", "visible_sun", "glare", "sky"}
         assert js["network_method"] == network and "confidence" in r.stdout
     assert (tmp_path / "d.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_fused_estimation_of_unposed_static_footage(tmp_path):
+    """No poses: a static camera, the world is the first frame's camera frame, and the cues read the frames as
+    if the camera were level. The fused answer must come back in that camera frame, near the known sun seen
+    from the first frame's camera (the footage's camera is not level, so the bound is looser)."""
+    import shutil
+
+    static = tmp_path / "static"
+    static.mkdir()
+    first = json.loads((FOOTAGE / "poses.json").read_text())
+    for k in range(4):  # the first frame four times: a locked-off camera
+        shutil.copy(FOOTAGE / first["frames"][0]["image"], static / f"frame_{k:02d}.png")
+    r = run([static, "--hfov", first["hfov_deg"], "--method", "fused", "--json", tmp_path / "s.json"])
+    assert r.returncode == 0, r.stderr
+    assert "static" in r.stderr and "first frame's camera frame" in r.stdout
+    js = json.loads((tmp_path / "s.json").read_text())
+    assert js["method"] == "fused" and set(js["cues"]) == {"network", "visible_sun", "glare", "sky"}
+    R0 = np.asarray(first["frames"][0]["R_world_from_camera"])
+    truth_camera = R0.T @ _truth(FOOTAGE / "poses.json")
+    err = float(angular_error_deg(js["sun_world"], truth_camera))
+    assert err < STATIC_BOUND_DEG, err
+    assert float(angular_error_deg(js["sun_world"], R0.T @ np.array([0.0, 0.0, 1.0]))) > 5.0  # not the zenith
+    for f in js["frames"]:  # static: every frame's world is its camera
+        assert angular_error_deg(f["sun_camera"], f["sun_world"]) < 1e-6
 
 
 @pytest.mark.slow
@@ -100,6 +166,10 @@ def test_demo_runs_on_defaults(tmp_path):
     js = json.loads((tmp_path / "demo/estimate.json").read_text())
     truth, est = np.asarray(js["truth_sun_world"]), np.asarray(js["sun_world"])
     assert abs(js["error_deg"] - float(angular_error_deg(est, truth))) < 1e-6 and len(js["frames"]) == 8
+    elevation = float(np.degrees(np.arcsin(truth[2])))
+    assert 15.0 <= elevation <= 50.0, elevation  # a sun whose azimuth means something
+    assert js["error_deg"] <= DEMO_ERROR_DEG + DEMO_MARGIN_DEG, js["error_deg"]
+    assert js["error_deg"] < 90.0 - elevation  # better than the sun straight overhead
     assert (tmp_path / "demo/estimate.png").stat().st_size > 10_000
 
 

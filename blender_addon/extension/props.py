@@ -18,8 +18,7 @@ class SunlitSceneProps(bpy.types.PropertyGroup):
     frame_start: IntProperty(name="Start", default=0, description="First frame to sample (0: the clip's first)")
     frame_end: IntProperty(name="End", default=0, description="Last frame to sample (0: the clip's last)")
     method: EnumProperty(name="Method", default="auto", items=[
-        ("auto", "Auto", "The fused estimator where its test figures beat the networks alone, else the better "
-                         "network"),
+        ("auto", "Auto", "The default that the shipped fusion card names (chosen on validation footage)"),
         ("fused", "Fused", "A network plus the physical cues (the visible sun, the glare, a fit of the sky's "
                            "gradient), with a confidence and an 'uncertain' warning"),
         ("four-stage", "Four-stage", "Crops, single-image network, spatial and temporal aggregation (Sec. 4.2.1)"),

@@ -8,5 +8,5 @@
 # first fine-tune's learning rate: the output has to move, not just settle. It shipped (docs/results.md):
 # 22 minutes of training on a free 2-core CPU (`make decoupled-v2`).
 base: finetune-compact-v2.yaml
-init_from: docs/eval/models-v2-candidate/sunnet-finetune-v2.onnx
+init_from: estimator/assets/lineage/sunnet-finetune-v2.onnx
 sun_loss: decoupled

@@ -7,5 +7,5 @@
 # card records the sha256) at the fine-tune's learning rates. It shipped (docs/results.md): 27.7 minutes of
 # training on a free 2-core CPU (`make decoupled-v2`).
 base: finetune-e2e-compact-v2.yaml
-init_from: docs/eval/models-v2-candidate/e2e-soup-v2.onnx
+init_from: estimator/assets/lineage/e2e-soup-v2.onnx
 sun_loss: decoupled
