@@ -19,25 +19,50 @@ from estimator.footage import load_footage
 pytestmark = pytest.mark.slow  # Blender, training or the add-on: left out of `make test-fast`
 
 FOOTAGE = Path(__file__).with_name("data") / "footage"
-MARGIN_DEG = 10.0
-# measured at the commits that shipped both networks trained with the decoupled sun loss and the fusion
-# calibrated on 96 validation sequences (median, max over the four sequences), degrees. Before them: four-stage
-# 62.9 / 75.3, e2e 43.8 / 59.6, fused 30.9 / 43.7; the four-stage network's worst sequence is now worse
-# (104.1: an answer that no longer hedges toward the zenith can land on the wrong side of the sky).
-MEASURED = {"four-stage": (56.8, 104.1), "e2e": (39.3, 53.7), "fused": (21.6, 41.2)}
+# Each method's error per sequence (seq_000000 to seq_000003), degrees, measured at the commits that shipped both
+# networks trained with the decoupled sun loss and the fusion calibrated on 96 validation sequences (medians:
+# four-stage 56.8, e2e 39.3, fused 21.6). Before them: four-stage 62.9 / 75.3 (median / max), e2e 43.8 / 59.6,
+# fused 30.9 / 43.7.
+MEASURED = {"four-stage": (80.6, 22.7, 32.9, 104.1), "e2e": (24.0, 25.3, 53.3, 53.7), "fused": (23.4, 19.9, 3.6, 41.2)}
+# What the bounds must reject on the same footage: the sun straight overhead is (27.9, 88.0, 52.7, 71.0) deg off,
+# the naive rule (the clipped pixels' centroid, else 20 deg up due north) (50.1, 19.6, 0.1, 106.3).
+# A margin per sequence: the estimators are deterministic for a seed, so a change beyond it is a change of the
+# model or the fusion. The four-stage network alone is weak on this footage (the naive rule beats it on three
+# of the four sequences; it wins only on seq_000003, by 2.2 deg), so its margin is tight: a bound loose enough
+# to pass the naive rule would accept no information at all.
+MARGIN_DEG = {"four-stage": 1.5, "e2e": 10.0, "fused": 10.0}
+
+
+def _footage():
+    for seq in sorted(FOOTAGE.glob("seq_*")):
+        truth = np.asarray(json.loads((seq / "poses.json").read_text())["sun_world"])
+        yield seq, truth
 
 
 def _errors(network: str, fused: bool) -> list[float]:
     model = load_e2e_model(None) if network == "e2e" else load_model(None)
     out = []
-    for seq in sorted(FOOTAGE.glob("seq_*")):
-        fo = load_footage(
-            seq, seq / "poses.json", work_width=card_work_width(model), warn=lambda m: None
-        )
-        truth = np.asarray(json.loads((seq / "poses.json").read_text())["sun_world"])
+    for seq, truth in _footage():
+        fo = load_footage(seq, seq / "poses.json", work_width=card_work_width(model), warn=lambda m: None)
         res = run_estimate(fo, network, model, fused, seed=0)
         out.append(float(angular_error_deg(res.sun_world, truth)))
     return out
+
+
+def _within(err, method) -> bool:
+    return all(e <= m + MARGIN_DEG[method] for e, m in zip(err, MEASURED[method])) and (
+        np.median(err) <= np.median(MEASURED[method]) + MARGIN_DEG[method])
+
+
+def _baselines() -> dict:
+    from estimator.evaluate import naive_rule
+
+    zenith, naive = [], []
+    for seq, truth in _footage():
+        fo = load_footage(seq, seq / "poses.json", warn=lambda m: None)
+        zenith.append(float(angular_error_deg(np.array([0.0, 0.0, 1.0]), truth)))
+        naive.append(float(angular_error_deg(naive_rule(fo.frames, fo.poses, fo.hfovs), truth)))
+    return {"sun overhead": zenith, "naive rule": naive}
 
 
 @pytest.mark.parametrize("method", ["four-stage", "e2e", "fused"])
@@ -45,6 +70,6 @@ def test_shipped_models_keep_their_accuracy(method):
     assert len(list(FOOTAGE.glob("seq_*"))) == 4
     network, fused = (plan_method("fused")) if method == "fused" else (method, False)
     err = _errors(network, fused)
-    med, worst = MEASURED[method]
-    assert np.median(err) <= med + MARGIN_DEG, err
-    assert max(err) <= worst + MARGIN_DEG, err
+    assert _within(err, method), err
+    for name, base in _baselines().items():  # the bound tells a model from a guess
+        assert not _within(base, method), (method, name, base)

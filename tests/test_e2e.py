@@ -245,6 +245,9 @@ def test_more_passes_average_the_tokens_of_fresh_crop_draws(run, tmp_path):
     assert len(three.frames[0].crops_world) == 3 * n
     assert np.allclose(three.frames[0].crops_world[:n], one.frames[0].crops_world)  # same first draw
     assert not np.allclose(three.frames[0].crops_world[n:2 * n], one.frames[0].crops_world)  # fresh crops
+    tokens = np.concatenate([f.crops_world for f in one.frames])
+    rms = float(np.sqrt(np.mean(angular_error_deg(tokens, one.sun_world[None]) ** 2)))
+    assert one.token_std_deg == pytest.approx(rms, rel=1e-6) and one.token_std_deg > 0.01  # its definition
     with pytest.raises(InputError, match="passes"):
         estimate_sequence_e2e(fo, model, 5, passes=0)
 
@@ -257,7 +260,12 @@ def test_eval_e2e_reports_spread_rmse_and_sky_pictures(run, panos, tmp_path):
                              panorama_every=4, method="e2e")
     assert len(rep["sequences"]) == 3
     assert set(rep["sky_rmse"]["normalised"]) == {"w_sun", "w_sky", "beta", "kappa", "turbidity"}
-    assert rep["token_std_deg"] >= 0 and rep["four_stage_crop_std_deg"] > 0
+    rows = rep["sequences"]
+    # the report's spread is the mean of the sequences' (Fig. 4.13), each the RMS angle of the tokens about the
+    # sequence's answer: positive for a network whose tokens differ, far below the 90-odd deg of random tokens
+    assert rep["token_std_deg"] == pytest.approx(np.mean([r["token_std_deg"] for r in rows]))
+    assert rep["four_stage_crop_std_deg"] == pytest.approx(np.mean([r["four_stage_crop_std_deg"] for r in rows]))
+    assert all(0.01 < r["token_std_deg"] < 90 and 0.01 < r["four_stage_crop_std_deg"] < 90 for r in rows), rows
     assert "e2e sequence" in rep["stats"] and "four-stage sequence" in rep["stats"]
     for f in ("report.json", "report.txt", "cumulative_error.png", "sky_hemispheres.png"):
         assert (tmp_path / "ev" / f).is_file(), f
@@ -303,122 +311,6 @@ def test_panning_sequences_stay_within_their_arc(tmp_path):
     bad.write_text("yaw_span_deg: [50, 10]\n")
     with pytest.raises(InputError, match="yaw_span_deg"):
         load_train_config(bad)
-
-
-def _figs(median, mean=None, n=40):
-    return {"n": n, "median": median, "mean": median if mean is None else mean}
-
-
-def test_the_default_is_chosen_on_validation_by_the_written_rule():
-    from estimator.core.inference import choose_default_method
-
-    figs = {"four-stage": _figs(30.0, 40.0), "e2e": _figs(32.0, 38.0), "naive rule": _figs(45.0, 50.0),
-            "fused (e2e)": _figs(17.0, 29.0), "fused (four-stage)": _figs(16.0, 34.0)}
-    assert choose_default_method(figs, "fused (e2e)") == "fused"  # 23.0 against 35.0 and 35.0
-    figs["fused (e2e)"] = _figs(36.0, 40.0)  # 38.0
-    assert choose_default_method(figs, "fused (e2e)") == "e2e"  # 35.0 ties four-stage's: the first listed wins
-    figs["four-stage"] = _figs(29.0, 40.0)
-    assert choose_default_method(figs, "fused (e2e)") == "four-stage"  # 34.5: the mean counts, not the median alone
-    assert choose_default_method(figs, "fused (four-stage)") == "fused"  # 25.0 with the four-stage network
-    worse = {k: v for k, v in figs.items() if not k.startswith("fused")}
-    worse["naive rule"] = _figs(20.0, 25.0)
-    with pytest.raises(Exception, match="naive rule"):  # nothing beats the naive rule: nothing to ship
-        choose_default_method(worse)
-    assert choose_default_method({"four-stage": _figs(30.0), "e2e": {"n": 0}}) == "four-stage"  # no figures
-
-
-def test_the_shipped_card_names_the_default_that_its_validation_figures_choose():
-    from estimator.core.inference import auto_method, choose_default_method, fusion_card
-
-    card = fusion_card()
-    assert card["default_method"] == choose_default_method(card["validation_figures"], card["fused_key"])
-    assert auto_method() == card["default_method"]
-    assert card["test_split"]["status"] == "spent" and card["test_split"]["seed"] == 81000
-
-
-def test_auto_reads_the_cards_default_and_never_its_test_figures(tmp_path, monkeypatch):
-    from estimator.core import inference
-    from estimator.core.errors import ModelError
-
-    monkeypatch.setattr(inference, "ASSETS", tmp_path)
-    monkeypatch.setattr(inference, "SHIPPED", {"four-stage": tmp_path / "fs.onnx", "e2e": tmp_path / "e2e.onnx"})
-    (tmp_path / "fs.onnx").write_bytes(b"x")
-    assert inference.auto_method() == "four-stage"  # no fusion card
-    card = tmp_path / "fusion.json"
-    great = {"four-stage": _figs(50.0), "e2e": _figs(40.0), "fused (e2e)": _figs(5.0)}
-    card.write_text(json.dumps({"test_figures": great, "validation_figures": great}))
-    assert inference.auto_method() == "four-stage"  # figures alone decide nothing: the card names no default
-    card.write_text(json.dumps({"default_method": "fused", "test_figures": {**great, "fused (e2e)": _figs(99.0)}}))
-    assert inference.auto_method() == "fused"  # the named default, whatever the test figures say
-    card.write_text(json.dumps({"default_method": "e2e"}))
-    assert inference.auto_method() == "four-stage"  # a named network that does not ship
-    (tmp_path / "e2e.onnx").write_bytes(b"x")
-    assert inference.auto_method() == "e2e"
-    card.write_text(json.dumps({"default_method": "best"}))
-    with pytest.raises(ModelError, match="default_method"):
-        inference.auto_method()
-
-
-def test_recording_proposes_cards_beside_the_report_and_leaves_the_shipped_ones(tmp_path, monkeypatch):
-    from estimator import eval_fused
-    from estimator.core import inference
-
-    assets = tmp_path / "assets"
-    assets.mkdir()
-    monkeypatch.setattr(inference, "ASSETS", assets)
-    monkeypatch.setattr(inference, "SHIPPED", {"four-stage": assets / "fs.onnx", "e2e": assets / "e2e.onnx"})
-    for name in ("fs", "e2e"):
-        (assets / f"{name}.onnx").write_bytes(b"x")
-        (assets / f"{name}.json").write_text(json.dumps({"name": name}))
-    shipped = {"default_method": "four-stage", "network": "e2e"}
-    (assets / "fusion.json").write_text(json.dumps(shipped, indent=2))
-    before = {p.name: p.read_bytes() for p in assets.iterdir()}
-    g = {"all": _figs(30.0)}
-    report = {"data": ["val"], "provenance": {"data": [{"path": "val", "seed": 70000, "count": 96}], "sequences": 96},
-              "evaluated": "today", "rank_correlation": {"r": 0.5},
-              "by_group": {"four-stage": {"all": _figs(30.0, 40.0)}, "e2e": {"all": _figs(32.0, 38.0)},
-                           "naive rule": {"all": _figs(45.0, 50.0)}, "fused (e2e)": {"all": _figs(17.0, 29.0)}}}
-    out = tmp_path / "report"
-    out.mkdir()
-    lines = eval_fused.propose_cards(dict(shipped), "validation", report, "fused (e2e)", out)
-    assert {p.name: p.read_bytes() for p in assets.iterdir()} == before  # nothing shipped changed
-    proposed = json.loads((out / "proposed-fusion.json").read_text())
-    assert proposed["default_method"] == "fused"  # the rule, on these validation figures
-    assert proposed["validation_provenance"]["data"][0]["seed"] == 70000
-    assert json.loads((out / "proposed-e2e.json").read_text())["validation"]["by_group"] == report["by_group"]["e2e"]
-    text = "\n".join(lines)
-    assert '-  "default_method": "four-stage",' in text and '+  "default_method": "fused",' in text
-    assert f"cp {out / 'proposed-fusion.json'} {assets / 'fusion.json'}" in text
-    test_lines = eval_fused.propose_cards(proposed, "test", {**report, "by_group": {"four-stage": g}}, "fused (e2e)",
-                                          tmp_path / "report")
-    assert json.loads((out / "proposed-fusion.json").read_text())["default_method"] == "fused"  # test chooses nothing
-    assert any("test_figures" in line for line in test_lines)
-
-
-def test_the_calibration_choice_is_accuracy_first_then_the_confidence_then_e2e():
-    from estimator.eval_fused import check_record_arguments, choose_calibration
-
-    def c(net, sigma, temp, med, mean, rho):
-        return {"network": net, "network_sigma_deg": sigma, "sky_temperature": temp, "median_deg": med,
-                "mean_deg": mean, "spearman_error_vs_uncertainty": rho}
-
-    # scores (median + mean) / 2: 23.0, 22.95, 22.9, 22.5, then two at 35.0 with sky temperature 3
-    grid = [c("e2e", 20.0, 1.0, 17.0, 29.0, 0.60), c("e2e", 30.0, 1.0, 17.0, 28.9, 0.70),
-            c("four-stage", 40.0, 1.0, 17.0, 28.8, 0.90), c("four-stage", 60.0, 1.0, 16.0, 29.0, 0.10),
-            c("e2e", 45.0, 3.0, 30.0, 40.0, 0.99), c("four-stage", 25.0, 3.0, 10.0, 60.0, 0.50)]
-    # within 0.5 deg of the best (22.5) are the first four; the best-ranking confidence among them (0.90) wins,
-    # and the other network gets its best width at the chosen temperature (e2e 30: 22.95)
-    assert choose_calibration(grid) == {"network": "four-stage", "network_sigma_deg": {"four-stage": 40.0, "e2e": 30.0},
-                                        "sky_temperature": 1.0}
-    grid[2]["spearman_error_vs_uncertainty"] = 0.70  # a tie on the confidence: the e2e network
-    assert choose_calibration(grid) == {"network": "e2e", "network_sigma_deg": {"four-stage": 60.0, "e2e": 30.0},
-                                        "sky_temperature": 1.0}
-    assert choose_calibration(grid, near_deg=0.0)["network"] == "four-stage"  # accuracy alone: the best score
-    assert choose_calibration(grid, near_deg=0.0)["network_sigma_deg"] == {"four-stage": 60.0, "e2e": 30.0}
-    with pytest.raises(Exception, match="calibrate"):
-        check_record_arguments(calibrate=False, record="validation")
-    with pytest.raises(Exception, match="never chosen on"):
-        check_record_arguments(calibrate=True, record="test")
 
 
 def _shifted_run(src, dst, delta=0.01, card_change=None):

@@ -151,11 +151,18 @@ def test_train_resume_eval_decompose(triplets, tmp_path):
     assert (run / "model.onnx").is_file() and summary["onnx_max_abs_diff"] < 1e-4
     from intrinsic.train import load_model
 
-    m1, _ = load_model(run / "best.pt")
-    m2, _ = load_model(run / "best.pt")
+    from estimator.training import load_checkpoint
+
+    m1, best = load_model(run / "best.pt")
+    last = load_checkpoint(run / "last.pt")
+    history = last["early_stopping"]["history"]  # each epoch's validation score, at full precision
+    assert len(history) == 2 and best["state"]["epoch"] == 1 + int(np.argmin(history))  # the best epoch's weights
+    same = all(torch.equal(v, last["model"][k]) for k, v in best["model"].items())
+    assert same == (best["state"]["epoch"] == last["state"]["epoch"])  # best.pt is last.pt only when last was best
+    fresh = build(best["model_config"], best["train_config"].get("input_size", 0)).eval()
     x = torch.rand(1, 3, 32, 32)
-    with torch.no_grad():
-        assert all(torch.equal(a, b) for a, b in zip(m1(x), m2(x)))  # reloads to identical outputs
+    with torch.no_grad():  # the reloaded weights are the trained ones, not a fresh network's
+        assert not all(torch.allclose(a, b) for a, b in zip(m1(x), fresh(x)))
     card = json.loads((run / "model.json").read_text())
     assert card["input_size"] == m1.cfg.input_size and card["training"]["train_triplets"] == summary["train_triplets"]
     assert "validation" not in card
@@ -166,7 +173,7 @@ def test_train_resume_eval_decompose(triplets, tmp_path):
     # three disjoint splits: indices 0 and 10 validate (they pick best.pt), 5 tests, the rest train
     assert rep["ds/validation"]["triplets"] == 2 and rep["ds/test"]["triplets"] == 1
     assert "albedo_si_mse" in rep["ds/train"] and summary["train_triplets"] == rep["ds/train"]["triplets"]
-    assert 0 <= rep["ds/test"]["sun_mean_baseline"]["median"] <= 180 and "mean-sun baseline" in r.stdout
+    assert f"mean-sun baseline median {rep['ds/test']['sun_mean_baseline']['median']:.2f}" in r.stdout
     suns = {int(f.parent.parent.name.split("_")[1]): json.loads(f.read_text())["sun_camera"]
             for f in triplets.glob("triplet_*/ref/meta.json")}
     mean = np.mean([v for i, v in suns.items() if i % 10 not in (0, 5)], axis=0)
