@@ -16,6 +16,7 @@ from .core.e2e import load_e2e_model as load_onnx_e2e_model
 from .core.errors import ModelError
 from .core.inference import load_model as load_onnx_model
 from .core.inference import model_method as onnx_model_method
+from .training import load_checkpoint
 
 
 class TorchSunNet:
@@ -27,10 +28,7 @@ class TorchSunNet:
         from .models import build_sunnet
 
         self.path = Path(checkpoint)
-        try:
-            ck = torch.load(self.path, map_location="cpu", weights_only=False)
-        except Exception as exc:
-            raise ModelError(f"{self.path}: not a readable checkpoint ({exc})") from exc
+        ck = load_checkpoint(self.path, "checkpoint")
         self.model = build_sunnet(ck["model_config"])
         self.model.load_state_dict(ck["model"])
         self.model.eval()
@@ -56,10 +54,10 @@ class TorchE2ENet(OnnxE2ENet):
         from .models import build_e2e
 
         self.path = Path(checkpoint)
+        ck = load_checkpoint(self.path, "end-to-end checkpoint")
         try:
-            ck = torch.load(self.path, map_location="cpu", weights_only=False)
             self.card = ck["card"]
-        except Exception as exc:
+        except (KeyError, TypeError) as exc:
             raise ModelError(f"{self.path}: not a readable end-to-end checkpoint ({exc})") from exc
         self.model = build_e2e(ck["model_config"])
         self.model.load_state_dict(ck["model"])
@@ -95,12 +93,9 @@ def model_method(path: str | Path) -> str:
     """``e2e`` or ``four-stage``: which estimator a model file (.onnx with its card, or a .pt checkpoint) is for."""
     path = Path(path)
     if path.suffix == ".pt":
-        import torch
-
-        try:
-            ck = torch.load(path, map_location="cpu", weights_only=False)
-        except Exception as exc:
-            raise ModelError(f"{path}: not a readable checkpoint ({exc})") from exc
+        if not path.is_file():
+            raise ModelError(f"model file {path} does not exist")
+        ck = load_checkpoint(path, "checkpoint")
         return "e2e" if (ck.get("card") or {}).get("kind") == "e2e" else "four-stage"
     return onnx_model_method(path)
 
@@ -126,15 +121,14 @@ def init_weights(model, path: str | Path, expect: str, example_inputs: tuple, ca
     import hashlib
     import json
 
-    import torch
 
     path = Path(path)
     if not path.is_file():
         raise ModelError(f"init_from: {path} does not exist")
     record = {"path": str(path), "sha256": hashlib.sha256(path.read_bytes()).hexdigest()}
     if path.suffix == ".pt":
+        ck = load_checkpoint(path)
         try:
-            ck = torch.load(path, map_location="cpu", weights_only=False)
             state, card = ck["model"], dict(ck.get("card") or {})
             name = card.get("name") or f"sunnet-{ck['model_config']}"
         except Exception as exc:

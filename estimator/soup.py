@@ -26,14 +26,14 @@ def _load(run: Path) -> dict:
     """The checkpoint of ``run`` (read once: its bytes give both the tensors and the sha256)."""
     import io
 
-    import torch
+    from .training import load_checkpoint
 
     path = run / "best.pt" if run.is_dir() else run
     if not path.is_file():
         raise InputError(f"{run}: no best.pt (a finished training run folder or its .pt file)")
     raw = path.read_bytes()
     try:
-        ck = torch.load(io.BytesIO(raw), map_location="cpu", weights_only=False)
+        ck = load_checkpoint(io.BytesIO(raw))
         ck["model"], ck["model_config"]  # noqa: B018  (both must be there)
     except Exception as exc:
         raise ModelError(f"{path}: not a readable training checkpoint ({exc})") from exc

@@ -114,10 +114,25 @@ def save_checkpoint(path: Path, payload: dict) -> None:
     os.replace(tmp, path)
 
 
-def load_checkpoint(path: Path) -> dict:
+def load_checkpoint(path, what: str = "training checkpoint") -> dict:
+    """A ``.pt`` checkpoint (a path or a file-like object) loaded without running code from it
+    (``torch.load(weights_only=True)``: tensors and plain data only). A user's ``--model x.pt`` goes through
+    here, so a file built to run code on unpickling is refused, as a ModelError, not run. The project's own
+    checkpoints hold nothing else."""
+    import pickle
+
     import torch
 
-    return torch.load(path, map_location="cpu", weights_only=False)
+    from .core.errors import ModelError
+
+    if isinstance(path, (str, Path)) and not Path(path).is_file():
+        raise ModelError(f"{path}: no such {what}")
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except (pickle.UnpicklingError, RuntimeError, EOFError, AttributeError, ValueError) as exc:
+        name = getattr(path, "name", path)
+        raise ModelError(f"{name}: not a readable {what} (sunlit loads .pt files as tensors and plain data "
+                         f"only; {str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__})") from exc
 
 
 class CsvLog:
@@ -255,17 +270,17 @@ class TrainTask:
     the loop."""
 
     section = "train"  # config.yaml section
-    columns: list[str] = []  # log.csv columns besides epoch, lr, loss, train_median_deg, throughput, train_seconds
+    columns: tuple[str, ...] = ()  # log.csv columns besides epoch, lr, loss, train_median_deg, throughput, ...
     unit = "item"  # what one step's ``items_per_step`` counts (crops, sequences, triplets)
     items_per_step = 1
     queue_size = 4
     model = optimizer = scheduler = None
     device = None
-    state: dict = {}
     init_record: dict | None = None  # set by a fine-tuning setup (init_from): fit validates before the first epoch
 
     def __init__(self, cfg, data_dirs, progress: bool = True, log=print):
         self.cfg, self.data_dirs, self.progress, self.log = cfg, data_dirs, progress, log
+        self.state: dict = {}  # per task, never shared between instances (fit fills it)
         self.items_per_step = int(getattr(cfg, "batch_size", 1))
 
     def setup(self, resume: bool, log) -> None:

@@ -73,7 +73,7 @@ class IntrinsicTask(TrainTask):
     triplets; an epoch is one pass over the training triplets in a fresh order."""
 
     section = "train_intrinsic"
-    columns = ["recon", "L1", "L2", "L3", "L4", "lighting", "supervised", "val_loss", "val_median_deg"]
+    columns = ("recon", "L1", "L2", "L3", "L4", "lighting", "supervised", "val_loss", "val_median_deg")
     unit = "triplet"
     queue_size = 2
 

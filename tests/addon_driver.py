@@ -231,6 +231,14 @@ elif scenario == "hdri":
 
     before = snapshot()
     scene.sunlit.world_mode = "ALIGN"
+    # a lamp name that is not a Sun lamp refuses before the HDRI turns (everything is checked first)
+    cube = bpy.data.objects.new("Not A Lamp", bpy.data.meshes.new("Not A Lamp"))
+    scene.collection.objects.link(cube)
+    scene.sunlit.sun_object = cube.name
+    out["not_a_lamp"] = run()
+    out["not_a_lamp_rotation"] = list(mapping.inputs["Rotation"].default_value)
+    out["not_a_lamp_same_nodes"] = snapshot() == before and "Sun" not in bpy.data.objects
+    scene.sunlit.sun_object = ""
     out["run"] = run()
     out["same_nodes"] = snapshot() == before
     out["world"] = scene.world.name

@@ -96,6 +96,8 @@ def test_an_hdri_world_keeps_every_node_and_its_sun_turns_onto_the_estimate(buil
     write_exr(hdri, render_lm(1024, LMParams(25.0, 140.0, 3.0, (4e4, 3.6e4, 3e4), (0.4, 0.5, 0.7), 150.0, 0.02)))
     write_exr(overcast, render_lm(256, LMParams(40.0, 10.0, 9.0, (0.0, 0.0, 0.0), (0.5, 0.5, 0.5), 150.0, 0.02)))
     r = drive(built, "hdri", tmp_path, SUNLIT_TEST_HDRI=str(hdri), SUNLIT_TEST_OVERCAST=str(overcast))
+    assert "not a Sun lamp" in r["not_a_lamp"]["error"]  # refused before anything changed:
+    assert r["not_a_lamp_rotation"] == pytest.approx([0.0, 0.0, 0.7]) and r["not_a_lamp_same_nodes"]
     assert r["run"] == {"result": ["FINISHED"]}, r["run"]
     assert r["same_nodes"] and r["world"] == "Artist HDRI"  # only the Mapping rotation changed
     seen = euler_xyz_matrix(r["rotation"]).T @ texture_sun  # the node maps world d to texture R d

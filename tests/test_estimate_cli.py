@@ -233,3 +233,24 @@ def test_unreadable_frame_is_skipped_and_named(seq, tiny_model, tmp_path):
     assert r.returncode == 0 and "frame_02.png" in r.stderr
     js = json.loads(out.read_text())
     assert len(js["frames"]) == 3 and js["skipped"][0]["image"] == "frame_02.png"
+
+
+class _RunsCode:
+    """A pickle that would create a file when unpickled (what an untrusted .pt can do)."""
+
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return (open, (self.marker, "w"))
+
+
+def test_a_checkpoint_that_would_run_code_is_refused_not_run(seq, tmp_path):
+    import torch
+
+    folder, _ = seq
+    marker = tmp_path / "ran.txt"
+    evil = tmp_path / "evil.pt"
+    torch.save({"model": {}, "model_config": "tiny", "card": {"kind": "e2e"}, "x": _RunsCode(marker)}, evil)
+    _bad([folder, "--poses", folder / "poses.json", "--model", evil], "tensors and plain data only", tmp_path)
+    assert not marker.exists()  # refused before anything in it ran

@@ -9,13 +9,20 @@ from .estimator.core.errors import InputError
 SHADOW_CATCHER = "Sunlit Shadow Catcher"
 
 
-def point_sun_lamp(scene, sun_world, name: str = ""):
-    """Point (or create) the Sun lamp so that its local +Z is ``sun_world``; it shines down its -Z."""
+def check_sun_lamp(name: str = "") -> None:
+    """Refuse a lamp name that names an object which is not a Sun lamp (before anything changes)."""
     name = name or "Sun"
     obj = bpy.data.objects.get(name)
-    if obj is None or obj.type != "LIGHT" or obj.data.type != "SUN":
-        if obj is not None:
-            raise ValueError(f"'{name}' exists but is not a Sun lamp")
+    if obj is not None and (obj.type != "LIGHT" or obj.data.type != "SUN"):
+        raise InputError(f"'{name}' exists but is not a Sun lamp: name another lamp or clear 'Sun lamp'")
+
+
+def point_sun_lamp(scene, sun_world, name: str = ""):
+    """Point (or create) the Sun lamp so that its local +Z is ``sun_world``; it shines down its -Z."""
+    check_sun_lamp(name)
+    name = name or "Sun"
+    obj = bpy.data.objects.get(name)
+    if obj is None:
         light = bpy.data.lights.new(name, type="SUN")
         light.energy = 4.0
         light.angle = 0.00925  # the real sun's 0.53 deg
@@ -106,17 +113,11 @@ def image_pixels(image) -> np.ndarray:
     return px
 
 
-def align_hdri(scene, sun_world):
-    """Turn the world's environment image about the vertical, through its Mapping node (one is added if
-    none), so that the image's own sun lands on the estimated azimuth. Nothing else in the node tree
-    changes. Returns (world.Alignment, world.ImageSun, the image's sky irradiance without its sun)."""
-    from .estimator.core.world import (
-        align_mapping,
-        euler_xyz_matrix,
-        find_image_sun,
-        image_sky_irradiance,
-        matrix_euler_xyz,
-    )
+def plan_hdri(scene):
+    """What turning the HDRI needs, read without changing anything: (tree, Environment Texture node, its
+    pixels, the image's sun). Raises InputError for anything that would refuse (no image, not 2:1, no
+    distinct sun, a Mapping rotation driven by a link)."""
+    from .estimator.core.world import find_image_sun
 
     world = scene.world
     found = list(_environment_nodes(world.node_tree if world is not None else None))
@@ -132,10 +133,25 @@ def align_hdri(scene, sun_world):
     if not sun.compact:
         raise InputError(f"the environment image '{env.image.name}' has no distinct sun to turn onto the "
                          "estimate (overcast or sun hidden); use 'New Sunlit Sky', or turn it by hand")
+    vec = env.inputs["Vector"]
+    if vec.is_linked and vec.links[0].from_node.bl_idname == "ShaderNodeMapping":
+        mapping = vec.links[0].from_node
+        if mapping.inputs["Rotation"].is_linked:
+            raise InputError(f"the Mapping node '{mapping.name}' has its rotation driven by a link; unlink it "
+                             "first")
+    return tree, env, px, sun
+
+
+def align_hdri(scene, sun_world, plan=None):
+    """Turn the world's environment image about the vertical, through its Mapping node (one is added if
+    none), so that the image's own sun lands on the estimated azimuth. Nothing else in the node tree
+    changes. ``plan`` is :func:`plan_hdri`'s (read here when not given). Returns (world.Alignment,
+    world.ImageSun, the image's sky irradiance without its sun)."""
+    from .estimator.core.world import align_mapping, euler_xyz_matrix, image_sky_irradiance, matrix_euler_xyz
+
+    tree, env, px, sun = plan if plan is not None else plan_hdri(scene)
     mapping, _ = _mapping_for(tree, env)
     rot = mapping.inputs["Rotation"]
-    if rot.is_linked:
-        raise InputError(f"the Mapping node '{mapping.name}' has its rotation driven by a link; unlink it first")
     inverse = mapping.vector_type == "TEXTURE"  # that type applies the inverse rotation
     start = tuple(rot.default_value)
     if inverse:
@@ -193,9 +209,9 @@ def place_by_time(props, sun_world):
 
 
 def apply_result(scene, props, result, static: bool) -> None:
-    """One place that changes the scene, so an estimate is a single undo step. Place and time, then the HDRI,
-    come first: they are what can refuse (no time, the sun below the horizon, no image, no distinct sun),
-    and then nothing else has changed."""
+    """One place that changes the scene, so an estimate is a single undo step. Everything that can refuse is
+    checked first, before anything changes: place and time (no time, the sun below the horizon), the HDRI (no
+    image, no distinct sun, a driven Mapping) and the lamp name (an object that is not a Sun lamp)."""
     notes = []
     placement = None
     if props.use_place_time:
@@ -203,9 +219,12 @@ def apply_result(scene, props, result, static: bool) -> None:
         notes.append(f"solar elevation {placement.solar_elevation_deg:.1f}° at the footage's azimuth; north "
                      f"{placement.north_deg:.1f}° clockwise from +Y")
     sun_world = placement.sun_world if placement else result.sun_world
+    hdri_plan = plan_hdri(scene) if props.world_mode == "ALIGN" else None
+    check_sun_lamp(props.sun_object)
+    # from here on the scene changes, and nothing refuses
     hdri_e = None
-    if props.world_mode == "ALIGN":
-        a, img_sun, hdri_e = align_hdri(scene, sun_world)
+    if hdri_plan is not None:
+        a, img_sun, hdri_e = align_hdri(scene, sun_world, hdri_plan)
         notes.append(f"HDRI turned {a.turn_deg:+.1f}° about Z; its sun lies {a.elevation_difference_deg:+.1f}° "
                      "from the estimate's elevation")
         props.hdri_elevation_difference_deg = float(a.elevation_difference_deg)
