@@ -28,9 +28,10 @@ test-fast: $(STAMP)
 clean:
 	rm -rf $(VENV) build *.egg-info
 
-# The shipped networks' recipes: 170 training panoramas, the four-stage network (45 min here), then the
-# end-to-end model from its run (42 min). `make fusion` then records both networks' validation and test
-# figures into their cards (what --method auto compares).
+# The first-generation networks (estimator/assets/v1/, where the fine-tunes start): 170 training panoramas, the
+# four-stage network (45 min here), then the end-to-end model from its run (42 min), into runs/ only. Nothing
+# here writes estimator/assets/: what ships is the decoupled generation (`make decoupled-v2`), and replacing it
+# is a person's commit after `make fusion` has proposed the cards.
 DATA ?= data
 RUN ?= runs/sunnet-compact
 E2E_RUN ?= runs/e2e-compact
@@ -38,13 +39,9 @@ model: $(STAMP)
 	$(BIN)/sunlit render estimator/recipes/train-panoramas.yaml --out $(DATA)/train-pano --count 131 --seed 1000 --resume
 	$(BIN)/sunlit render estimator/recipes/train-panoramas-clouds.yaml --out $(DATA)/train-pano-clouds --count 39 --seed 2000 --resume
 	$(BIN)/sunlit train single estimator/recipes/train-compact.yaml --data $(DATA)/train-pano $(DATA)/train-pano-clouds --out $(RUN)
-	cp $(RUN)/model.onnx estimator/assets/sunnet-compact.onnx
-	cp $(RUN)/model.json estimator/assets/sunnet-compact.json
 
 model-e2e: $(STAMP)
 	$(BIN)/sunlit train e2e estimator/recipes/train-e2e-compact.yaml --data $(DATA)/train-pano $(DATA)/train-pano-clouds --out $(E2E_RUN)
-	cp $(E2E_RUN)/model.onnx estimator/assets/e2e-compact.onnx
-	cp $(E2E_RUN)/model.json estimator/assets/e2e-compact.json
 
 # The second-generation candidates (docs/results.md): 1650 realistic training panoramas (86 min here), the
 # four-stage network (28 min), the end-to-end model from its trunk (28 min), into runs/ only. They ship (copy
@@ -80,7 +77,8 @@ soup-compact-v2: finetune-v2
 	$(BIN)/sunlit train soup $(FT_RUN) $(FT_RUN)-seed1 --out runs/sunnet-soup-v2
 
 # The shipped networks (docs/results.md): the networks shipped before them (the four-stage fine-tune and the e2e
-# soup, committed in docs/eval/models-v2-candidate/) trained 12 epochs with the decoupled sun loss, 22 + 28 min.
+# soup, kept in estimator/assets/lineage/ with their sha256) trained 12 epochs with the decoupled sun loss,
+# 22 + 28 min, into runs/.
 decoupled-v2: $(STAMP)
 	$(BIN)/sunlit render estimator/recipes/train-panoramas-v2.yaml --out $(DATA)/train-pano-v2 --count 1650 --seed 2000 --workers 2 --resume
 	$(BIN)/sunlit train single estimator/recipes/finetune-compact-v2-decoupled.yaml --data $(DATA)/train-pano-v2 --out $(FT_RUN)-decoupled $(if $(wildcard $(FT_RUN)-decoupled/last.pt),--resume)
@@ -105,20 +103,22 @@ intrinsic: triplets
 ablations: triplets
 	$(BIN)/python benchmarks/intrinsic_ablations.py --data $(TRIPLETS) --minutes 10 --out runs/intrinsic-ablations
 
-# The fusion's calibration (docs/cues.md): render the validation and test footage (a scene family, sky and
-# camera responses that no training recipe uses; about 45 + 20 minutes on a fast day here (96 validation
-# sequences at about 28 s each with 2 workers, 40 test sequences); on a slow one with
-# 2 workers the validation split took 78 min before sequences kept their synced scene, 30 test sequences 28
-# min after), calibrate on validation, report the test split once; both land in
-# estimator/assets/fusion.json, which --method auto reads. The linear renders do not depend on the camera
-# pipeline, and --develop draws each camera from (seed, index), so render plus develop gives the committed
-# reports' footage (checked: on a re-render the shipped networks give their recorded overall figures).
-# MODELS names the shipped networks' generation in the report folders.
+# The fusion's calibration and the release's test figures (docs/cues.md): render the validation and test footage
+# (the held-out park scene family under Blender's multiple-scattering sky; the camera responses are the
+# training's), about 45 + 20 minutes on a fast day here, then calibrate on validation and report the test split
+# once. Both evaluations write their report (with the recipe, seeds and count of the footage) and propose the
+# cards beside it (proposed-*.json, with the difference from estimator/assets/ printed); validation also names
+# the default method by the rule in estimator/core/inference.py. Shipping is copying the proposals over
+# estimator/assets/ and committing them. The linear renders do not depend on the camera pipeline, and --develop
+# draws each camera from (seed, index), so render plus develop gives the reports' footage.
+# Test splits: seeds 80000+ and 81000+ are spent (81000+ was scored once per model generation, about seven
+# times); the next release reports on TEST_SEED 82000, once, and marks it spent in the card.
 MODELS ?= v2-decoupled
+TEST_SEED ?= 82000
 fusion: $(STAMP)
 	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --out $(DATA)/val-seq --count 96 --seed 70000 --workers 2 --resume
 	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --develop $(DATA)/val-seq
-	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --out $(DATA)/test-seq --count 40 --seed 81000 --workers 2 --resume
-	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --develop $(DATA)/test-seq
+	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --out $(DATA)/test-seq-$(TEST_SEED) --count 40 --seed $(TEST_SEED) --workers 2 --resume
+	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --develop $(DATA)/test-seq-$(TEST_SEED)
 	$(BIN)/sunlit eval estimator --method fused --data $(DATA)/val-seq --out docs/eval/fused-validation-models-$(MODELS) --calibrate --record-fusion-card validation
-	$(BIN)/sunlit eval estimator --method fused --data $(DATA)/test-seq --out docs/eval/fused-test-models-$(MODELS) --record-fusion-card test
+	$(BIN)/sunlit eval estimator --method fused --data $(DATA)/test-seq-$(TEST_SEED) --out docs/eval/fused-test-$(TEST_SEED)-models-$(MODELS) --fusion-card docs/eval/fused-validation-models-$(MODELS)/proposed-fusion.json --record-fusion-card test

@@ -86,10 +86,11 @@ def run(args) -> int:
         from .ray_render import render_dataset_ray
 
         rep = render_dataset_ray(cfg, args.out, args.count, args.seed, args.resume, args.preset, args.ray,
-                                 args.ray_shards, args.ray_storage, args.ray_local_dir, args.ray_cpus_per_task)
+                                 args.ray_shards, args.ray_storage, args.ray_local_dir, args.ray_cpus_per_task,
+                                 recipe=args.config)
     else:
         rep = render_dataset(cfg, args.out, args.count, args.seed, parse_shard(args.shard), args.resume,
-                             args.workers, preset=args.preset, device=args.device)
+                             args.workers, preset=args.preset, device=args.device, recipe=args.config)
     n = len(rep.rendered)
     if n:
         cyc = sum(r["cycles_total_s"] for r in rep.rendered)

@@ -151,7 +151,7 @@ def render_shard(cfg_dict: dict, out_dir: str, seed: int, indices: list[int], sh
 def render_dataset_ray(cfg: RenderConfig, out_dir: str | Path, count: int, seed: int = 0, resume: bool = False,
                        preset: str | None = None, address: str | None = None, shards: int | None = None,
                        storage: str = "shared", local_dir: str | None = None, cpus_per_task: int = 1,
-                       progress: bool = True, max_retries: int = 3) -> RenderReport:
+                       progress: bool = True, max_retries: int = 3, recipe: str | None = None) -> RenderReport:
     """Render the missing samples of the dataset in ``out_dir`` as Ray tasks; see the module docstring."""
     from tqdm import tqdm
 
@@ -164,7 +164,7 @@ def render_dataset_ray(cfg: RenderConfig, out_dir: str | Path, count: int, seed:
     if shards is not None and shards < 1:
         raise InputError("--ray-shards: must be >= 1")
     out_dir = Path(out_dir).resolve()
-    prepare_dataset(cfg, out_dir, count, seed, resume, preset)
+    prepare_dataset(cfg, out_dir, count, seed, resume, preset, recipe)
     kind = cfg.output.kind
     todo = [i for i in range(count) if not (out_dir / sample_name(kind, i)).exists()]
     skipped = count - len(todo)

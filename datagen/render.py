@@ -390,12 +390,17 @@ class RenderReport:
     ray: dict | None = None  # --ray: per-shard reports, deliveries per sample, task starts
 
 
-def prepare_dataset(cfg: RenderConfig, out_dir: Path, count: int, seed: int, resume: bool, preset: str | None) -> None:
-    """Create ``out_dir`` with ``dataset.yaml``, or check that an existing one matches (with --resume)."""
+def prepare_dataset(cfg: RenderConfig, out_dir: Path, count: int, seed: int, resume: bool, preset: str | None,
+                    recipe: str | None = None) -> None:
+    """Create ``out_dir`` with ``dataset.yaml``, or check that an existing one matches (with --resume).
+    ``recipe``: the configuration file it was made from, recorded so that an evaluation report can name its
+    footage by recipe, seed and count."""
     out_dir.mkdir(parents=True, exist_ok=True)
     meta_path = out_dir / "dataset.yaml"
     record = {"sunlit_version": code_version(), "seed": int(seed), "count": int(count), "preset": preset,
               "kind": cfg.output.kind, "config": _cfg.to_dict(cfg)}
+    if recipe:
+        record["recipe"] = str(recipe)
     if meta_path.exists():
         old = _cfg.read_yaml(meta_path)
         try:  # settings added since the dataset was started compare at their defaults
@@ -417,7 +422,7 @@ def prepare_dataset(cfg: RenderConfig, out_dir: Path, count: int, seed: int, res
 
 def render_dataset(cfg: RenderConfig, out_dir: str | Path, count: int, seed: int = 0, shard: tuple[int, int] = (0, 1),
                    resume: bool = False, workers: int = 1, preset: str | None = None, progress: bool = True,
-                   threads: int | None = None, device: str = "cpu") -> RenderReport:
+                   threads: int | None = None, device: str = "cpu", recipe: str | None = None) -> RenderReport:
     from tqdm import tqdm
 
     if count < 1:
@@ -425,7 +430,7 @@ def render_dataset(cfg: RenderConfig, out_dir: str | Path, count: int, seed: int
     if workers < 1:
         raise InputError("--workers: must be >= 1")
     out_dir = Path(out_dir)
-    prepare_dataset(cfg, out_dir, count, seed, resume, preset)
+    prepare_dataset(cfg, out_dir, count, seed, resume, preset, recipe)
     k, n = shard
     kind = cfg.output.kind
     todo = [i for i in range(k, count, n) if not (out_dir / sample_name(kind, i)).exists()]

@@ -106,6 +106,10 @@ def register(sub, groups: dict) -> None:
                          "default method; test chooses nothing): written beside the report as proposed-*.json "
                          "with the difference from the shipped cards printed; shipping one is copying it over "
                          "estimator/assets/ and committing it")
+    ve.add_argument("--fusion-card", metavar="FILE",
+                    help="with --method fused: evaluate with this fusion card (e.g. the validation run's "
+                         "proposed-fusion.json) instead of the shipped one, so that the test split is scored "
+                         "with the calibration that validation chose before anything is shipped")
     ve.set_defaults(func=cmd_eval_estimator)
 
 
@@ -211,11 +215,11 @@ def cmd_eval_estimator(args) -> int:
         if args.model or args.ray:
             raise InputError("--method fused: evaluates the shipped models here (no --model, no --ray)")
         report = evaluate_fused(args.data, args.out, args.seed, calibrate=args.calibrate,
-                                record=args.record_fusion_card)
+                                record=args.record_fusion_card, card_path=args.fusion_card)
         print(report["text"])
         return 0
-    if args.calibrate:
-        raise InputError("--calibrate: only with --method fused")
+    if args.calibrate or args.fusion_card:
+        raise InputError("--calibrate, --fusion-card: only with --method fused")
 
     report = evaluate_sequences(args.data, args.model, args.out, args.crops, args.seed,
                                 panorama_every=args.panorama_every, method=args.method,

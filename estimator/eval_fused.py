@@ -278,10 +278,12 @@ def evaluate_fused(
     calibrate: bool = False,
     record: str | None = None,
     split_name: str | None = None,
+    card_path=None,
 ) -> dict:
     """The report (see the module docstring). ``record``: ``validation`` (with ``calibrate``) or ``test``:
     the cards this split would change are proposed beside the report (:func:`propose_cards`), never written
-    over the shipped ones."""
+    over the shipped ones. ``card_path``: a fusion card to evaluate with instead of the shipped one (the
+    validation run's proposal, for the test split)."""
     from tqdm import tqdm
 
     from .core.e2e import load_e2e_model
@@ -297,7 +299,7 @@ def evaluate_fused(
     out.mkdir(parents=True, exist_ok=True)
     rows = [_one(s, fs_model, e2e_model, seed) for s in tqdm(seqs, desc="eval fused", unit="seq", disable=not progress)]
     errs, fired = method_errors(rows)
-    card = dict(fusion_card())
+    card = dict(fusion_card()) if card_path is None else _read_card(card_path)
     calibration = calibration_grid(rows) if calibrate else []
     if calibrate:
         card.update(choose_calibration(calibration))
@@ -334,6 +336,13 @@ def evaluate_fused(
     return report
 
 
+def _read_card(path) -> dict:
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise InputError(f"--fusion-card: {path} is not a readable fusion card ({exc})") from exc
+
+
 def proposed_fusion_card(card: dict, split: str, report: dict, key: str) -> dict:
     """The fusion card with this split's figures: ``validation`` (with the calibration already in ``card``)
     also names ``default_method`` by :func:`estimator.core.inference.choose_default_method`; ``test`` only adds
@@ -346,6 +355,10 @@ def proposed_fusion_card(card: dict, split: str, report: dict, key: str) -> dict
     card["fused_key"] = key
     if split == "validation":
         card["default_method"] = choose_default_method(card["validation_figures"], key)
+    else:  # a test split is scored once: shipping these figures spends it
+        src = (report.get("provenance") or {}).get("data") or [{}]
+        card["test_split"] = {"recipe": src[0].get("recipe"), "seed": src[0].get("seed"),
+                              "count": src[0].get("count"), "status": "spent", "scored": report.get("evaluated")}
     return card
 
 

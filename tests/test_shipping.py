@@ -93,7 +93,9 @@ def test_recording_proposes_cards_beside_the_report_and_leaves_the_shipped_ones(
     assert f"cp {out / 'proposed-fusion.json'} {assets / 'fusion.json'}" in text
     test_lines = eval_fused.propose_cards(proposed, "test", {**report, "by_group": {"four-stage": g}}, "fused (e2e)",
                                           tmp_path / "report")
-    assert json.loads((out / "proposed-fusion.json").read_text())["default_method"] == "fused"  # test chooses nothing
+    proposed_test = json.loads((out / "proposed-fusion.json").read_text())
+    assert proposed_test["default_method"] == "fused"  # the test split chooses nothing
+    assert proposed_test["test_split"]["seed"] == 70000 and proposed_test["test_split"]["status"] == "spent"
     assert any("test_figures" in line for line in test_lines)
 
 
@@ -121,3 +123,18 @@ def test_the_calibration_choice_is_accuracy_first_then_the_confidence_then_e2e()
         check_record_arguments(calibrate=False, record="validation")
     with pytest.raises(Exception, match="never chosen on"):
         check_record_arguments(calibrate=True, record="test")
+
+
+def test_a_report_names_its_footage_by_recipe_seeds_and_count(tmp_path):
+    from estimator.config import dump_yaml
+    from estimator.eval_fused import data_provenance
+
+    d = tmp_path / "test-seq-82000"
+    d.mkdir()
+    (d / "dataset.yaml").write_text(dump_yaml({"sunlit_version": "0.1.0", "seed": 82000, "count": 40, "kind": "sequence",
+                                               "recipe": "estimator/recipes/val-sequences.yaml", "config": {"a": 1}}))
+    (got,) = data_provenance([d])
+    assert (got["recipe"], got["seed"], got["count"]) == ("estimator/recipes/val-sequences.yaml", 82000, 40)
+    assert len(got["config_sha256"]) == 64
+    (bare,) = data_provenance([tmp_path / "no-record"])
+    assert bare == {"path": str(tmp_path / "no-record")}
