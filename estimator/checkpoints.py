@@ -16,7 +16,13 @@ from .core.e2e import load_e2e_model as load_onnx_e2e_model
 from .core.errors import ModelError
 from .core.inference import load_model as load_onnx_model
 from .core.inference import model_method as onnx_model_method
-from .training import load_checkpoint
+
+
+def load_checkpoint(path, what: str = "training checkpoint") -> dict:
+    """:func:`estimator.training.load_checkpoint` (imported here only when a .pt file is read)."""
+    from .training import load_checkpoint as _load
+
+    return _load(path, what)
 
 
 class TorchSunNet:

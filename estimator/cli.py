@@ -61,14 +61,25 @@ def _cmd_sky(args) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
+class _VersionAction(argparse.Action):
+    """``--version``, looked up only when asked for (the lookup imports importlib.metadata: 0.1 s)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(f"sunlit {package_version()}")
+        parser.exit()
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The ``sunlit`` parser. ``command``: the subcommand about to run, when known; one that this package
+    registers whole (``estimate``) then skips the other packages' entry points, whose lookup
+    (``importlib.metadata``) alone costs a tenth of a second of the estimate's start-up."""
     p = argparse.ArgumentParser(
         prog="sunlit",
         description="Estimate where the sun is from ordinary outdoor footage, render synthetic training data "
                     "with Blender, and compute sun positions and skies. Angles are in degrees; the world "
                     "frame is Blender's (+Z up, +Y north, +X east).",
     )
-    p.add_argument("--version", action="version", version=f"sunlit {package_version()}")
+    p.add_argument("--version", action=_VersionAction, nargs=0, help="show the version and exit")
     p.add_argument("--debug", action="store_true",
                    help="show the full traceback of an error (also: environment variable SUNLIT_DEBUG=1)")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
@@ -101,7 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
     sk.set_defaults(func=_cmd_sky)
 
     groups: dict = {}  # subcommand groups that later modules add to (``train``, ``eval``)
-    for register in _optional_commands():
+    for register in _optional_commands(command):
         register(sub, groups)
     return p
 
@@ -109,11 +120,19 @@ def build_parser() -> argparse.ArgumentParser:
 COMMAND_GROUP = "sunlit.commands"  # entry points: name "NN-what" (registered in NN order) -> module:register
 
 
-def _optional_commands() -> list:
+OWN_COMMANDS = {"estimate"}  # subcommands that estimator.cli_estimate registers whole (its train and eval
+# groups take other packages' subcommands, so those still go through the entry points)
+
+
+def _optional_commands(command: str | None = None) -> list:
     """The ``register(sub, groups)`` of the subcommands that other packages declare as ``sunlit.commands``
     entry points (pyproject.toml), in the order of their names (later ones add to the groups of earlier
     ones). The root imports none of them by name, so no arrow runs from here to datagen or the add-on.
     Nothing is kept between calls, so :func:`main` can run twice in one process."""
+    if command in OWN_COMMANDS:
+        from .cli_estimate import register
+
+        return [register]
     from importlib.metadata import entry_points
 
     eps = sorted(entry_points(group=COMMAND_GROUP), key=lambda e: e.name)
@@ -124,8 +143,14 @@ def _optional_commands() -> list:
     return [e.load() for e in eps]
 
 
+def _command(argv: list[str] | None) -> str | None:
+    """The subcommand named on a command line (its first word that is not an option), or None."""
+    args = sys.argv[1:] if argv is None else argv
+    return next((a for a in args if not a.startswith("-")), None)
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    parser = build_parser(_command(argv))
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()

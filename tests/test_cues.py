@@ -233,3 +233,30 @@ def test_fusing_twice_gives_the_same_answer_and_leaves_its_inputs_alone():
     assert a.method == "fused" and a.network_method == "e2e"
     vis = next(c for c in a.cues if c.name == "visible_sun")
     assert angular_error_deg(vis.sun_world, L.T @ truth) < 1e-6  # cues reported in the footage's frame
+
+
+def test_the_numpy_morphology_gives_what_scipy_ndimage_gives():
+    """The cues' box mean, erosion and labelling (estimator/core/morphology.py) replace scipy.ndimage's on
+    the estimate path; they must agree with it exactly, labels numbered alike (the sun-blob rule ranks
+    components by area, ties by label)."""
+    from scipy import ndimage
+
+    from estimator.core.morphology import box_mean3, connected_to_top, erode4, label4
+
+    rng = np.random.default_rng(5)
+    for trial in range(40):
+        h, w = int(rng.integers(1, 40)), int(rng.integers(1, 60))
+        m = rng.random((h, w)) < rng.uniform(0.2, 0.8)
+        if trial % 5 == 0:  # a snake: one long component, many passes
+            m = np.zeros((h, w), bool)
+            m[::2] = True
+            m[1::4, -1] = m[3::4, 0] = True
+        want, n = ndimage.label(m)
+        got, k = label4(m)
+        assert k == n and np.array_equal(got, want), trial
+        assert np.array_equal(erode4(m), ndimage.binary_erosion(m)), trial
+        top = max(1, h // 10)
+        ids = set(np.unique(want[:top])) - {0}
+        assert np.array_equal(connected_to_top(m, top), np.isin(want, list(ids))), trial
+        a = rng.normal(size=(h, w))
+        np.testing.assert_allclose(box_mean3(a), ndimage.uniform_filter(a, 3), rtol=0, atol=1e-12)

@@ -40,6 +40,7 @@ import numpy as np
 from .crops import srgb_decode
 from .defaults import CLIP_LEVEL, WORK_WIDTH  # noqa: F401  (CLIP_LEVEL: an 8-bit value at or above it is clipped)
 from .geometry import camera_pose, pixel_direction_camera
+from .morphology import box_mean3, connected_to_top, erode4, label4
 from .sky import XYZ_TO_SRGB, ZENITH_x, ZENITH_y, luminance, perez_coefficients
 
 SUN_MAX_RADIUS_DEG = 14.0  # a clipped sun blob (disc plus glare) is at most this big at ordinary exposures
@@ -140,8 +141,6 @@ def _ring_mean(lum: np.ndarray, cy: float, cx: float, r0: float, r1: float) -> t
 def detect_sun_blob(frame_u8: np.ndarray, hfov_deg: float, R_world_from_camera=None) -> dict | None:
     """The best sun-disc candidate of one frame, or None: ``{"u", "v" (pixel centre), "radius_deg",
     "compactness", "bloom", "score", "sun_camera"}``. See the module docstring for the rule."""
-    from scipy import ndimage
-
     img = np.asarray(frame_u8)
     h, w = img.shape[:2]
     clipped = np.all(img[..., :3] >= CLIP_LEVEL, axis=-1)
@@ -150,11 +149,11 @@ def detect_sun_blob(frame_u8: np.ndarray, hfov_deg: float, R_world_from_camera=N
         return None
     deg_per_px = hfov_deg / w
     lum = img[..., :3].astype(np.float64).mean(axis=-1) / 255.0
-    labels, n = ndimage.label(clipped)
+    labels, n = label4(clipped)
     if n == 0:
         return None
     idx = np.arange(1, n + 1)
-    areas = ndimage.sum_labels(np.ones_like(clipped, dtype=np.float64), labels, idx)
+    areas = np.bincount(labels.ravel(), minlength=n + 1)[1:].astype(np.float64)
     best = None
     for k in idx[np.argsort(-areas)][:8]:
         ys, xs = np.nonzero(labels == k)
@@ -225,14 +224,12 @@ def visible_sun_cue(frames, poses, hfovs, min_score: float = 0.35) -> Cue:
 def sky_mask(frame_u8: np.ndarray, dirs_world: np.ndarray | None = None) -> np.ndarray:
     """Boolean sky mask of one frame by rule (module docstring): above the horizon (where the pose says),
     smooth, not green, not dark, connected to the top rows of the frame."""
-    from scipy import ndimage
-
     img = np.asarray(frame_u8)[..., :3].astype(np.float64) / 255.0
     h, w = img.shape[:2]
     r, g, b = img[..., 0], img[..., 1], img[..., 2]
     v = img.max(axis=-1)
     lum = np.log(np.maximum(_linear_luminance(frame_u8), 1e-4))
-    sm = ndimage.uniform_filter(lum, 3)
+    sm = box_mean3(lum)
     gy, gx = np.gradient(sm)
     grad = np.hypot(gx, gy) * (w / WORK_WIDTH)  # per pixel at the estimators' working width
     clipped = np.all(img >= CLIP_LEVEL / 255.0, axis=-1)
@@ -242,14 +239,10 @@ def sky_mask(frame_u8: np.ndarray, dirs_world: np.ndarray | None = None) -> np.n
     ok &= ~((r > b * 1.5) & (v < 0.6))  # brown, brick, dark warm surfaces
     if dirs_world is not None:
         ok &= dirs_world[..., 2] > np.sin(np.radians(0.5))
-    ok = ndimage.binary_erosion(ok, iterations=1)
-    labels, n = ndimage.label(ok)
-    if n == 0:
+    ok = erode4(ok)
+    if not ok.any():
         return ok
-    top = set(np.unique(labels[: max(2, h // 10)])) - {0}
-    if not top:
-        return np.zeros_like(ok)
-    return np.isin(labels, list(top))
+    return connected_to_top(ok, max(2, h // 10))
 
 
 @dataclass
@@ -352,6 +345,7 @@ class SkyFit:
         self._frame_mean_y = (self._onehot.T @ s.log_y) / self._counts
         self.y_c = s.log_y - self._frame_mean_y[s.frame]
         self.var_y = float(np.mean(self.y_c**2)) if len(s.log_y) else 0.0
+        self._yy = float(self.y_c @ self.y_c)
         self._dirs_all = np.concatenate([s.dirs, s.clipped_dirs])
         theta = np.minimum(np.arccos(np.clip(self._dirs_all[:, 2], -1, 1)), np.pi / 2 - 1e-3)
         self._coef = {t: perez_coefficients(t)[0] for t in self.turbidities}
@@ -373,10 +367,12 @@ class SkyFit:
             self._var_c = np.maximum(np.mean(self._oc**2, axis=0), 1e-6)
             th = theta[: self._n]
             self._cxy = {t: perez_coefficients(t)[1:] for t in self.turbidities}
+            # Perez's pixel term 1 + A exp(B / cos theta) of x and y, linear (the chromaticity is a product)
             self._theta_xy = {
-                t: tuple(np.log(1 + c[0] * np.exp(c[1] / np.cos(th))) for c in cc)
+                t: tuple(1 + c[0] * np.exp(c[1] / np.cos(th)) for c in cc)
                 for t, cc in self._cxy.items()
             }
+            self._oc_sq = np.sum(self._oc**2, axis=0)  # per channel, over the pixels
 
     def scores(self, suns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(min over the turbidities of the mean squared residual (S,), the turbidity reaching it (S,)) for
@@ -385,70 +381,97 @@ class SkyFit:
         cosg = np.clip(suns @ self._dirs_all.T, -1, 1)
         gamma = np.arccos(cosg)
         theta_sun = np.minimum(np.arccos(np.clip(suns[:, 2], -1, 1)), np.pi / 2 - 1e-3)
-        out = []
+        cosg2 = cosg**2
+        lum = []
         for t in self.turbidities:
             A, B, C, D, E = self._coef[t]
             x_all = self._theta_term[t][None] + np.log(
-                np.maximum(1 + C * np.exp(D * gamma) + E * cosg**2, 1e-6)
+                np.maximum(1 + C * np.exp(D * gamma) + E * cosg2, 1e-6)
             )
             x_all -= np.log(
                 (1 + A * np.exp(B))
                 * np.maximum(1 + C * np.exp(D * theta_sun) + E * np.cos(theta_sun) ** 2, 1e-6)
             )[:, None]
-            r_t = self._residual(x_all)
-            if self._chroma:
-                r_t = r_t + self.chroma_weight * self.var_y * self._chroma_residual(t, gamma, cosg, theta_sun)
-            out.append(r_t)
-        r = np.stack(out)
+            lum.append(self._residual(x_all))
+        r = np.stack(lum)
+        if self._chroma:
+            for i, t in enumerate(self.turbidities):
+                r[i] += self.chroma_weight * self.var_y * self._chroma_residual(t, gamma, cosg, theta_sun)
         k = np.argmin(r, axis=0)
         return r[k, np.arange(len(suns))], np.asarray(self.turbidities)[k]
 
     def _chroma_residual(self, t: float, gamma, cosg, theta_sun) -> np.ndarray:
         """Mean over log(B/G) and log(R/G) of the fraction of their (per-frame demeaned) variance that
-        Preetham's chromaticity (Eq. A.2, A.4) leaves unexplained, with a bounded slope each."""
+        Preetham's chromaticity (Eq. A.2, A.4) leaves unexplained, with a bounded slope each.
+
+        Per candidate and pixel, x = x_zenith(sun) F(theta, gamma) / F(0, theta_sun) with Perez's F, a product
+        of a pixel term (computed once), a candidate term and 1 + C exp(D gamma) + E cos^2 gamma: two
+        exponentials and two logarithms per pixel and candidate. The fit's sums come from m @ observed and
+        m^2 (the observations are frame-demeaned), so no demeaned copy of m is made."""
         n = self._n
         g, cg = gamma[:, :n], cosg[:, :n]
-        xyz = []
-        for (A, B, C, D, E), th_term, zen in zip(self._cxy[t], self._theta_xy[t], (ZENITH_x, ZENITH_y)):
-            f = th_term[None] + np.log(np.maximum(1 + C * np.exp(D * g) + E * cg**2, 1e-6))
-            f0 = np.log(
-                (1 + A * np.exp(B))
-                * np.maximum(1 + C * np.exp(D * theta_sun) + E * np.cos(theta_sun) ** 2, 1e-6)
-            )
-            tv = np.array([t * t, t, 1.0])
-            z = (tv @ zen) @ np.stack([theta_sun**3, theta_sun**2, theta_sun, np.ones_like(theta_sun)])
-            xyz.append(z[:, None] * np.exp(f - f0[:, None]))
-        x, y = xyz
-        y = np.maximum(y, 1e-6)
-        rgb = np.einsum("ij,jsn->isn", XYZ_TO_SRGB, np.stack([x / y, np.ones_like(x), (1 - x - y) / y]))
-        lg = np.log(np.maximum(rgb, 1e-6))
+        cg2 = cg * cg
+        ts = np.stack([theta_sun**3, theta_sun**2, theta_sun, np.ones_like(theta_sun)])
+        tv = np.array([t * t, t, 1.0])
+        xy = []
+        for (A, B, C, D, E), pixel, zen in zip(self._cxy[t], self._theta_xy[t], (ZENITH_x, ZENITH_y)):
+            f0 = (1 + A * np.exp(B)) * np.maximum(1 + C * np.exp(D * theta_sun) + E * np.cos(theta_sun) ** 2, 1e-6)
+            z = (tv @ zen) @ ts
+            q = np.multiply(g, D)  # in place from here: these arrays are candidates x pixels
+            np.exp(q, out=q)
+            q *= C
+            q += 1
+            q += E * cg2
+            np.maximum(q, 1e-6, out=q)
+            q *= np.multiply.outer(z / f0, pixel)
+            xy.append(q)
+        x, y = xy
+        np.maximum(y, 1e-6, out=y)
+        X = x / y
+        Z = np.subtract(1, x, out=x)  # x is not needed again
+        Z -= y
+        Z /= y
+        M = XYZ_TO_SRGB
+
+        def channel(i):
+            c = M[i, 0] * X
+            c += M[i, 2] * Z
+            c += M[i, 1]
+            return np.maximum(c, 1e-6, out=c)
+
+        gr = channel(1)
         res = 0.0
-        for k, m in enumerate((lg[2] - lg[1], lg[0] - lg[1])):
-            mm = (m @ self._onehot) / self._counts
-            mc = m - mm[:, self.s.frame]
-            b = np.clip((mc @ self._oc[:, k]) / np.maximum(np.sum(mc * mc, axis=1), 1e-12), *self.C_RANGE)
-            res = res + np.mean((self._oc[None, :, k] - b[:, None] * mc) ** 2, axis=1) / self._var_c[k]
+        for k, i in enumerate((2, 0)):  # log(B/G), log(R/G)
+            m = channel(i)
+            m /= gr
+            np.log(m, out=m)
+            mm = (m @ self._onehot) / self._counts  # per candidate and frame
+            smm = np.einsum("sn,sn->s", m, m) - (mm * mm) @ self._counts  # sum of (m - frame mean)^2
+            smo = m @ self._oc[:, k]  # = sum of (m - frame mean) * observed: the observed are demeaned
+            b = np.clip(smo / np.maximum(smm, 1e-12), *self.C_RANGE)
+            res = res + (self._oc_sq[k] - 2 * b * smo + b * b * smm) / n / self._var_c[k]
         return 0.5 * res
 
     def _residual(self, x_all: np.ndarray) -> np.ndarray:
         """``log Y = a x + h b + c_f``: slope ``a`` (bounded), horizon term ``h`` (bounded), offsets ``c_f``,
-        least squares in closed form for every candidate at once."""
+        least squares in closed form for every candidate at once, from sums over the pixels (``y_c`` and ``b``
+        are frame-demeaned, so ``x`` needs no demeaned copy)."""
         x, xcl = x_all[:, : self._n], x_all[:, self._n :]
         xm = (x @ self._onehot) / self._counts
-        xc = x - xm[:, self.s.frame]
-        sxx = np.sum(xc * xc, axis=1)
-        sxy = xc @ self.y_c
+        sxx = np.einsum("sn,sn->s", x, x) - (xm * xm) @ self._counts  # sum of (x - frame mean)^2
+        sxy = x @ self.y_c
         if self.horizon:
-            sxb = xc @ self._bc
+            sxb = x @ self._bc
             det = np.maximum(sxx * self._bb - sxb**2, 1e-12)
             a = (sxy * self._bb - sxb * self._by) / det
             a = np.clip(a, *self.A_RANGE)
             h = np.clip((self._by - a * sxb) / max(self._bb, 1e-12), *self.H_RANGE)
         else:
             a = np.clip(sxy / np.maximum(sxx, 1e-12), *self.A_RANGE)
-            h = np.zeros_like(a)
-        fit = a[:, None] * xc + h[:, None] * self._bc[None]
-        res = np.mean((self.y_c[None] - fit) ** 2, axis=1)
+            h, sxb = np.zeros_like(a), 0.0
+        # the mean of (y_c - a x_c - h b_c)^2, expanded
+        res = (self._yy - 2 * a * sxy - 2 * h * self._by + a * a * sxx + 2 * a * h * sxb
+               + h * h * self._bb) / max(self._n, 1)
         if xcl.shape[1]:  # a clipped sky pixel must be predicted at least as bright as the clip level
             c = self._frame_mean_y[None] - a[:, None] * xm - h[:, None] * self._bm[None]  # exposure offsets
             pred = a[:, None] * xcl + h[:, None] * self._b_all[None, self._n :] + c[:, self.s.clipped_frame]

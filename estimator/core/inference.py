@@ -118,6 +118,9 @@ def onnx_session(path: Path, threads: int = 0):
     opts = ort.SessionOptions()
     if threads:
         opts.intra_op_num_threads = int(threads)
+    # idle pool threads sleep instead of spinning: one estimate runs a few small graphs, and spinning threads
+    # took CPU from the numpy work between them (the same results; 40 % less wall time on 2 busy cores)
+    opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
     opts.log_severity_level = 3
     try:
         return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
