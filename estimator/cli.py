@@ -11,6 +11,9 @@ import os
 # Numpy work here is many small matrix products (crop resampling); OpenBLAS threads spinning against torch's
 # and Cycles' threads made them up to 100x slower on 2 cores. Torch keeps its own thread pool.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+# OpenMP threads (torch, scikit-learn's forest and mean shift) that wait by spinning made them 2 to 20 times
+# slower on a busy 2-core machine; waiting threads sleep instead (set OMP_WAIT_POLICY to override).
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import argparse  # noqa: E402
 import json  # noqa: E402

@@ -6,6 +6,7 @@ import shutil
 import tempfile
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as the CLI does (estimator/cli.py)
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # as the CLI does: spinning OpenMP threads starve the others
 if "BLENDER_USER_RESOURCES" not in os.environ:
     os.environ["BLENDER_USER_RESOURCES"] = _blender_tmp = tempfile.mkdtemp(prefix="sunlit-test-blender-")
     atexit.register(shutil.rmtree, _blender_tmp, True)

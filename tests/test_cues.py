@@ -40,10 +40,10 @@ def _ground(pano, level=0.02):
     return pano
 
 
-def _frames(pano, poses, hfov, rng, tone="srgb", width=160):
+def _frames(pano, poses, hfov, rng, tone="srgb", width=160, size=(320, 240)):
     return [
         resize_to_width(
-            apply(perspective_from_equirect(pano, R, hfov, 320, 240), _pipeline(rng, k, tone=tone)), width
+            apply(perspective_from_equirect(pano, R, hfov, *size), _pipeline(rng, k, tone=tone)), width
         )
         for k, R in enumerate(poses)
     ]
@@ -111,18 +111,21 @@ def test_sky_mask_follows_the_rule_on_a_frame_with_sky_and_ground():
 
 def test_sky_fit_recovers_the_sun_of_the_analytic_sky_through_random_poses():
     """Six skies (sun 10 to 50 deg up), each seen by 8 random cameras with their own exposure, white balance,
-    noise, lens glare and JPEG: the fit finds the sun to a few degrees; a low sun in a hazy sky is harder."""
+    noise, lens glare and JPEG: the fit finds the sun to a few degrees; a low sun in a hazy sky is harder.
+    The cameras develop at the estimators' working size (160 x 120), where noise and JPEG bite hardest, and
+    a smooth analytic sky needs no more than a 512-pixel panorama (a quarter of the cost of 320 x 240 from
+    1024; the figures: median 1.1 deg, worst 25.7 deg, against 0.9 and 22.8)."""
     errors = []
     for seed in range(1, 7):
         rng = np.random.default_rng(seed)
         el, az, T = float(rng.uniform(10, 50)), float(rng.uniform(0, 360)), float(rng.uniform(2.2, 5))
         truth = sun_vector(el, az)
-        pano = _ground(render_preetham(1024, truth, T))
+        pano = _ground(render_preetham(512, truth, T))
         poses = [
             camera_pose(float(rng.uniform(0, 360)), float(rng.uniform(0, 15)), float(rng.uniform(-2, 2)))
             for _ in range(8)
         ]
-        cue = sky_cue(_frames(pano, poses, 60.0, rng), poses, [60.0] * 8)
+        cue = sky_cue(_frames(pano, poses, 60.0, rng, size=(160, 120)), poses, [60.0] * 8)
         assert cue.fired and cue.detail["r2"] > 0.8
         errors.append(float(angular_error_deg(cue.sun_world, truth)))
     assert np.median(errors) < 3.0, errors

@@ -34,18 +34,27 @@ def test_aggregation_rejects_outliers():
 
 def test_aggregation_does_not_depend_on_how_the_world_axes_are_named():
     """The same estimates in a rotated world frame give the same answer, rotated: the add-on's world (the scene
-    camera) and the CLI's (the first frame's camera) differ by a rotation, and a static plate must agree."""
+    camera) and the CLI's (the first frame's camera) differ by a rotation, and a static plate must agree. The
+    frame the forest and the mean shift run in (canonical_frame) carries the equivariance: it is checked on
+    many point sets, and the whole aggregation (the costly forest and mean shift) on a few of them, small to
+    large."""
     from scipy.spatial.transform import Rotation
+
+    from estimator.core.aggregate import canonical_frame
 
     rng = np.random.default_rng(3)
     for trial in range(20):
         n = int(rng.integers(4, 40))
         centre = rng.normal(size=3)
         v = centre / np.linalg.norm(centre) + rng.normal(scale=0.6, size=(n, 3))  # widely spread, as a weak net
+        v /= np.linalg.norm(v, axis=1, keepdims=True)
         Q = Rotation.random(random_state=trial).as_matrix()
-        a, b = aggregate(v, seed=trial), aggregate(v @ Q.T, seed=trial)
-        assert np.array_equal(a.inliers, b.inliers)
-        assert angular_error_deg(Q @ a.direction, b.direction) < 1e-6
+        # the canonical coordinates of the points are the same in either world frame
+        assert np.allclose(v @ canonical_frame(v).T, (v @ Q.T) @ canonical_frame(v @ Q.T).T, atol=1e-9)
+        if trial in (0, 7, 13):
+            a, b = aggregate(v, seed=trial), aggregate(v @ Q.T, seed=trial)
+            assert np.array_equal(a.inliers, b.inliers)
+            assert angular_error_deg(Q @ a.direction, b.direction) < 1e-6
 
 
 def test_crop_angles_and_rotation():

@@ -16,11 +16,18 @@ from estimator.models.from_onnx import calibrate_batchnorm, load_onnx_weights
 ASSETS = "estimator/assets"
 
 
-def test_the_shipped_four_stage_network_comes_back_to_torch_exactly():
+@pytest.fixture(scope="module")
+def rebuilt_sunnet():
+    """The shipped four-stage network rebuilt in torch from its ONNX file (once for the tests below), and the
+    rebuild's own check."""
     torch.manual_seed(0)
     model = build_sunnet("compact")
     x = torch.rand(6, 3, 64, 64)
-    check = load_onnx_weights(model, f"{ASSETS}/sunnet-compact.onnx", (x,))
+    return model, load_onnx_weights(model, f"{ASSETS}/sunnet-compact.onnx", (x,))
+
+
+def test_the_shipped_four_stage_network_comes_back_to_torch_exactly(rebuilt_sunnet):
+    model, check = rebuilt_sunnet
     assert check["max_abs_diff"] < 1e-5
     # a different input than the check used gives the ONNX model's answer too
     import onnxruntime as ort
@@ -29,7 +36,7 @@ def test_the_shipped_four_stage_network_comes_back_to_torch_exactly():
     ref = ort.InferenceSession(f"{ASSETS}/sunnet-compact.onnx", providers=["CPUExecutionProvider"])
     want = ref.run(None, {ref.get_inputs()[0].name: y.numpy()})[0]
     with torch.no_grad():
-        assert np.abs(model(y).numpy() - want).max() < 1e-5
+        assert np.abs(model.eval()(y).numpy() - want).max() < 1e-5
 
 
 def test_the_shipped_e2e_model_comes_back_to_torch_exactly():
@@ -39,12 +46,12 @@ def test_the_shipped_e2e_model_comes_back_to_torch_exactly():
     assert load_onnx_weights(model, f"{ASSETS}/e2e-compact.onnx", (crops, pe))["max_abs_diff"] < 1e-5
 
 
-def test_batchnorm_calibration_keeps_the_function_and_makes_training_mode_agree():
-    torch.manual_seed(0)
-    model = build_sunnet("compact")
-    x = torch.rand(64, 3, 64, 64)
-    load_onnx_weights(model, f"{ASSETS}/sunnet-compact.onnx", (x[:4],))
+def test_batchnorm_calibration_keeps_the_function_and_makes_training_mode_agree(rebuilt_sunnet):
     import copy
+
+    torch.manual_seed(1)
+    model = copy.deepcopy(rebuilt_sunnet[0]).eval()
+    x = torch.rand(24, 3, 64, 64)
 
     with torch.no_grad():
         before = model(x)

@@ -33,15 +33,18 @@ def test_out_of_range(key, value):
         solar_position(**{**SPA, key: value})
 
 
-def test_cli_json_and_errors():
+def test_cli_json_and_errors(capsys):
     cmd = [sys.executable, "-m", "estimator.cli", "sun-position", "--lat", "39.742476", "--lon", "-105.1786",
            "--time", "2003-10-17T12:30:30-07:00", "--elevation", "1830.14", "--pressure", "820",
            "--temperature", "11", "--delta-t", "67", "--json"]
     out = json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True).stdout)
     assert set(out) == {"zenith_deg", "azimuth_deg", "elevation_deg", "sun_world"}
     assert abs(out["azimuth_deg"] - 194.34024) < 1e-3
-    bad = subprocess.run(cmd[:4] + ["--lat", "95"] + cmd[6:], capture_output=True, text=True)
-    assert bad.returncode == 2 and "--lat" in bad.stderr and "Traceback" not in bad.stderr
+    from estimator.cli import main  # the error path in this process (the same main, without a second start-up)
+
+    assert main(cmd[3:4] + ["--lat", "95"] + cmd[6:]) == 2
+    err = capsys.readouterr().err
+    assert "--lat" in err and "Traceback" not in err
 
 
 def test_the_add_ons_numpy_solar_position_agrees_with_spa():
