@@ -2,8 +2,8 @@
 by hand: each row is a method of a ``sunlit eval estimator --method fused`` report (report.json), with
 the sequence median / mean in degrees and the share within 15 and 30 deg, overall and by group.
 
-    python benchmarks/results_tables.py "old models=docs/eval/fused-test-models-v1/report.json:four-stage,e2e" \\
-        "new models=docs/eval/fused-test/report.json:four-stage,e2e,fused (e2e)"
+    python benchmarks/results_tables.py \\
+        "shipped=docs/eval/fused-test-models-v2-decoupled/report.json:four-stage,e2e,fused (e2e),naive rule"
 
 Each argument is LABEL=REPORT[:METHOD,METHOD...] (all methods when none are named). ``--intrinsic
 REPORT`` instead prints Table 3.1's analogue from a ``sunlit eval intrinsic`` report, one row per dataset
