@@ -73,6 +73,21 @@ def srgb_decode(encoded):
     return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
 
 
+_SRGB_U8: np.ndarray | None = None
+
+
+def srgb_decode_u8(frame: np.ndarray) -> np.ndarray:
+    """``srgb_decode(frame / 255.0)`` of an 8-bit image (float64), the same values read from a table of the 256
+    codes instead of a power per pixel; other dtypes are decoded directly."""
+    global _SRGB_U8
+    frame = np.asarray(frame)
+    if frame.dtype != np.uint8:
+        return srgb_decode(frame.astype(np.float64) / 255.0)
+    if _SRGB_U8 is None:
+        _SRGB_U8 = srgb_decode(np.arange(256, dtype=np.float64) / 255.0)
+    return _SRGB_U8[frame]
+
+
 def resize_to_width(frame: np.ndarray, width: int) -> np.ndarray:
     """Downscale (never upscale) an (H, W, 3) uint8 frame to ``width`` pixels wide, antialiased."""
     h, w = frame.shape[:2]

@@ -33,11 +33,12 @@ pixels (overcast, no sky in view) makes the cue not fire.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .crops import srgb_decode
+from .crops import srgb_decode, srgb_decode_u8
 from .defaults import CLIP_LEVEL, WORK_WIDTH  # noqa: F401  (CLIP_LEVEL: an 8-bit value at or above it is clipped)
 from .geometry import camera_pose, pixel_direction_camera
 from .morphology import box_mean3, connected_to_top, erode4, label4
@@ -55,6 +56,8 @@ GLARE_SIGMA_DEG = 15.0
 HORIZON_SCALE_DEG = 12.0  # e-folding elevation of the free horizon-brightening term
 CHROMA_WEIGHT = 1.0  # weight of the sky fit's chromaticity terms (0: luminance only); chosen on validation
 SKY_TURBIDITIES = (2.0, 2.6, 3.4, 4.5, 6.5)
+SCORE_THREADS = min(4, os.cpu_count() or 1)  # threads that score the sky fit's candidate suns at once
+SCORE_BLOCK = 32  # candidate suns per block: 32 x 720 sky pixels is 184 kB an array, cache-sized
 LOG_CLIP = float(np.log(luminance(srgb_decode(np.full(3, CLIP_LEVEL / 255.0)))))
 
 
@@ -118,7 +121,7 @@ def frame_directions(shape: tuple[int, int], hfov_deg: float, R_world_from_camer
 
 
 def _linear_luminance(frame_u8: np.ndarray) -> np.ndarray:
-    return luminance(srgb_decode(frame_u8[..., :3].astype(np.float64) / 255.0))
+    return luminance(srgb_decode_u8(frame_u8[..., :3]))
 
 
 # ------------------------------------------------------------------------------------------- visible sun
@@ -269,7 +272,7 @@ def gather_sky(frames, poses, hfovs, per_frame: int = 90, seed: int = 0) -> SkyS
         sel = np.flatnonzero(m & ~clipped)
         if len(sel) > per_frame:
             sel = rng.choice(sel, per_frame, replace=False)
-        lin = srgb_decode(img[..., :3].astype(np.float64) / 255.0).reshape(-1, 3)[sel]
+        lin = srgb_decode_u8(img[..., :3].reshape(-1, 3)[sel])
         y = luminance(lin)
         dirs.append(d.reshape(-1, 3)[sel])
         ly.append(np.log(np.maximum(y, 1e-4)))
@@ -376,29 +379,50 @@ class SkyFit:
 
     def scores(self, suns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(min over the turbidities of the mean squared residual (S,), the turbidity reaching it (S,)) for
-        candidate suns (S, 3)."""
+        candidate suns (S, 3). Candidates are scored in blocks of ``SCORE_BLOCK``, small enough that a
+        block's candidates x pixels arrays stay in the CPU's cache, and the blocks in parallel threads where
+        there are cores (numpy releases the GIL). Every candidate's score is computed alone, whatever the
+        blocks."""
         suns = np.asarray(suns, dtype=np.float64)
+        blocks = [suns[i:i + SCORE_BLOCK] for i in range(0, len(suns), SCORE_BLOCK)]
+        threads = min(len(blocks), SCORE_THREADS)
+        if threads > 1:
+            from concurrent.futures import ThreadPoolExecutor
+
+            with ThreadPoolExecutor(threads) as pool:
+                parts = list(pool.map(self._score_block, blocks))
+        else:
+            parts = [self._score_block(b) for b in blocks]
+        r = np.concatenate(parts, axis=1) if parts else np.zeros((len(self.turbidities), 0))
+        k = np.argmin(r, axis=0)
+        return r[k, np.arange(len(suns))], np.asarray(self.turbidities)[k]
+
+    def _score_block(self, suns: np.ndarray) -> np.ndarray:
+        """The residual of every turbidity (T, S) for candidate suns (S, 3)."""
         cosg = np.clip(suns @ self._dirs_all.T, -1, 1)
         gamma = np.arccos(cosg)
         theta_sun = np.minimum(np.arccos(np.clip(suns[:, 2], -1, 1)), np.pi / 2 - 1e-3)
         cosg2 = cosg**2
-        lum = []
+        out = []
         for t in self.turbidities:
             A, B, C, D, E = self._coef[t]
-            x_all = self._theta_term[t][None] + np.log(
-                np.maximum(1 + C * np.exp(D * gamma) + E * cosg2, 1e-6)
-            )
+            x_all = np.multiply(gamma, D)
+            np.exp(x_all, out=x_all)
+            x_all *= C
+            x_all += 1
+            x_all += E * cosg2
+            np.maximum(x_all, 1e-6, out=x_all)
+            np.log(x_all, out=x_all)
+            x_all += self._theta_term[t][None]
             x_all -= np.log(
                 (1 + A * np.exp(B))
                 * np.maximum(1 + C * np.exp(D * theta_sun) + E * np.cos(theta_sun) ** 2, 1e-6)
             )[:, None]
-            lum.append(self._residual(x_all))
-        r = np.stack(lum)
-        if self._chroma:
-            for i, t in enumerate(self.turbidities):
-                r[i] += self.chroma_weight * self.var_y * self._chroma_residual(t, gamma, cosg, theta_sun)
-        k = np.argmin(r, axis=0)
-        return r[k, np.arange(len(suns))], np.asarray(self.turbidities)[k]
+            r_t = self._residual(x_all)
+            if self._chroma:
+                r_t = r_t + self.chroma_weight * self.var_y * self._chroma_residual(t, gamma, cosg, theta_sun)
+            out.append(r_t)
+        return np.stack(out)
 
     def _chroma_residual(self, t: float, gamma, cosg, theta_sun) -> np.ndarray:
         """Mean over log(B/G) and log(R/G) of the fraction of their (per-frame demeaned) variance that
