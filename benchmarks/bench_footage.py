@@ -30,8 +30,8 @@ if mode == "seek":
     n = len(fo.frames)
 else:  # the reader before: decode every frame, keep the sampled ones
     import imageio.v3 as iio
-    from estimator.core.crops import resize_to_width
-    kept = [resize_to_width(np.asarray(f)[..., :3], 160) for f in iio.imiter(path, plugin="FFMPEG")]
+    from estimator.core.crops import WORK_WIDTH, resize_to_width
+    kept = [resize_to_width(np.asarray(f)[..., :3], WORK_WIDTH) for f in iio.imiter(path, plugin="FFMPEG")]
     n = min(frames, len(kept))
 print(json.dumps({"s": time.perf_counter() - t, "frames": n,
                   "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 from common import timeit  # noqa: F401  (puts the repository on sys.path, sets the thread counts)
 
+from estimator.core.defaults import CROPS_PER_FRAME, WORK_WIDTH
 from estimator.core.geometry import angular_error_deg, elevation_azimuth
 from estimator.evaluate import find_sequences, load_eval_sequence
 
@@ -30,8 +31,8 @@ def estimate(method: str, model_path, seqs, seed: int):
         from estimator.core.four_stage import estimate_sequence
         from estimator.core.inference import load_model
 
-        model, width = load_model(model_path), 160
-        run = partial(estimate_sequence, model=model, crops_per_frame=32, seed=seed)
+        model, width = load_model(model_path), WORK_WIDTH
+        run = partial(estimate_sequence, model=model, crops_per_frame=CROPS_PER_FRAME, seed=seed)
     else:
         from estimator.core.e2e import estimate_sequence_e2e, load_e2e_model
 

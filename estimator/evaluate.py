@@ -17,7 +17,7 @@ from . import dataset
 from .checkpoints import load_model
 from .core.aggregate import aggregate
 from .core.crops import resize_to_width
-from .core.defaults import CLIP_LEVEL
+from .core.defaults import CLIP_LEVEL, CROPS_PER_FRAME
 from .core.errors import InputError
 from .core.four_stage import estimate_sequence
 from .core.geometry import angular_error_deg, camera_to_world, pixel_direction_camera, sun_vector
@@ -168,7 +168,7 @@ FOUR_STAGE_KEYS = ("single", "spatial", "spatio-temporal", "mean all", "mean inl
                    "naive (frame)", "naive (sequence)")
 
 
-def evaluate_sequences(data_dirs, model_path=None, out_dir="eval-estimator", crops: int = 32, seed: int = 0,
+def evaluate_sequences(data_dirs, model_path=None, out_dir="eval-estimator", crops: int = CROPS_PER_FRAME, seed: int = 0,
                        progress: bool = True, panorama_every: int = 1, method: str = "four-stage",
                        ray_address: str | None = None) -> dict:
     """The report of ``sunlit eval estimator``; with ``ray_address`` the sequences run as Ray tasks (the
@@ -256,7 +256,7 @@ def _e2e_one(s: Path, model, baseline, seed: int) -> dict:
     e = float(ang(res.sun_world, truth))
     base_width = card_work_width(baseline)
     fo_b = fo if base_width == model.work_width else load_eval_sequence(s, seed, base_width)[0]
-    rb = estimate_four_stage(fo_b, baseline, 32, seed)
+    rb = estimate_four_stage(fo_b, baseline, CROPS_PER_FRAME, seed)
     crops_b = np.concatenate([f.crops_world for f in rb.frames])
     eb = float(ang(rb.sun_world, truth))
     std_fs = float(np.sqrt(np.mean(ang(crops_b, rb.sun_world[None]) ** 2)))
@@ -286,7 +286,7 @@ def evaluate_sequences_e2e(data_dirs, model_path=None, out_dir="eval-estimator",
     seqs = find_sequences(data_dirs, panorama_every)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    results = run_sequences("e2e", seqs, model_path, 32, seed, progress, ray_address)
+    results = run_sequences("e2e", seqs, model_path, CROPS_PER_FRAME, seed, progress, ray_address)
     err = {k: [x for r in results for x in r["err"][k]] for k in E2E_KEYS}
     std_e2e, std_fs = [r["std_e2e"] for r in results], [r["std_fs"] for r in results]
     per_seq = [r["row"] for r in results]
@@ -298,7 +298,7 @@ def evaluate_sequences_e2e(data_dirs, model_path=None, out_dir="eval-estimator",
     stats = {k: error_stats(v).as_dict() for k, v in err.items()}
     lines = [f"end-to-end model {model.name} on {len(seqs)} sequences ({model.frames} frames x "
              f"{model.crops_per_frame} crops, {model.posenc} encoding); four-stage baseline {baseline.name} "
-             f"(32 crops per frame, all frames)", "", "sun direction (degrees):"]
+             f"({CROPS_PER_FRAME} crops per frame, all frames)", "", "sun direction (degrees):"]
     for k in err:
         lines.append("  " + error_stats(err[k]).row(k))
     m_e2e, m_fs = float(np.mean(std_e2e)), float(np.mean(std_fs))

@@ -10,6 +10,8 @@ from bpy.props import (
     StringProperty,
 )
 
+from .estimator.core.defaults import CROPS_PER_FRAME
+
 
 class SunlitSceneProps(bpy.types.PropertyGroup):
     # source and sampling
@@ -23,7 +25,7 @@ class SunlitSceneProps(bpy.types.PropertyGroup):
                            "gradient), with a confidence and an 'uncertain' warning"),
         ("four-stage", "Four-stage", "Crops, single-image network, spatial and temporal aggregation (Sec. 4.2.1)"),
         ("e2e", "End-to-end", "Transformer over 8 frames x 4 crops; also estimates the sky's turbidity (Sec. 4.2.2)")])
-    crops: IntProperty(name="Crops per frame", default=32, min=1, max=256)
+    crops: IntProperty(name="Crops per frame", default=CROPS_PER_FRAME, min=1, max=256)
     seed: IntProperty(name="Seed", default=0, min=0)
     # what to set
     sun_object: StringProperty(name="Sun lamp", description="Sun lamp to point (empty: create or reuse 'Sun')")
