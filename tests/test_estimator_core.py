@@ -113,8 +113,8 @@ def test_an_unknown_azimuth_pulls_the_thesis_loss_to_the_zenith_and_not_the_deco
     target = torch.stack([torch.cos(el) * torch.cos(az), torch.cos(el) * torch.sin(az), torch.sin(el).expand_as(az)], 1)
     up = torch.tensor([[0.0, 0.0, 1.0]]).repeat(len(az), 1)
     p = torch.tensor([0.5, 0.2, 0.3], requires_grad=True)
-    opt = torch.optim.Adam([p], lr=0.02)
-    for _ in range(800):
+    opt = torch.optim.Adam([p], lr=0.05)  # 300 steps reach both answers (90.0 and 9.2 deg; 800 at 0.02: 9.9)
+    for _ in range(300):
         opt.zero_grad()
         sun_losses(p.expand(len(az), 3), target, up, kind)["total"].backward()
         opt.step()
