@@ -254,3 +254,26 @@ def test_a_checkpoint_that_would_run_code_is_refused_not_run(seq, tmp_path):
     torch.save({"model": {}, "model_config": "tiny", "card": {"kind": "e2e"}, "x": _RunsCode(marker)}, evil)
     _bad([folder, "--poses", folder / "poses.json", "--model", evil], "tensors and plain data only", tmp_path)
     assert not marker.exists()  # refused before anything in it ran
+
+
+def test_registration_and_the_estimate_import_only_what_they_run():
+    """Building the whole parser imports no command's module (nor numpy); the default estimate imports
+    neither scipy.ndimage, datagen, yaml, torch nor the training code (its start-up is most of its time).
+    Each in a fresh interpreter."""
+
+    def modules(code: str) -> set[str]:
+        r = subprocess.run([sys.executable, "-c", f"import sys\n{code}\nprint(' '.join(sys.modules))"],
+                           capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        return set(r.stdout.splitlines()[-1].split())
+
+    registered = modules("from estimator.cli import build_parser\nbuild_parser()")
+    heavy = {"numpy", "scipy", "torch", "yaml", "datagen.config", "datagen.render", "estimator.training",
+             "estimator.core.inference", "intrinsic.train", "blender_addon.build"}
+    assert "datagen.cli" in registered and not heavy & registered, heavy & registered
+    ran = modules(f"from estimator.cli import main\nmain(['estimate', {str(FOOTAGE)!r}, '--poses', "
+                  f"{str(FOOTAGE / 'poses.json')!r}])")
+    assert "numpy" in ran and "onnxruntime" in ran  # it did run
+    unused = {"scipy.ndimage", "scipy.spatial", "torch", "yaml", "datagen", "estimator.training", "sklearn",
+              "matplotlib", "importlib.metadata"}
+    assert not unused & ran, unused & ran
