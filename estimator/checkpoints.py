@@ -49,6 +49,13 @@ def _not_a_folder(path) -> None:
         raise ModelError(f"model file {path} is a folder; give the model file in it (best.pt or model.onnx)")
 
 
+def load_checkpoint(path, what: str = "training checkpoint") -> dict:
+    """:func:`estimator.training.load_checkpoint` (imported here only when a .pt file is read)."""
+    from .training import load_checkpoint as _load
+
+    return _load(path, what)
+
+
 class TorchSunNet:
     """A torch SunNet from a training checkpoint (``RUN_DIR/best.pt``)."""
 
@@ -58,10 +65,7 @@ class TorchSunNet:
         from .models import build_sunnet
 
         self.path = Path(checkpoint)
-        try:
-            ck = torch.load(self.path, map_location="cpu", weights_only=False)
-        except Exception as exc:
-            raise ModelError(f"{self.path}: not a readable checkpoint ({exc})") from exc
+        ck = load_checkpoint(self.path, "checkpoint")
         checkpoint_kind(ck, self.path, "four-stage")
         self.model = build_sunnet(ck["model_config"])
         self.model.load_state_dict(ck["model"])
@@ -88,10 +92,10 @@ class TorchE2ENet(OnnxE2ENet):
         from .models import build_e2e
 
         self.path = Path(checkpoint)
+        ck = load_checkpoint(self.path, "end-to-end checkpoint")
         try:
-            ck = torch.load(self.path, map_location="cpu", weights_only=False)
             self.card = ck["card"]
-        except Exception as exc:
+        except (KeyError, TypeError) as exc:
             raise ModelError(f"{self.path}: not a readable end-to-end checkpoint ({exc})") from exc
         self.model = build_e2e(ck["model_config"])
         self.model.load_state_dict(ck["model"])
@@ -132,12 +136,9 @@ def model_method(path: str | Path) -> str:
     path = Path(path)
     _not_a_folder(path)
     if path.suffix == ".pt":
-        import torch
-
-        try:
-            ck = torch.load(path, map_location="cpu", weights_only=False)
-        except Exception as exc:
-            raise ModelError(f"{path}: not a readable checkpoint ({exc})") from exc
+        if not path.is_file():
+            raise ModelError(f"model file {path} does not exist")
+        ck = load_checkpoint(path, "checkpoint")
         kind = checkpoint_kind(ck, path)
         if kind == "intrinsic":
             raise ModelError(f"model file {path} holds {KIND_NAMES['intrinsic']}, not a sun estimator")
@@ -166,15 +167,14 @@ def init_weights(model, path: str | Path, expect: str, example_inputs: tuple, ca
     import hashlib
     import json
 
-    import torch
 
     path = Path(path)
     if not path.is_file():
         raise ModelError(f"init_from: {path} does not exist")
     record = {"path": str(path), "sha256": hashlib.sha256(path.read_bytes()).hexdigest()}
     if path.suffix == ".pt":
+        ck = load_checkpoint(path)
         try:
-            ck = torch.load(path, map_location="cpu", weights_only=False)
             state, card = ck["model"], dict(ck.get("card") or {})
             name = card.get("name") or f"sunnet-{ck['model_config']}"
         except Exception as exc:

@@ -28,6 +28,9 @@ if _SCRIPT:
 # Numpy work here is many small matrix products (crop resampling); OpenBLAS threads spinning against torch's
 # and Cycles' threads made them up to 100x slower on 2 cores. Torch keeps its own thread pool.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+# OpenMP threads (torch, scikit-learn's forest and mean shift) that wait by spinning made them 2 to 20 times
+# slower on a busy 2-core machine; waiting threads sleep instead (set OMP_WAIT_POLICY to override).
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import argparse  # noqa: E402
 import json  # noqa: E402
@@ -101,14 +104,25 @@ def _cmd_sky(args) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
+class _VersionAction(argparse.Action):
+    """``--version``, looked up only when asked for (the lookup imports importlib.metadata: 0.1 s)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(f"sunlit {package_version()}")
+        parser.exit()
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The ``sunlit`` parser. ``command``: the subcommand about to run, when known; one that this package
+    registers whole (``estimate``) then skips the other packages' entry points, whose lookup
+    (``importlib.metadata``) alone costs a tenth of a second of the estimate's start-up."""
     p = _Parser(
         prog="sunlit",
         description="Estimate where the sun is from ordinary outdoor footage, render synthetic training data "
                     "with Blender, and compute sun positions and skies. Angles are in degrees; the world "
                     "frame is Blender's (+Z up, +Y north, +X east).",
     )
-    p.add_argument("--version", action="version", version=f"sunlit {package_version()}")
+    p.add_argument("--version", action=_VersionAction, nargs=0, help="show the version and exit")
     p.add_argument("--debug", action="store_true",
                    help="show the full traceback of an error (also: environment variable SUNLIT_DEBUG=1)")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
@@ -142,7 +156,7 @@ def build_parser() -> argparse.ArgumentParser:
     sk.set_defaults(func=_cmd_sky)
 
     groups: dict = {}  # subcommand groups that later modules add to (``train``, ``eval``)
-    for register in _optional_commands():
+    for register in _optional_commands(command):
         register(sub, groups)
     return p
 
@@ -150,11 +164,19 @@ def build_parser() -> argparse.ArgumentParser:
 COMMAND_GROUP = "sunlit.commands"  # entry points: name "NN-what" (registered in NN order) -> module:register
 
 
-def _optional_commands() -> list:
+OWN_COMMANDS = {"estimate"}  # subcommands that estimator.cli_estimate registers whole (its train and eval
+# groups take other packages' subcommands, so those still go through the entry points)
+
+
+def _optional_commands(command: str | None = None) -> list:
     """The ``register(sub, groups)`` of the subcommands that other packages declare as ``sunlit.commands``
     entry points (pyproject.toml), in the order of their names (later ones add to the groups of earlier
     ones). The root imports none of them by name, so no arrow runs from here to datagen or the add-on.
     Nothing is kept between calls, so :func:`main` can run twice in one process."""
+    if command in OWN_COMMANDS:
+        from .cli_estimate import register
+
+        return [register]
     from importlib.metadata import entry_points
 
     eps = sorted(entry_points(group=COMMAND_GROUP), key=lambda e: e.name)
@@ -163,6 +185,12 @@ def _optional_commands() -> list:
 
         return [register]
     return [e.load() for e in eps]
+
+
+def _command(argv: list[str] | None) -> str | None:
+    """The subcommand named on a command line (its first word that is not an option), or None."""
+    args = sys.argv[1:] if argv is None else argv
+    return next((a for a in args if not a.startswith("-")), None)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -240,7 +268,7 @@ def _main(argv: list[str] | None) -> int:
     sys.unraisablehook = _quiet_interrupts(old_hook)
     command, debug = None, os.environ.get("SUNLIT_DEBUG", "") not in ("", "0")
     try:
-        parser = build_parser()
+        parser = build_parser(_command(argv))
         args = parser.parse_args(argv)
         command, debug = args.command, debug or args.debug
         if not getattr(args, "func", None):

@@ -5,12 +5,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
-
 from .bounds import MAX_CROPS, int_arg, seed_arg
+from .cli_args import add_train_arguments
+from .core.defaults import CROPS_PER_FRAME
 from .core.errors import InputError
-from .core.inference import card_work_width
-from .training import add_train_arguments
+
+# Registering these commands imports nothing heavy (numpy, the models, the training loop): each command's
+# modules are imported by the command when it runs, so the other commands start fast.
 
 
 def register(sub, groups: dict) -> None:
@@ -33,7 +34,8 @@ def register(sub, groups: dict) -> None:
                    help="four-stage (Sec. 4.2.1), e2e (the Transformer of Sec. 4.2.2, which also estimates the "
                         "Lalonde-Matthews sky), fused (a network plus the physical cues: the visible sun and a "
                         "Preetham fit of the sky, with a confidence and an 'uncertain' flag) or auto (default: "
-                        "the fused estimator where its test figures beat the networks alone, see docs/cues.md)")
+                        "the method that the shipped fusion card names as its default, chosen on validation "
+                        "footage; see docs/cues.md)")
     e.add_argument("--network", choices=["four-stage", "e2e"],
                    help="fused: the network whose vote the cues are fused with (default: the fusion card's)")
     e.add_argument("--model", help="model file: .onnx (ONNX Runtime) or a training checkpoint .pt (torch); "
@@ -41,7 +43,7 @@ def register(sub, groups: dict) -> None:
     e.add_argument("--json", dest="json_out", help="write the result as JSON to this file")
     e.add_argument("--seed", type=seed_arg(), default=0, help="seed of the crop sampling (default 0)")
     e.add_argument("--crops", type=int_arg(1, MAX_CROPS), default=None,
-                   help=f"four-stage: crops per frame (default 32, at most {MAX_CROPS}); refused where the network is "
+                   help=f"four-stage: crops per frame (default {CROPS_PER_FRAME}, at most {MAX_CROPS}); refused where the network is "
                         f"the end-to-end model, which uses its own count")
     e.add_argument("--max-frames", type=int_arg(1), default=64,
                    help="frames to sample at most (default 64; e2e uses the model's frame count, at most 16, "
@@ -116,24 +118,33 @@ def register(sub, groups: dict) -> None:
     ve.add_argument("--calibrate", action="store_true",
                     help="with --method fused on the validation split: choose the fusion's calibration")
     ve.add_argument("--out", default="eval-estimator", help="report folder (default eval-estimator)")
-    ve.add_argument("--crops", type=int_arg(1, MAX_CROPS), default=32, help=f"crops per frame (default 32, at most "
-                                                                             f"{MAX_CROPS})")
+    ve.add_argument("--crops", type=int_arg(1, MAX_CROPS), default=CROPS_PER_FRAME,
+                    help=f"crops per frame (default {CROPS_PER_FRAME}, at most {MAX_CROPS})")
     ve.add_argument("--seed", type=seed_arg(), default=0)
     ve.add_argument("--ray", nargs="?", const="local", metavar="ADDRESS",
                     help="run the sequences as Ray tasks (the sunlit[ray] extra); without ADDRESS a local Ray "
                          "instance is started, with one the cluster is joined (same figures either way)")
     ve.add_argument("--record-fusion-card", choices=["validation", "test"],
-                    help="with --method fused: write this split's figures into the fusion card "
-                         "(estimator/assets/fusion.json) and each network's into its model card; validation "
-                         "needs --calibrate; --method auto compares the test figures only")
+                    help="with --method fused: propose the fusion card and each network's card with this "
+                         "split's figures (validation, with --calibrate, also chooses the calibration and the "
+                         "default method; test chooses nothing): written beside the report as proposed-*.json "
+                         "with the difference from the shipped cards printed; shipping one is copying it over "
+                         "estimator/assets/ and committing it")
+    ve.add_argument("--fusion-card", metavar="FILE",
+                    help="with --method fused: evaluate with this fusion card (e.g. the validation run's "
+                         "proposed-fusion.json) instead of the shipped one, so that the test split is scored "
+                         "with the calibration that validation chose before anything is shipped")
     ve.set_defaults(func=cmd_eval_estimator)
 
 
 def cmd_estimate(args) -> int:
     import time
 
+    import numpy as np
+
     from .checkpoints import load_model, model_method
     from .core.fusion import describe_cues, plan_method, run_estimate
+    from .core.inference import card_work_width
     from .core.shadow import parse_shadow_spec
     from .footage import eprint, load_footage
     from .outputs import PendingOutputs, check_output_file
@@ -297,6 +308,8 @@ def _place_time_args(args):
 def _place(res, footage, level, lat, lon, when, pos) -> dict:
     """The solar position's elevation at the footage's azimuth (core.world.place_sun), in the frame where up is
     known (the level frame without poses), and north with what it is measured from."""
+    import numpy as np
+
     from .core.geometry import elevation_azimuth, sun_vector
     from .core.world import place_sun
 
@@ -319,7 +332,7 @@ def _place(res, footage, level, lat, lon, when, pos) -> dict:
 
 def _honour_or_refuse(args, network: str) -> None:
     """Options that would do nothing here are refused, not ignored; ``--crops`` gets its default."""
-    from .core.inference import CROPS_PER_FRAME
+    from .core.defaults import CROPS_PER_FRAME
 
     if args.crops is not None and network == "e2e":
         raise InputError(f"--crops: the network here is the end-to-end model (--method {args.method}), which cuts its "
@@ -385,11 +398,11 @@ def cmd_eval_estimator(args) -> int:
         if args.model or args.ray:
             raise InputError("--method fused: evaluates the shipped models here (no --model, no --ray)")
         report = evaluate_fused(args.data, args.out, args.seed, calibrate=args.calibrate,
-                                record=args.record_fusion_card)
+                                record=args.record_fusion_card, card_path=args.fusion_card)
         print(report["text"])
         return 0
-    if args.calibrate:
-        raise InputError("--calibrate: only with --method fused")
+    if args.calibrate or args.fusion_card:
+        raise InputError("--calibrate, --fusion-card: only with --method fused")
 
     report = evaluate_sequences(args.data, args.model, args.out, args.crops, args.seed,
                                 panorama_every=args.panorama_every, method=args.method,

@@ -17,22 +17,37 @@ from . import dataset
 from .checkpoints import load_model
 from .core.aggregate import aggregate
 from .core.crops import resize_to_width
+from .core.defaults import CLIP_LEVEL, CROPS_PER_FRAME
 from .core.errors import InputError
 from .core.four_stage import estimate_sequence
-from .core.geometry import angular_error_deg, camera_to_world, pixel_direction_camera
+from .core.geometry import angular_error_deg, camera_to_world, pixel_direction_camera, sun_vector
 from .core.inference import card_work_width
 from .footage import load_footage
 from .stats import error_stats, plot_cumulative
 
+NAIVE_GUESS = (20.0, 0.0)  # the naive rule's guess without clipped pixels: (elevation, azimuth) in degrees
 
-def naive_sun(frame: np.ndarray, hfov_deg: float) -> np.ndarray:
-    """Naive rule: the centroid of saturated pixels, else 45 deg above the view direction; camera frame."""
-    sat = np.all(frame >= 250, axis=-1)
+
+def naive_sun(frame: np.ndarray, hfov_deg: float) -> np.ndarray | None:
+    """The centroid of one frame's clipped pixels (at least 3 at ``CLIP_LEVEL``) as a direction in the camera
+    frame, or None where none clip."""
+    sat = np.all(np.asarray(frame)[..., :3] >= CLIP_LEVEL, axis=-1)
     h, w = sat.shape
-    if sat.sum() >= 3:
-        ys, xs = np.nonzero(sat)
-        return pixel_direction_camera(xs.mean() + 0.5, ys.mean() + 0.5, w, h, hfov_deg)
-    return np.array([0.0, np.sin(np.radians(45)), -np.cos(np.radians(45))])
+    if sat.sum() < 3:
+        return None
+    ys, xs = np.nonzero(sat)
+    return pixel_direction_camera(xs.mean() + 0.5, ys.mean() + 0.5, w, h, hfov_deg)
+
+
+def naive_rule(frames, poses, hfovs) -> np.ndarray:
+    """The naive baseline of every report ("the sun is where the frames clip, else a fixed guess"): the mean
+    over frames of the clipped pixels' centroid, in the world; where no frame clips, ``NAIVE_GUESS`` (20 deg up
+    due north). One frame gives the single-image rule."""
+    v = [camera_to_world(d, R) for img, R, hf in zip(frames, poses, hfovs) if (d := naive_sun(img, hf)) is not None]
+    if not v:
+        return sun_vector(*NAIVE_GUESS)
+    m = np.mean(v, axis=0)
+    return m / np.linalg.norm(m)
 
 
 def find_sequences(data_dirs, panorama_every: int = 1) -> list[Path]:
@@ -103,7 +118,6 @@ def _four_stage_one(s: Path, model, crops: int, seed: int) -> dict:
     fo, truth, _, path_kind = load_eval_sequence(s, seed, work_width)
     res = estimate_sequence(fo, model, crops, seed)
     err = {k: [] for k in FOUR_STAGE_KEYS}
-    naive = []
     for f, fr, R, hf in zip(res.frames, fo.frames, fo.poses, fo.hfovs):
         err["single"] += list(angular_error_deg(f.crops_world, truth[None]))
         err["spatial"].append(float(angular_error_deg(f.sun_world, truth)))
@@ -111,10 +125,8 @@ def _four_stage_one(s: Path, model, crops: int, seed: int) -> dict:
         err["mean all"].append(float(angular_error_deg(a.mean_all, truth)))
         err["mean inliers"].append(float(angular_error_deg(a.mean_inliers, truth)))
         err["mean shift"].append(float(angular_error_deg(a.direction, truth)))
-        nv = camera_to_world(naive_sun(fr, hf), R)
-        naive.append(nv)
-        err["naive (frame)"].append(float(angular_error_deg(nv, truth)))
-    err["naive (sequence)"].append(float(angular_error_deg(np.mean(naive, axis=0), truth)))
+        err["naive (frame)"].append(float(angular_error_deg(naive_rule([fr], [R], [hf]), truth)))
+    err["naive (sequence)"].append(float(angular_error_deg(naive_rule(fo.frames, fo.poses, fo.hfovs), truth)))
     e = float(angular_error_deg(res.sun_world, truth))
     err["spatio-temporal"].append(e)
     crop_rms = float(np.sqrt(np.mean(angular_error_deg(np.concatenate([f.crops_world for f in res.frames]),
@@ -156,7 +168,7 @@ FOUR_STAGE_KEYS = ("single", "spatial", "spatio-temporal", "mean all", "mean inl
                    "naive (frame)", "naive (sequence)")
 
 
-def evaluate_sequences(data_dirs, model_path=None, out_dir="eval-estimator", crops: int = 32, seed: int = 0,
+def evaluate_sequences(data_dirs, model_path=None, out_dir="eval-estimator", crops: int = CROPS_PER_FRAME, seed: int = 0,
                        progress: bool = True, panorama_every: int = 1, method: str = "four-stage",
                        ray_address: str | None = None) -> dict:
     """The report of ``sunlit eval estimator``; with ``ray_address`` the sequences run as Ray tasks (the
@@ -244,7 +256,7 @@ def _e2e_one(s: Path, model, baseline, seed: int) -> dict:
     e = float(ang(res.sun_world, truth))
     base_width = card_work_width(baseline)
     fo_b = fo if base_width == model.work_width else load_eval_sequence(s, seed, base_width)[0]
-    rb = estimate_four_stage(fo_b, baseline, 32, seed)
+    rb = estimate_four_stage(fo_b, baseline, CROPS_PER_FRAME, seed)
     crops_b = np.concatenate([f.crops_world for f in rb.frames])
     eb = float(ang(rb.sun_world, truth))
     std_fs = float(np.sqrt(np.mean(ang(crops_b, rb.sun_world[None]) ** 2)))
@@ -274,7 +286,7 @@ def evaluate_sequences_e2e(data_dirs, model_path=None, out_dir="eval-estimator",
     seqs = find_sequences(data_dirs, panorama_every)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    results = run_sequences("e2e", seqs, model_path, 32, seed, progress, ray_address)
+    results = run_sequences("e2e", seqs, model_path, CROPS_PER_FRAME, seed, progress, ray_address)
     err = {k: [x for r in results for x in r["err"][k]] for k in E2E_KEYS}
     std_e2e, std_fs = [r["std_e2e"] for r in results], [r["std_fs"] for r in results]
     per_seq = [r["row"] for r in results]
@@ -286,7 +298,7 @@ def evaluate_sequences_e2e(data_dirs, model_path=None, out_dir="eval-estimator",
     stats = {k: error_stats(v).as_dict() for k, v in err.items()}
     lines = [f"end-to-end model {model.name} on {len(seqs)} sequences ({model.frames} frames x "
              f"{model.crops_per_frame} crops, {model.posenc} encoding); four-stage baseline {baseline.name} "
-             f"(32 crops per frame, all frames)", "", "sun direction (degrees):"]
+             f"({CROPS_PER_FRAME} crops per frame, all frames)", "", "sun direction (degrees):"]
     for k in err:
         lines.append("  " + error_stats(err[k]).row(k))
     m_e2e, m_fs = float(np.mean(std_e2e)), float(np.mean(std_fs))

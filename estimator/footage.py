@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, UnidentifiedImageError
 
-from .core.crops import resize_to_width
+from .core.crops import WORK_WIDTH, resize_to_width
 from .core.errors import InputError
 from .core.geometry import check_rotation
 from .core.video import ffmpeg_message, video_frame, video_info
@@ -162,7 +162,7 @@ def _match_poses(path: Path, poses: Path, files: list[Path], allow_unposed: bool
 
 
 def load_footage(path: str | Path, poses: str | Path | None = None, hfov_deg: float | None = None,
-                 work_width: int = 160, max_frames: int = 64, warn=print, allow_unposed: bool = False,
+                 work_width: int = WORK_WIDTH, max_frames: int = 64, warn=print, allow_unposed: bool = False,
                  register: bool = True) -> Footage:
     """The frames of ``path`` with their poses: from ``poses`` (a poses.json), else estimated from the frames
     where the camera moved and ``register`` is on, else a static camera."""

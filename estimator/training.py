@@ -15,6 +15,7 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .cli_args import add_train_arguments  # noqa: F401  (where it lived before)
 from .core.errors import InputError
 
 # what a run writes before its first checkpoint: without last.pt beside them they hold nothing to resume
@@ -152,10 +153,25 @@ def save_checkpoint(path: Path, payload: dict) -> None:
     os.replace(tmp, path)
 
 
-def load_checkpoint(path: Path) -> dict:
+def load_checkpoint(path, what: str = "training checkpoint") -> dict:
+    """A ``.pt`` checkpoint (a path or a file-like object) loaded without running code from it
+    (``torch.load(weights_only=True)``: tensors and plain data only). A user's ``--model x.pt`` goes through
+    here, so a file built to run code on unpickling is refused, as a ModelError, not run. The project's own
+    checkpoints hold nothing else."""
+    import pickle
+
     import torch
 
-    return torch.load(path, map_location="cpu", weights_only=False)
+    from .core.errors import ModelError
+
+    if isinstance(path, (str, Path)) and not Path(path).is_file():
+        raise ModelError(f"{path}: no such {what}")
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except (pickle.UnpicklingError, RuntimeError, EOFError, AttributeError, ValueError) as exc:
+        name = getattr(path, "name", path)
+        raise ModelError(f"{name}: not a readable {what} (sunlit loads .pt files as tensors and plain data "
+                         f"only; {str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__})") from exc
 
 
 class CsvLog:
@@ -269,19 +285,6 @@ class BatchProducer:
 # ------------------------------------------------------------------------------------------ the commands
 
 
-def add_train_arguments(parser, presets: str, data_help: str = "datagen dataset folders") -> None:
-    """The arguments every ``sunlit train <model>`` takes."""
-    parser.add_argument("config", nargs="?", help="YAML over the preset's values")
-    parser.add_argument("--preset", default=None, help=presets)
-    parser.add_argument("--data", nargs="+", required=True, help=data_help)
-    parser.add_argument("--out", required=True, help="run folder")
-    parser.add_argument("--resume", action="store_true",
-                        help="continue the run in --out from last.pt (with the same configuration and data)")
-    parser.add_argument("--device", choices=("auto", "cpu", "cuda"), default=None,
-                        help="where to train: auto (default: a CUDA GPU when torch sees one, with bfloat16 mixed "
-                             "precision; else the CPU, in fp32), cpu or cuda")
-
-
 def run_train_command(args, load_config, train) -> int:
     """``sunlit train <model>``: check --out, read the configuration (--device over its ``device``), train."""
     import sys
@@ -312,17 +315,17 @@ class TrainTask:
     the loop."""
 
     section = "train"  # config.yaml section
-    columns: list[str] = []  # log.csv columns besides epoch, lr, loss, train_median_deg, throughput, train_seconds
+    columns: tuple[str, ...] = ()  # log.csv columns besides epoch, lr, loss, train_median_deg, throughput, ...
     unit = "item"  # what one step's ``items_per_step`` counts (crops, sequences, triplets)
     items_per_step = 1
     queue_size = 4
     model = optimizer = scheduler = None
     device = None
-    state: dict = {}
     init_record: dict | None = None  # set by a fine-tuning setup (init_from): fit validates before the first epoch
 
     def __init__(self, cfg, data_dirs, progress: bool = True, log=print):
         self.cfg, self.data_dirs, self.progress, self.log = cfg, data_dirs, progress, log
+        self.state: dict = {}  # per task, never shared between instances (fit fills it)
         self.items_per_step = int(getattr(cfg, "batch_size", 1))
 
     def setup(self, resume: bool, log) -> None:

@@ -231,6 +231,14 @@ elif scenario == "hdri":
 
     before = snapshot()
     scene.sunlit.world_mode = "ALIGN"
+    # a lamp name that is not a Sun lamp refuses before the HDRI turns (everything is checked first)
+    cube = bpy.data.objects.new("Not A Lamp", bpy.data.meshes.new("Not A Lamp"))
+    scene.collection.objects.link(cube)
+    scene.sunlit.sun_object = cube.name
+    out["not_a_lamp"] = run()
+    out["not_a_lamp_rotation"] = list(mapping.inputs["Rotation"].default_value)
+    out["not_a_lamp_same_nodes"] = snapshot() == before and "Sun" not in bpy.data.objects
+    scene.sunlit.sun_object = ""
     out["run"] = run()
     out["same_nodes"] = snapshot() == before
     out["world"] = scene.world.name
@@ -285,7 +293,7 @@ elif scenario == "unoriented":
     out["props"] = {k: getattr(scene.sunlit, k) for k in ("status", "pose_source", "warning", "elevation_deg")}
 elif scenario == "solve":
     # a real camera solve of a rendered walk (detect, track, solve), then every pose source of the add-on
-    from bl_ext.user_default.sunlit import frames as fr  # noqa: E402
+    from bl_ext.user_default.sunlit import frames as addon_frames  # noqa: E402
     from bl_ext.user_default.sunlit.estimator.core.geometry import level_from_cameras  # noqa: E402
     from bl_ext.user_default.sunlit.estimator.core.horizon import world_is_unoriented  # noqa: E402
 
@@ -325,7 +333,7 @@ elif scenario == "solve":
 
     # an unoriented solve (no floor set, the scene camera at the identity): leveled from the footage
     cam.matrix_world = Matrix.Identity(4)
-    P, static, source = fr.frame_poses(bpy.context, clip, frames_all)
+    P, static, source = addon_frames.frame_poses(bpy.context, clip, frames_all)
     L, tilt = level_from_cameras(P)
     out["unoriented"] = {"source": source, "tilt": tilt, "leveled": L is not None, "rel_err": rel_err(P),
                          "verdict": world_is_unoriented(P)[0]}
@@ -337,22 +345,22 @@ elif scenario == "solve":
     # first camera onto the true first pose, and the raw reconstruction path applies it
     R_rec0 = np.asarray(P[0])
     cam.matrix_world = matrix(truth[0] @ R_rec0.T)
-    P, static, source = fr.frame_poses(bpy.context, clip, frames_all)
+    P, static, source = addon_frames.frame_poses(bpy.context, clip, frames_all)
     out["oriented"] = {"source": source, "abs_err": abs_err(P), "verdict": world_is_unoriented(P)[0]}
     # the same through the Camera Solver constraint
     con = cam.constraints.new("CAMERA_SOLVER")
     con.use_active_clip = False
     con.clip = clip
-    Pc, _, source_c = fr.frame_poses(bpy.context, clip, frames_all)
+    Pc, _, source_c = addon_frames.frame_poses(bpy.context, clip, frames_all)
     out["constraint"] = {"source": source_c, "abs_err": abs_err(Pc)}
     cam.constraints.remove(con)
     # a plate that starts at scene frame 101: scene frames map to the solve's clip frames
     clip.frame_start = 101
-    P101, _, _ = fr.frame_poses(bpy.context, clip, [101, 112, 100 + n])
+    P101, _, _ = addon_frames.frame_poses(bpy.context, clip, [101, 112, 100 + n])
     out["start101"] = [float(np.degrees(np.arccos(np.clip((np.trace(truth[i].T @ R) - 1) / 2, -1, 1))))
                        for i, R in zip((0, 11, n - 1), P101)]
     try:
-        fr.frame_poses(bpy.context, clip, [100])
+        addon_frames.frame_poses(bpy.context, clip, [100])
         out["outside"] = "ran"
     except Exception as exc:
         out["outside"] = str(exc)

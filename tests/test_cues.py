@@ -40,10 +40,10 @@ def _ground(pano, level=0.02):
     return pano
 
 
-def _frames(pano, poses, hfov, rng, tone="srgb", width=160):
+def _frames(pano, poses, hfov, rng, tone="srgb", width=160, size=(320, 240)):
     return [
         resize_to_width(
-            apply(perspective_from_equirect(pano, R, hfov, 320, 240), _pipeline(rng, k, tone=tone)), width
+            apply(perspective_from_equirect(pano, R, hfov, *size), _pipeline(rng, k, tone=tone)), width
         )
         for k, R in enumerate(poses)
     ]
@@ -111,18 +111,21 @@ def test_sky_mask_follows_the_rule_on_a_frame_with_sky_and_ground():
 
 def test_sky_fit_recovers_the_sun_of_the_analytic_sky_through_random_poses():
     """Six skies (sun 10 to 50 deg up), each seen by 8 random cameras with their own exposure, white balance,
-    noise, lens glare and JPEG: the fit finds the sun to a few degrees; a low sun in a hazy sky is harder."""
+    noise, lens glare and JPEG: the fit finds the sun to a few degrees; a low sun in a hazy sky is harder.
+    The cameras develop at the estimators' working size (160 x 120), where noise and JPEG bite hardest, and
+    a smooth analytic sky needs no more than a 512-pixel panorama (a quarter of the cost of 320 x 240 from
+    1024; the figures: median 1.1 deg, worst 25.7 deg, against 0.9 and 22.8)."""
     errors = []
     for seed in range(1, 7):
         rng = np.random.default_rng(seed)
         el, az, T = float(rng.uniform(10, 50)), float(rng.uniform(0, 360)), float(rng.uniform(2.2, 5))
         truth = sun_vector(el, az)
-        pano = _ground(render_preetham(1024, truth, T))
+        pano = _ground(render_preetham(512, truth, T))
         poses = [
             camera_pose(float(rng.uniform(0, 360)), float(rng.uniform(0, 15)), float(rng.uniform(-2, 2)))
             for _ in range(8)
         ]
-        cue = sky_cue(_frames(pano, poses, 60.0, rng), poses, [60.0] * 8)
+        cue = sky_cue(_frames(pano, poses, 60.0, rng, size=(160, 120)), poses, [60.0] * 8)
         assert cue.fired and cue.detail["r2"] > 0.8
         errors.append(float(angular_error_deg(cue.sun_world, truth)))
     assert np.median(errors) < 3.0, errors
@@ -152,7 +155,8 @@ def test_a_confident_cue_dominates_the_fusion():
     sun = _cue("visible_sun", truth, 1.5)
     f = fuse([net, sun])
     assert angular_error_deg(f.sun_world, truth) < 1.0
-    assert sun.weight > 0.99 and not f.uncertain and f.confidence > 0.8
+    assert f.cues[1].weight > 0.99 and not f.uncertain and f.confidence > 0.8
+    assert sun.weight == 0.0 and net.weight == 0.0  # the cues given are left alone: the result holds copies
     alone = fuse([network_cue(sun_vector(60.0, 200.0), "e2e", 30.0)])
     assert alone.uncertain and alone.confidence < f.confidence  # no physical cue: uncertain, in words
     assert any("no physical cue" in r for r in alone.reasons)
@@ -180,3 +184,82 @@ def test_pixel_rays_of_the_blob_rule_match_the_pinhole_model():
     # detect_sun_blob reports pixel centres; pixel_direction_camera is the estimators' one pinhole model
     d = pixel_direction_camera(80.0, 60.0, 160, 120, 60.0)
     assert np.allclose(d, [0, 0, -1])
+
+
+# ---------------------------------------------------------------------------------------------- glare
+
+
+def test_glare_points_at_the_clipped_sky_and_ignores_an_overcast_one():
+    from estimator.core.cues import gather_sky, glare_cue
+
+    R = camera_pose(30.0, 10.0)
+    img = _sky_frame()
+    img[8:26, 104:134] = 255  # a large, ragged glare in the sky, too big for a sun disc
+    img[8:12, 134:140] = 255
+    cue = glare_cue(gather_sky([img], [R], [60.0]))
+    assert cue.fired and cue.detail["frames_with_glare"] == 1
+    ys, xs = np.nonzero(np.all(img[:60] == 255, axis=-1))
+    toward = R @ pixel_direction_camera(xs.mean() + 0.5, ys.mean() + 0.5, 160, 120, 60.0)
+    assert angular_error_deg(cue.sun_world, toward) < 2.0  # where the clipped sky is, not the frame centre
+    assert angular_error_deg(cue.sun_world, R @ np.array([0.0, 0.0, -1.0])) > 10.0
+    assert 3.0 < cue.sigma_deg < 60.0  # a broad cue: wider than a disc, but it says where
+    assert not glare_cue(gather_sky([_sky_frame()], [R], [60.0])).fired  # nothing clipped
+    overcast = np.full((120, 160, 3), 255, np.uint8)
+    overcast[70:] = (80, 85, 80)  # blown out from edge to edge: says nothing of the sun
+    assert not glare_cue(gather_sky([overcast], [R], [60.0])).fired
+
+
+def test_fusing_twice_gives_the_same_answer_and_leaves_its_inputs_alone():
+    """apply_cues returns a new result: the network result and the cues it is given keep their frame, so a
+    second fusion of the same inputs (the calibration fuses each sequence once per setting) is the same."""
+    from types import SimpleNamespace
+
+    from estimator.core.four_stage import SequenceResult
+    from estimator.core.fusion import apply_cues
+    from estimator.core.geometry import elevation_azimuth
+
+    truth = sun_vector(25.0, 140.0)
+    L = camera_pose(0.0, 0.0)  # a static, unposed camera: the fusion works in the level frame L
+    net_world = L.T @ sun_vector(50.0, 120.0)  # the network's answer in the footage's world (the camera's)
+    el, az = elevation_azimuth(net_world)
+    res = SequenceResult(net_world.copy(), float(el), float(az), 5.0, [], method="e2e", timings={"network_s": 0.1})
+    footage = SimpleNamespace(static=True, poses=[np.eye(3)] * 3)
+    cues = [_cue("visible_sun", truth, 2.0), _cue("sky", truth, 8.0)]
+    kept = [c.sun_world.copy() for c in cues]
+    a = apply_cues(res, footage, cues=cues, network_sigma_deg=20.0)
+    b = apply_cues(res, footage, cues=cues, network_sigma_deg=20.0)
+    assert a is not res and res.method == "e2e" and res.confidence is None
+    assert np.allclose(res.sun_world, net_world)
+    assert all(np.allclose(c.sun_world, k) for c, k in zip(cues, kept)) and all(c.weight == 0 for c in cues)
+    assert np.allclose(a.sun_world, b.sun_world) and a.confidence == b.confidence
+    assert angular_error_deg(L @ a.sun_world, truth) < 1.0  # the fused sun, back in the footage's frame
+    assert a.method == "fused" and a.network_method == "e2e"
+    vis = next(c for c in a.cues if c.name == "visible_sun")
+    assert angular_error_deg(vis.sun_world, L.T @ truth) < 1e-6  # cues reported in the footage's frame
+
+
+def test_the_numpy_morphology_gives_what_scipy_ndimage_gives():
+    """The cues' box mean, erosion and labelling (estimator/core/morphology.py) replace scipy.ndimage's on
+    the estimate path; they must agree with it exactly, labels numbered alike (the sun-blob rule ranks
+    components by area, ties by label)."""
+    from scipy import ndimage
+
+    from estimator.core.morphology import box_mean3, connected_to_top, erode4, label4
+
+    rng = np.random.default_rng(5)
+    for trial in range(40):
+        h, w = int(rng.integers(1, 40)), int(rng.integers(1, 60))
+        m = rng.random((h, w)) < rng.uniform(0.2, 0.8)
+        if trial % 5 == 0:  # a snake: one long component, many passes
+            m = np.zeros((h, w), bool)
+            m[::2] = True
+            m[1::4, -1] = m[3::4, 0] = True
+        want, n = ndimage.label(m)
+        got, k = label4(m)
+        assert k == n and np.array_equal(got, want), trial
+        assert np.array_equal(erode4(m), ndimage.binary_erosion(m)), trial
+        top = max(1, h // 10)
+        ids = set(np.unique(want[:top])) - {0}
+        assert np.array_equal(connected_to_top(m, top), np.isin(want, list(ids))), trial
+        a = rng.normal(size=(h, w))
+        np.testing.assert_allclose(box_mean3(a), ndimage.uniform_filter(a, 3), rtol=0, atol=1e-12)

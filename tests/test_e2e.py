@@ -245,6 +245,9 @@ def test_more_passes_average_the_tokens_of_fresh_crop_draws(run, tmp_path):
     assert len(three.frames[0].crops_world) == 3 * n
     assert np.allclose(three.frames[0].crops_world[:n], one.frames[0].crops_world)  # same first draw
     assert not np.allclose(three.frames[0].crops_world[n:2 * n], one.frames[0].crops_world)  # fresh crops
+    tokens = np.concatenate([f.crops_world for f in one.frames])
+    rms = float(np.sqrt(np.mean(angular_error_deg(tokens, one.sun_world[None]) ** 2)))
+    assert one.token_std_deg == pytest.approx(rms, rel=1e-6) and one.token_std_deg > 0.01  # its definition
     with pytest.raises(InputError, match="passes"):
         estimate_sequence_e2e(fo, model, 5, passes=0)
 
@@ -257,7 +260,12 @@ def test_eval_e2e_reports_spread_rmse_and_sky_pictures(run, panos, tmp_path):
                              panorama_every=4, method="e2e")
     assert len(rep["sequences"]) == 3
     assert set(rep["sky_rmse"]["normalised"]) == {"w_sun", "w_sky", "beta", "kappa", "turbidity"}
-    assert rep["token_std_deg"] >= 0 and rep["four_stage_crop_std_deg"] > 0
+    rows = rep["sequences"]
+    # the report's spread is the mean of the sequences' (Fig. 4.13), each the RMS angle of the tokens about the
+    # sequence's answer: positive for a network whose tokens differ, far below the 90-odd deg of random tokens
+    assert rep["token_std_deg"] == pytest.approx(np.mean([r["token_std_deg"] for r in rows]))
+    assert rep["four_stage_crop_std_deg"] == pytest.approx(np.mean([r["four_stage_crop_std_deg"] for r in rows]))
+    assert all(0.01 < r["token_std_deg"] < 90 and 0.01 < r["four_stage_crop_std_deg"] < 90 for r in rows), rows
     assert "e2e sequence" in rep["stats"] and "four-stage sequence" in rep["stats"]
     for f in ("report.json", "report.txt", "cumulative_error.png", "sky_hemispheres.png"):
         assert (tmp_path / "ev" / f).is_file(), f
@@ -303,54 +311,6 @@ def test_panning_sequences_stay_within_their_arc(tmp_path):
     bad.write_text("yaw_span_deg: [50, 10]\n")
     with pytest.raises(InputError, match="yaw_span_deg"):
         load_train_config(bad)
-
-
-def test_auto_picks_the_shipped_network_with_the_lower_test_error(tmp_path, monkeypatch):
-    from estimator.core import inference
-    from estimator.eval_fused import record_network_cards
-
-    fs, e2e = tmp_path / "fs.onnx", tmp_path / "e2e.onnx"
-    monkeypatch.setattr(inference, "SHIPPED", {"four-stage": fs, "e2e": e2e})
-    assert inference.auto_network() == "four-stage"  # nothing shipped
-    fs.write_bytes(b"x")
-    assert inference.auto_network() == "four-stage"
-    e2e.write_bytes(b"x")
-    e2e.with_suffix(".json").write_text(json.dumps({"kind": "e2e"}))
-    assert inference.auto_network() == "four-stage"  # no test figures: keep four-stage
-
-    def report(e2e_moving, e2e_static):
-        g = lambda m: {"median": m, "mean": m, "n": 3}  # noqa: E731
-        return {"data": ["test-seq"], "evaluated": "today",
-                "by_group": {"e2e": {"all": g(e2e_moving), "moving camera": g(e2e_moving), "static camera": g(e2e_static)},
-                             "four-stage": {"all": g(30.0), "moving camera": g(30.0), "static camera": g(30.0)}}}
-
-    record_network_cards(report(15.0, 20.0), "validation")
-    assert inference.auto_network() == "four-stage"  # validation figures never choose
-    record_network_cards(report(15.0, 20.0), "test")
-    assert inference.auto_network() == "e2e"  # better for moving and for static cameras
-    card = json.loads(e2e.with_suffix(".json").read_text())
-    assert card["kind"] == "e2e" and card["test"]["by_group"]["moving camera"]["median"] == 15.0
-    assert card["validation"]["data"] == ["test-seq"]
-    record_network_cards(report(15.0, 45.0), "test")  # better when moving, worse when static: keep four-stage
-    assert inference.auto_network() == "four-stage"
-
-
-def test_auto_picks_fused_only_where_its_test_figures_beat_both_networks(tmp_path, monkeypatch):
-    from estimator.core import inference
-
-    monkeypatch.setattr(inference, "ASSETS", tmp_path)
-    monkeypatch.setattr(inference, "SHIPPED", {"four-stage": tmp_path / "fs.onnx", "e2e": tmp_path / "e2e.onnx"})
-    (tmp_path / "fs.onnx").write_bytes(b"x")
-    assert inference.auto_method() == "four-stage"  # no fusion card
-    card = tmp_path / "fusion.json"
-    figs = {"four-stage": {"median": 50.0}, "e2e": {"median": 40.0}, "fused (e2e)": {"median": 45.0}}
-    card.write_text(json.dumps({"validation_figures": {**figs, "fused (e2e)": {"median": 10.0}}}))
-    assert inference.auto_method() == "four-stage"  # validation figures alone never decide
-    card.write_text(json.dumps({"test_figures": figs}))
-    assert inference.auto_method() == "four-stage"  # fused worse than the e2e network on the test split
-    figs["fused (e2e)"]["median"] = 20.0
-    card.write_text(json.dumps({"test_figures": figs}))
-    assert inference.auto_method() == "fused"
 
 
 def _shifted_run(src, dst, delta=0.01, card_change=None):

@@ -34,18 +34,27 @@ def test_aggregation_rejects_outliers():
 
 def test_aggregation_does_not_depend_on_how_the_world_axes_are_named():
     """The same estimates in a rotated world frame give the same answer, rotated: the add-on's world (the scene
-    camera) and the CLI's (the first frame's camera) differ by a rotation, and a static plate must agree."""
+    camera) and the CLI's (the first frame's camera) differ by a rotation, and a static plate must agree. The
+    frame the forest and the mean shift run in (canonical_frame) carries the equivariance: it is checked on
+    many point sets, and the whole aggregation (the costly forest and mean shift) on a few of them, small to
+    large."""
     from scipy.spatial.transform import Rotation
+
+    from estimator.core.aggregate import canonical_frame
 
     rng = np.random.default_rng(3)
     for trial in range(20):
         n = int(rng.integers(4, 40))
         centre = rng.normal(size=3)
         v = centre / np.linalg.norm(centre) + rng.normal(scale=0.6, size=(n, 3))  # widely spread, as a weak net
+        v /= np.linalg.norm(v, axis=1, keepdims=True)
         Q = Rotation.random(random_state=trial).as_matrix()
-        a, b = aggregate(v, seed=trial), aggregate(v @ Q.T, seed=trial)
-        assert np.array_equal(a.inliers, b.inliers)
-        assert angular_error_deg(Q @ a.direction, b.direction) < 1e-6
+        # the canonical coordinates of the points are the same in either world frame
+        assert np.allclose(v @ canonical_frame(v).T, (v @ Q.T) @ canonical_frame(v @ Q.T).T, atol=1e-9)
+        if trial in (0, 7, 13):
+            a, b = aggregate(v, seed=trial), aggregate(v @ Q.T, seed=trial)
+            assert np.array_equal(a.inliers, b.inliers)
+            assert angular_error_deg(Q @ a.direction, b.direction) < 1e-6
 
 
 def test_crop_angles_and_rotation():
@@ -104,8 +113,8 @@ def test_an_unknown_azimuth_pulls_the_thesis_loss_to_the_zenith_and_not_the_deco
     target = torch.stack([torch.cos(el) * torch.cos(az), torch.cos(el) * torch.sin(az), torch.sin(el).expand_as(az)], 1)
     up = torch.tensor([[0.0, 0.0, 1.0]]).repeat(len(az), 1)
     p = torch.tensor([0.5, 0.2, 0.3], requires_grad=True)
-    opt = torch.optim.Adam([p], lr=0.02)
-    for _ in range(800):
+    opt = torch.optim.Adam([p], lr=0.05)  # 300 steps reach both answers (90.0 and 9.2 deg; 800 at 0.02: 9.9)
+    for _ in range(300):
         opt.zero_grad()
         sun_losses(p.expand(len(az), 3), target, up, kind)["total"].backward()
         opt.step()

@@ -16,9 +16,10 @@ CLI = [sys.executable, "-m", "estimator.cli", "estimate"]
 
 
 def run(args, env=None):
-    return subprocess.run(
-        CLI + [str(a) for a in args], capture_output=True, text=True, env={**os.environ, **(env or {})}
-    )
+    """``sunlit estimate ARGS`` in this process (tests/cli_runner.py), or a subprocess with its own environment."""
+    from cli_runner import run_cli
+
+    return run_cli(["estimate", *args], env=env)
 
 
 @pytest.fixture(scope="module")

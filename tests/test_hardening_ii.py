@@ -22,9 +22,10 @@ ASSETS = ROOT / "estimator/assets"
 
 
 def sunlit(*args, env=None, cwd=None):
-    # the timeout bounds a regression that would go on to render, train or loop
-    return subprocess.run([sys.executable, "-m", "estimator.cli", *map(str, args)], check=False, capture_output=True,
-                          text=True, env={**os.environ, **(env or {})}, cwd=cwd, timeout=300)
+    """In this process (tests/cli_runner.py), or a subprocess where an environment or a folder is given."""
+    from cli_runner import run_cli
+
+    return run_cli(args, env=env, cwd=cwd)
 
 
 def one_line(r, *words, code=2):

@@ -4,8 +4,6 @@ JSON's pose_source and level-camera elevation."""
 
 import json
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -67,8 +65,9 @@ def test_level_from_cameras_only_for_an_unoriented_world():
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "estimator.cli", "estimate", *map(str, args)], capture_output=True,
-                          text=True)
+    from cli_runner import run_cli
+
+    return run_cli(["estimate", *args])
 
 
 def test_estimate_without_poses_registers_a_moving_camera(tmp_path):

@@ -10,6 +10,8 @@ from bpy.props import (
     StringProperty,
 )
 
+from .estimator.core.defaults import CROPS_PER_FRAME
+
 
 class SunlitSceneProps(bpy.types.PropertyGroup):
     # source and sampling
@@ -18,13 +20,12 @@ class SunlitSceneProps(bpy.types.PropertyGroup):
     frame_start: IntProperty(name="Start", default=0, description="First frame to sample (0: the clip's first)")
     frame_end: IntProperty(name="End", default=0, description="Last frame to sample (0: the clip's last)")
     method: EnumProperty(name="Method", default="auto", items=[
-        ("auto", "Auto", "The fused estimator where its test figures beat the networks alone, else the better "
-                         "network"),
+        ("auto", "Auto", "The default that the shipped fusion card names (chosen on validation footage)"),
         ("fused", "Fused", "A network plus the physical cues (the visible sun, the glare, a fit of the sky's "
                            "gradient), with a confidence and an 'uncertain' warning"),
         ("four-stage", "Four-stage", "Crops, single-image network, spatial and temporal aggregation (Sec. 4.2.1)"),
         ("e2e", "End-to-end", "Transformer over 8 frames x 4 crops; also estimates the sky's turbidity (Sec. 4.2.2)")])
-    crops: IntProperty(name="Crops per frame", default=32, min=1, max=256)
+    crops: IntProperty(name="Crops per frame", default=CROPS_PER_FRAME, min=1, max=256)
     seed: IntProperty(name="Seed", default=0, min=0)
     # what to set
     sun_object: StringProperty(name="Sun lamp", description="Sun lamp to point (empty: create or reuse 'Sun')")

@@ -19,12 +19,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .aggregate import aggregate
-from .crops import cut_crops, sample_crops
+from .crops import CROPS_PER_FRAME, WORK_WIDTH, cut_crops, sample_crops
 from .errors import InputError
 from .geometry import angular_error_deg, camera_to_world, elevation_azimuth
 
-DEFAULT_CROPS = 32
-DEFAULT_WORK_WIDTH = 160
+DEFAULT_CROPS = CROPS_PER_FRAME
+DEFAULT_WORK_WIDTH = WORK_WIDTH
 
 
 @dataclass
@@ -130,6 +130,5 @@ def in_world_frame(result: SequenceResult, R_new_from_world) -> SequenceResult:
     R = np.asarray(R_new_from_world, dtype=np.float64)
     frames = [replace(f, sun_world=R @ np.asarray(f.sun_world), crops_world=np.asarray(f.crops_world) @ R.T)
               for f in result.frames]
-    cues = [replace(c, sun_world=None if c.sun_world is None else R @ np.asarray(c.sun_world))
-            for c in (result.cues or [])]
+    cues = [c.turned(R) for c in (result.cues or [])]
     return replace(result, sun_world=R @ np.asarray(result.sun_world), frames=frames, cues=cues)
