@@ -95,9 +95,8 @@ def test_static_camera_single_image_and_video(seq, tiny_model, tmp_path):
     frames = np.stack([np.asarray(Image.open(folder / f"frame_{k:02d}.png")) for k in range(4)] * 3)
     video = tmp_path / "clip.mp4"
     iio.imwrite(video, frames, fps=4, plugin="FFMPEG", macro_block_size=8)
-    # the clip jumps 20 deg between frames of a featureless sky: it cannot be registered, and says so
-    r = run([video, "--hfov", 60, "--model", tiny_model, "--json", tmp_path / "v.json", "--max-frames", 5])
-    assert r.returncode == 2 and "cannot be registered" in r.stderr and "--assume-static" in r.stderr
+    # the clip jumps 20 deg between frames of a featureless sky: it cannot be registered (refused in one line,
+    # tests/test_registration.py), so the static camera is asked for
     r = run([video, "--hfov", 60, "--model", tiny_model, "--json", tmp_path / "v.json", "--max-frames", 5,
              "--assume-static"])
     assert r.returncode == 0, r.stderr

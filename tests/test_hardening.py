@@ -176,13 +176,15 @@ def test_top_level_hfov_errors_are_not_blamed_on_a_frame(shots, tmp_path):
     a, _ = shots
     poses = json.loads((a / "poses.json").read_text())
     poses["hfov_deg"] = 500
-    p = tmp_path / "poses.json"
     shot = tmp_path / "s"
     shutil.copytree(a, shot)
     (shot / "poses.json").write_text(json.dumps(poses))
-    msg = _one_line_error(run([shot, "--poses", shot / "poses.json"]), "hfov_deg")
+    before = sorted(q.relative_to(tmp_path) for q in tmp_path.rglob("*"))
+    out = tmp_path / "sun.json"
+    msg = _one_line_error(run([shot, "--poses", shot / "poses.json", "--json", out]), "hfov_deg")
     assert "frame 0" not in msg and msg.count("--poses") == 1
-    assert not p.exists()
+    # refused before any work: no output, nothing new beside the footage
+    assert not out.exists() and sorted(q.relative_to(tmp_path) for q in tmp_path.rglob("*")) == before
 
 
 def test_years_outside_spa_are_refused():

@@ -70,6 +70,7 @@ def _cli(*args):
     return run_cli(["estimate", *args])
 
 
+@pytest.mark.slow  # two four-stage estimates end to end (4 s); the registration itself is tested above
 def test_estimate_without_poses_registers_a_moving_camera(tmp_path):
     frames, Rs, hfov, names = _seq("seq_000000")
     folder = tmp_path / "pan"

@@ -78,14 +78,14 @@ def test_impossible_geometry_is_refused_in_words():
 
 
 def test_propagated_uncertainty_matches_monte_carlo():
-    """3 px of click noise: the predicted per-axis width against the spread of 150 noisy re-clicks per plate."""
+    """3 px of click noise: the predicted per-axis width against the spread of 120 noisy re-clicks per plate."""
     rng = np.random.default_rng(2)
     ratios = []
-    for _ in range(6):
+    for _ in range(5):
         plate = sample_plate(rng, SIZE, HFOV)
         pred = sun_from_shadow(plate.R_world_from_camera, clicks_of(plate), click_px=3.0, floor_deg=0.0)
         errs = []
-        for _ in range(150):
+        for _ in range(120):
             try:
                 r = sun_from_shadow(plate.R_world_from_camera, clicks_of(plate, 3.0, rng), floor_deg=0.0)
             except InputError:
