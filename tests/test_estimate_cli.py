@@ -83,6 +83,7 @@ def test_estimate_with_poses_writes_contract_json(seq, tiny_model, tmp_path):
     assert json.loads(again.read_text()) == js  # deterministic for a seed
 
 
+@pytest.mark.slow  # five estimates end to end, a video among them (3.4 s of the fast tier's 60)
 def test_static_camera_single_image_and_video(seq, tiny_model, tmp_path):
     folder, _ = seq
     r = run([folder, "--hfov", 60, "--model", tiny_model, "--crops", 4])
