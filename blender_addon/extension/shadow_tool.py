@@ -17,11 +17,11 @@ from bpy.props import FloatProperty, FloatVectorProperty, IntProperty, StringPro
 
 from . import apply, frames
 from .estimator.core.errors import SunlitError
+from .estimator.core.fusion import CONFIDENCE_RADIUS_DEG
 from .estimator.core.shadow import DEFAULT_CLICK_PX, ShadowClicks, sun_from_shadow
 
 STEPS = ("base (the foot of a vertical object, on the ground)", "top (of the same object)",
          "tip (the far end of its shadow on the ground)")
-CONFIDENCE_RADIUS_DEG = 15.0
 
 
 def within_probability(sigma_deg: float, radius_deg: float = CONFIDENCE_RADIUS_DEG) -> float:
