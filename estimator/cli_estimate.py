@@ -164,10 +164,12 @@ def cmd_estimate(args) -> int:
         raise InputError(f"--click-px: must be a number >= 0, got {args.click_px}")
     place = _place_time_args(args)
     hfov = args.hfov
-    if hfov is None and not args.poses:  # the focal length a photo records
+    if hfov is None and not args.poses:  # the focal length a photo records (movies record none)
+        from .footage import VIDEO_EXTS
         from .metadata import footage_metadata
 
-        meta_hfov = footage_metadata(args.path).get("hfov_deg") if Path(args.path).exists() else None
+        photos = Path(args.path).exists() and Path(args.path).suffix.lower() not in VIDEO_EXTS
+        meta_hfov = footage_metadata(args.path).get("hfov_deg") if photos else None
         if meta_hfov:
             hfov = meta_hfov
             eprint(f"warning: no --hfov: {hfov:.1f} deg from the footage's 35 mm equivalent focal length (EXIF)")
@@ -211,7 +213,7 @@ def cmd_estimate(args) -> int:
         else:
             _, L = cue_poses(footage)
         el, az = elevation_azimuth(L @ np.asarray(res.sun_world))
-        _, az_view = elevation_azimuth(L @ np.array([0.0, 0.0, -1.0]) + np.array([0.0, 0.0, 1e-9]))
+        _, az_view = elevation_azimuth(L @ np.array([0.0, 0.0, -1.0]))  # the first frame's view direction
         rel = ((float(az) - float(az_view) + 180) % 360) - 180
         level = {"elevation_deg": float(el), "azimuth_deg": rel % 360, "R_level": L}
         res.elevation_deg, res.azimuth_deg = level["elevation_deg"], level["azimuth_deg"]

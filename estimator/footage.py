@@ -204,8 +204,10 @@ def load_footage(path: str | Path, poses: str | Path | None = None, hfov_deg: fl
             footage = Footage(frames, names, [np.eye(3)] * len(frames), [hf] * len(frames), True, [],
                               [tuple(size)] * len(frames), "static (assumed)")
 
+            fps = video_info(path).fps  # one probe of the file, not one per frame
+
             def reread(name):
-                return video_frame(path, int(name.rsplit("#", 1)[1]), video_info(path).fps, REGISTRATION_WIDTH)
+                return video_frame(path, int(name.rsplit("#", 1)[1]), fps, REGISTRATION_WIDTH)
 
             return _poses_from_footage(footage, reread, warn, register)
         elif path.suffix.lower() in IMAGE_EXTS:

@@ -210,3 +210,20 @@ def test_an_unoriented_world_is_told_from_a_camera_looking_down():
     wrong = [rotation_x(40.0) @ R for R in Rs]  # the same footage in a world turned 40 deg
     verdict, why = world_is_unoriented(wrong, frames, [hfov] * len(frames))
     assert verdict is True and "below the horizon" in why
+
+
+@pytest.mark.slow  # encodes and decodes a video twice (2.3 s)
+def test_a_moving_video_without_poses_is_registered(tmp_path):
+    """A video's sampled frames are read again at the registration width and their rotations estimated."""
+    import imageio.v3 as iio
+
+    from estimator.footage import load_footage
+
+    frames, Rs, hfov, _ = _seq("seq_000000")
+    video = tmp_path / "pan.mp4"
+    iio.imwrite(video, np.stack(frames), fps=8, plugin="FFMPEG", macro_block_size=8)
+    fo = load_footage(video, None, hfov, warn=lambda m: None)
+    assert fo.pose_source == "estimated from the footage" and len(fo.registration["pairs"]) == len(frames) - 1
+    est = [fo.R_level_from_world.T @ R for R in fo.poses]  # back to the first frame's camera frame
+    steps = [_rot_deg((Rs[i - 1].T @ Rs[i]).T @ (est[i - 1].T @ est[i])) for i in range(1, len(Rs))]
+    assert np.median(steps) < 1.0 and max(steps) < 2.0, steps  # JPEG-like video coding: measured 0.2-0.6

@@ -150,11 +150,11 @@ def cue_poses(footage) -> tuple[list[np.ndarray], np.ndarray]:
     return list(footage.poses), np.eye(3)
 
 
-def physical_cues(footage, seed: int = 0, sky_temperature: float = 1.0, shadows=None,
-                  click_px: float | None = None) -> list[Cue]:
+def physical_cues(footage, seed: int = 0, sky_temperature: float = 1.0, shadow_suns=None) -> list[Cue]:
     """The visible-sun, glare and sky cues of a footage, in the fusion frame of :func:`cue_poses`; the sky
-    likelihood widened by ``sky_temperature`` (:meth:`estimator.core.cues.Cue.tempered`). ``shadows``
-    (:class:`estimator.core.shadow.ShadowSpec`, clicked by the user) add the ``shadow`` cue."""
+    likelihood widened by ``sky_temperature`` (:meth:`estimator.core.cues.Cue.tempered`). ``shadow_suns``
+    (:class:`estimator.core.shadow.ShadowSun`, read in that frame from the user's clicks) add the ``shadow``
+    cue, beside which the other cues are widened (:func:`under_shadow`)."""
     from .cues import gather_sky, glare_cue, sky_cue, visible_sun_cue
 
     poses, _ = cue_poses(footage)
@@ -162,11 +162,10 @@ def physical_cues(footage, seed: int = 0, sky_temperature: float = 1.0, shadows=
     sky = sky_cue(footage.frames, poses, footage.hfovs, seed=seed, samples=samples)
     cues = [visible_sun_cue(footage.frames, poses, footage.hfovs), glare_cue(samples),
             sky.tempered(sky_temperature)]
-    if shadows:
-        from .shadow import DEFAULT_CLICK_PX, footage_shadows, shadow_cue
+    if shadow_suns:
+        from .shadow import shadow_cue
 
-        px = DEFAULT_CLICK_PX if click_px is None else click_px
-        shadow = shadow_cue(footage_shadows(footage, shadows, poses, px))
+        shadow = shadow_cue(shadow_suns)
         cues = [under_shadow(c, shadow) for c in cues] + [shadow]
     return cues
 
@@ -259,11 +258,12 @@ def run_estimate(footage, network: str, model, fused: bool, seed: int = 0, crops
         from .errors import InputError
 
         raise InputError("--shadow: a shadow is a cue of the fused estimate; use --method fused or auto")
-    if shadows:  # refuse bad clicks before the network runs
+    suns = None
+    if shadows:  # read (and refuse bad clicks) before the network runs
         from .shadow import DEFAULT_CLICK_PX, footage_shadows
 
-        footage_shadows(footage, shadows, cue_poses(footage)[0],
-                        DEFAULT_CLICK_PX if click_px is None else click_px)
+        suns = footage_shadows(footage, shadows, cue_poses(footage)[0],
+                               DEFAULT_CLICK_PX if click_px is None else click_px)
     from .e2e import estimate_sequence_e2e
     from .four_stage import estimate_sequence
 
@@ -275,7 +275,7 @@ def run_estimate(footage, network: str, model, fused: bool, seed: int = 0, crops
         res = estimate_sequence(footage, model, crops or CROPS_PER_FRAME, seed, progress)
     if fused:
         settings = fusion_settings()
-        cues = physical_cues(footage, seed, settings["sky_temperature"], shadows, click_px)
+        cues = physical_cues(footage, seed, settings["sky_temperature"], suns)
         res = apply_cues(res, footage, seed, settings["network_sigma_deg"].get(network), cues)
     return res
 
