@@ -103,22 +103,24 @@ intrinsic: triplets
 ablations: triplets
 	$(BIN)/python benchmarks/intrinsic_ablations.py --data $(TRIPLETS) --minutes 10 --out runs/intrinsic-ablations
 
-# The fusion's calibration and the release's test figures (docs/cues.md): render the validation and test footage
-# (the held-out park scene family under Blender's multiple-scattering sky; the camera responses are the
-# training's), about 45 + 20 minutes on a fast day here, then calibrate on validation and report the test split
-# once. Both evaluations write their report (with the recipe, seeds and count of the footage) and propose the
-# cards beside it (proposed-*.json, with the difference from estimator/assets/ printed); validation also names
-# the default method by the rule in estimator/core/inference.py. Shipping is copying the proposals over
-# estimator/assets/ and committing them. The linear renders do not depend on the camera pipeline, and --develop
-# draws each camera from (seed, index), so render plus develop gives the reports' footage.
-# Test splits: seeds 80000+ and 81000+ are spent (81000+ was scored once per model generation, about seven
-# times); the next release reports on TEST_SEED 82000, once, and marks it spent in the card.
-MODELS ?= v2-decoupled
-TEST_SEED ?= 82000
+# The fusion's calibration and the release's test figures (docs/cues.md), on footage shaped like what users bring:
+# panoramas of the held-out park scene family under Blender's multiple-scattering sky, each cut into a
+# continuous pan with its poses, a locked-off plate without poses and eight random views (--paths), plus walks
+# rendered through the park and the committed pan sequences' recipe; the camera responses are the training's.
+# About 10 + 8 minutes of rendering for validation and 7 + 6 for test on a fast day here, then the calibration
+# on validation (every cue's width and outlier rate and the confidence's map, per camera kind) and the test split
+# reported once. Both evaluations write their report (with the recipes, seeds and counts of the footage) and
+# propose the cards beside it (proposed-*.json, with the difference from estimator/assets/ printed); validation
+# also names the default method by the rule in estimator/core/inference.py. Shipping is copying the proposals
+# over estimator/assets/ and committing them.
+# Test splits: seeds 80000+ and 81000+ are spent (81000+ was scored about seven times); 82000+ (panoramas) and
+# 82500+ (walks) were scored once for issue #29; the next release takes TEST_SEED 84000.
+TEST_SEED ?= 84000
+FUSION_PATHS := pan,static,random
 fusion: $(STAMP)
-	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --out $(DATA)/val-seq --count 96 --seed 70000 --workers 2 --resume
-	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --develop $(DATA)/val-seq
-	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --out $(DATA)/test-seq-$(TEST_SEED) --count 40 --seed $(TEST_SEED) --workers 2 --resume
-	$(BIN)/sunlit render estimator/recipes/val-sequences.yaml --develop $(DATA)/test-seq-$(TEST_SEED)
-	$(BIN)/sunlit eval estimator --method fused --data $(DATA)/val-seq --out docs/eval/fused-validation-models-$(MODELS) --calibrate --record-fusion-card validation
-	$(BIN)/sunlit eval estimator --method fused --data $(DATA)/test-seq-$(TEST_SEED) --out docs/eval/fused-test-$(TEST_SEED)-models-$(MODELS) --fusion-card docs/eval/fused-validation-models-$(MODELS)/proposed-fusion.json --record-fusion-card test
+	$(BIN)/sunlit render estimator/recipes/val-panoramas.yaml --out $(DATA)/val-pano --count 48 --seed 71000 --workers 2 --resume
+	$(BIN)/sunlit render estimator/recipes/val-walk-sequences.yaml --out $(DATA)/val-walks --count 16 --seed 72000 --workers 2 --resume
+	$(BIN)/sunlit render estimator/recipes/val-panoramas.yaml --out $(DATA)/test-pano-$(TEST_SEED) --count 32 --seed $(TEST_SEED) --workers 2 --resume
+	$(BIN)/sunlit render estimator/recipes/val-walk-sequences.yaml --out $(DATA)/test-walks-$(TEST_SEED) --count 12 --seed $$(( $(TEST_SEED) + 500 )) --workers 2 --resume
+	$(BIN)/sunlit eval estimator --method fused --data $(DATA)/val-pano $(DATA)/val-walks --paths $(FUSION_PATHS) --out docs/eval/fused-validation-footage --calibrate --record-fusion-card validation
+	$(BIN)/sunlit eval estimator --method fused --data $(DATA)/test-pano-$(TEST_SEED) $(DATA)/test-walks-$(TEST_SEED) --paths $(FUSION_PATHS) --out docs/eval/fused-test-$(TEST_SEED) --fusion-card docs/eval/fused-validation-footage/proposed-fusion.json --record-fusion-card test

@@ -115,6 +115,11 @@ def register(sub, groups: dict) -> None:
                          "hemisphere pictures) or fused (both networks, each physical cue and both fusions, by "
                          "elevation band, static/moving camera and sun in view, with the confidence's rank "
                          "correlation; shipped models only)")
+    ve.add_argument("--paths", default="random", type=paths_arg,
+                    help="with --method fused: the footage cut from each panorama, comma-separated: random "
+                         "(eight views around the sky, default), pan (a continuous 50-100 deg pan with its poses), "
+                         "static (a locked-off plate without poses); pans and plates see the sun in a third "
+                         "of the panoramas, and the report gives every figure by camera kind and sun in view")
     ve.add_argument("--calibrate", action="store_true",
                     help="with --method fused on the validation split: choose the fusion's calibration")
     ve.add_argument("--out", default="eval-estimator", help="report folder (default eval-estimator)")
@@ -135,6 +140,19 @@ def register(sub, groups: dict) -> None:
                          "proposed-fusion.json) instead of the shipped one, so that the test split is scored "
                          "with the calibration that validation chose before anything is shipped")
     ve.set_defaults(func=cmd_eval_estimator)
+
+
+def paths_arg(text: str) -> tuple[str, ...]:
+    """``--paths``: comma-separated footage kinds of :data:`estimator.panoseq.PATH_KINDS`."""
+    import argparse
+
+    from .panoseq import PATH_KINDS
+
+    kinds = tuple(dict.fromkeys(k.strip() for k in text.split(",") if k.strip()))
+    bad = [k for k in kinds if k not in PATH_KINDS]
+    if bad or not kinds:
+        raise argparse.ArgumentTypeError(f"expected some of {', '.join(PATH_KINDS)} separated by commas, got {text!r}")
+    return kinds
 
 
 def cmd_estimate(args) -> int:
@@ -400,11 +418,11 @@ def cmd_eval_estimator(args) -> int:
         if args.model or args.ray:
             raise InputError("--method fused: evaluates the shipped models here (no --model, no --ray)")
         report = evaluate_fused(args.data, args.out, args.seed, calibrate=args.calibrate,
-                                record=args.record_fusion_card, card_path=args.fusion_card)
+                                record=args.record_fusion_card, card_path=args.fusion_card, paths=args.paths)
         print(report["text"])
         return 0
-    if args.calibrate or args.fusion_card:
-        raise InputError("--calibrate, --fusion-card: only with --method fused")
+    if args.calibrate or args.fusion_card or args.paths != ("random",):
+        raise InputError("--calibrate, --fusion-card, --paths: only with --method fused")
 
     report = evaluate_sequences(args.data, args.model, args.out, args.crops, args.seed,
                                 panorama_every=args.panorama_every, method=args.method,

@@ -1,10 +1,11 @@
-"""``sunlit eval estimator --method fused``: every cue and every fusion on the same footage, by elevation,
-static against moving camera and sun in view or not, with the confidence's rank correlation with the error.
+"""``sunlit eval estimator --method fused``: every cue and every fusion on the same footage, by elevation, by
+camera kind (pans, locked-off plates, random views, rendered sequences) and sun in view or not, with the
+confidence's rank correlation with the error, its Brier score and its reliability curve.
 
-On the validation split it can also choose the fusion's calibration (``--calibrate``: the network votes'
-widths and the sky likelihood's temperature, from a small grid, by the fused median error and the
-confidence's rank correlation) and record it with the validation figures in the fusion card; on the test split
-it records the test figures beside them (``--record-card test``), choosing nothing.
+On the validation split it can also choose the fusion's calibration (``--calibrate``): every cue's width floor
+and outlier rate per camera kind by maximum likelihood on its errors, the network, and the confidence's map per
+camera kind so that it means what it says; and record it with the validation figures in the fusion card. On the
+test split it records the test figures beside them (``--record-fusion-card test``), choosing nothing.
 """
 
 from __future__ import annotations
@@ -17,23 +18,24 @@ import numpy as np
 
 from .core.defaults import CROPS_PER_FRAME, WORK_WIDTH
 from .core.errors import InputError
+from .core.fusion import cue_poses
 from .core.geometry import angular_error_deg, elevation_azimuth
 from .core.inference import choose_default_method, fusion_card, fusion_card_path
 
 BANDS = ((0.0, 15.0, "el < 15"), (15.0, 35.0, "15 <= el < 35"), (35.0, 91.0, "el >= 35"))
-SIGMA_GRID = {"four-stage": (25.0, 40.0, 60.0, 90.0), "e2e": (20.0, 30.0, 45.0, 60.0, 90.0)}
-TEMPERATURE_GRID = (1.0, 3.0, 10.0, 30.0)
 
 
-def _one(s: Path, fs_model, e2e_model, seed: int) -> dict:
-    """Networks, cues and the naive rule on one sequence (the fusion is redone cheaply per calibration)."""
+def _one(s: Path, fs_model, e2e_model, seed: int, path: str | None = None) -> dict:
+    """Networks, cues and the naive rule on one sequence, or on one footage kind cut from a panorama
+    (``path``, :func:`estimator.evaluate.panorama_sequence`); the fusion is redone cheaply per calibration."""
     from .core.e2e import estimate_sequence_e2e
     from .core.four_stage import estimate_sequence
     from .core.fusion import physical_cues
     from .evaluate import load_eval_sequence, naive_rule
 
-    fo, truth, _, path_kind = load_eval_sequence(s, seed, WORK_WIDTH)
-    fo_e = fo if e2e_model.work_width == WORK_WIDTH else load_eval_sequence(s, seed, e2e_model.work_width)[0]
+    ev = load_eval_sequence(s, seed, WORK_WIDTH, path)
+    fo, truth = ev.footage, ev.truth
+    fo_e = fo if e2e_model.work_width == WORK_WIDTH else load_eval_sequence(s, seed, e2e_model.work_width, path)[0]
     t0 = time.perf_counter()
     fs = estimate_sequence(fo, fs_model, CROPS_PER_FRAME, seed)
     t1 = time.perf_counter()
@@ -41,16 +43,15 @@ def _one(s: Path, fs_model, e2e_model, seed: int) -> dict:
     t2 = time.perf_counter()
     cues = physical_cues(fo, seed)  # untempered: each calibration tempers the sky cue itself
     t3 = time.perf_counter()
-    poses_path = s / "poses.json"
-    meta = json.loads(poses_path.read_text()) if poses_path.is_file() else {}
-    static = path_kind == "static" or all(np.allclose(R, fo.poses[0]) for R in fo.poses)
+    static = ev.kind == "static" or all(np.allclose(R, fo.poses[0]) for R in fo.poses)
+    _, R_f = cue_poses(fo)
     return {
-        "name": s.name,
+        "name": s.name if path is None else f"{s.name}/{path}",
         "truth": truth,
-        "elevation": float(elevation_azimuth(truth)[0]),
+        "elevation": float(elevation_azimuth(R_f @ truth)[0]),
         "static": static,
-        "sun_in_view": bool(meta.get("sun_in_view", False)),
-        "path": path_kind,
+        "sun_in_view": ev.sun_in_view,
+        "path": "static" if static and ev.kind in ("panorama", "sequence") else ev.kind,
         "footage": fo,
         "nets": {"four-stage": fs, "e2e": e2},
         "cues": cues,
@@ -59,13 +60,95 @@ def _one(s: Path, fs_model, e2e_model, seed: int) -> dict:
     }
 
 
-def _fuse_one(r: dict, net: str, sigma: float, temperature: float):
+def _fuse_one(r: dict, net: str, sigma: float, temperature: float = 1.0, card: dict | None = None):
     """The fusion of one sequence's cached network result and cues, as :func:`estimator.core.fusion.run_estimate`
-    makes it with this calibration (the same :meth:`estimator.core.cues.Cue.tempered` widening of the sky)."""
-    from .core.fusion import apply_cues
+    makes it with this calibration (the same :meth:`estimator.core.cues.Cue.tempered` widening of the sky, the
+    card's cue calibration and confidence map for the sequence's camera kind)."""
+    from .core.fusion import apply_cues, camera_kind
 
+    kind = camera_kind(r["footage"])
     cues = [c.tempered(temperature) if c.name == "sky" else c for c in r["cues"]]
-    return apply_cues(r["nets"][net], r["footage"], network_sigma_deg=sigma, cues=cues)
+    card = card or {}
+    return apply_cues(r["nets"][net], r["footage"], network_sigma_deg=sigma, cues=cues,
+                      calibration=(card.get("cue_calibration") or {}).get(kind),
+                      confidence_map=(card.get("confidence_calibration") or {}).get(kind))
+
+
+SIGMA_FLOORS_DEG = (2.0, 3.0, 4.0, 6.0, 8.0, 10.0, 12.0, 15.0, 20.0, 25.0, 30.0, 40.0, 50.0, 60.0, 80.0)
+OUTLIER_RATES = (0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8)
+CONFIDENCE_MAP_FEATURES = ("log_odds", "log_rms", "visible_sun", "glare", "sky", "network_gap")
+MIN_FIRED = 6  # a cue that fired on fewer validation sequences of a kind keeps the built-in width and rate
+
+
+def _vmf_log_density(theta, sigma_deg):
+    """Log density per steradian of a von Mises-Fisher distribution with angular width ``sigma_deg`` at
+    angles ``theta`` (radians) from its mean."""
+    k = 1.0 / np.radians(sigma_deg) ** 2
+    return np.log(k / (2 * np.pi * -np.expm1(-2 * k))) + k * (np.cos(theta) - 1)
+
+
+def fit_mixture(errors_deg, own_sigma_deg) -> dict:
+    """Maximum likelihood on validation footage of a cue's width floor and outlier rate: its errors as a
+    mixture of a von Mises-Fisher spread of width ``max(own width, floor)`` and a uniform outlier over the
+    sphere, on the grid :data:`SIGMA_FLOORS_DEG` x :data:`OUTLIER_RATES`."""
+    th = np.radians(np.asarray(errors_deg, dtype=np.float64))
+    own = np.asarray(own_sigma_deg, dtype=np.float64)
+    best = None
+    for f in SIGMA_FLOORS_DEG:
+        lv = _vmf_log_density(th, np.maximum(own, f))
+        for eps in OUTLIER_RATES:
+            ll = float(np.sum(np.logaddexp(np.log1p(-eps) + lv, np.log(eps / (4 * np.pi)))))
+            if best is None or ll > best[0]:
+                best = (ll, f, eps)
+    return {"sigma_deg": best[1], "outlier": best[2], "n": int(th.size)}
+
+
+def fit_cue_calibration(rows: list[dict]) -> dict:
+    """Per camera kind (:func:`estimator.core.fusion.camera_kind`) and cue (each network, the visible sun,
+    the glare, the sky), the width floor and outlier rate of :func:`fit_mixture` from the cue's errors where
+    it fired: what ``calibrate_cue`` applies at run time."""
+    from .core.fusion import CAMERA_KINDS, camera_kind
+
+    out = {}
+    kinds = [camera_kind(r["footage"]) for r in rows]
+    for kind in CAMERA_KINDS:
+        sel = [r for r, k in zip(rows, kinds) if k == kind]
+        cal = {}
+        for net in ("four-stage", "e2e"):
+            e = [float(angular_error_deg(r["nets"][net].sun_world, r["truth"])) for r in sel]
+            if len(e) >= MIN_FIRED:
+                cal[f"network:{net}"] = fit_mixture(e, np.zeros(len(e)))
+        for name in ("visible_sun", "glare", "sky"):
+            fired = [(c, r) for r in sel for c in r["cues"] if c.name == name and c.fired]
+            if len(fired) < MIN_FIRED:
+                continue
+            e = [float(angular_error_deg(cue_poses(r["footage"])[1].T @ c.sun_world, r["truth"])) for c, r in fired]
+            cal[name] = fit_mixture(e, [c.sigma_deg for c, _ in fired])
+        out[kind] = cal
+    return out
+
+
+def fit_confidence_map(rows: list[dict], fused: list, err, features=CONFIDENCE_MAP_FEATURES) -> dict:
+    """Per camera kind, the logistic map of :func:`estimator.core.fusion.map_confidence` from ``features`` of
+    :func:`estimator.core.fusion.confidence_features` to "within ``CONFIDENCE_RADIUS_DEG``", fitted on
+    validation footage (L2-regularised; a kind with too few answers, or with only hits or only misses, keeps
+    the posterior's own probability)."""
+    from sklearn.linear_model import LogisticRegression
+
+    from .core.fusion import CAMERA_KINDS, CONFIDENCE_RADIUS_DEG, camera_kind
+
+    out = {}
+    kinds = np.array([camera_kind(r["footage"]) for r in rows])
+    X = np.array([[f.confidence_features[n] for n in features] for f in fused], dtype=np.float64)
+    y = np.asarray(err) <= CONFIDENCE_RADIUS_DEG
+    for kind in CAMERA_KINDS:
+        m = kinds == kind
+        if m.sum() < 2 * MIN_FIRED or y[m].all() or not y[m].any():
+            continue
+        lr = LogisticRegression(C=1.0).fit(X[m], y[m])
+        out[kind] = {"b": float(lr.intercept_[0]), "w": {n: float(w) for n, w in zip(features, lr.coef_[0])},
+                     "n": int(m.sum())}
+    return out
 
 
 def _summary(err: np.ndarray) -> dict:
@@ -98,11 +181,43 @@ def _breakdown(rows: list[dict], err: np.ndarray) -> dict:
     out["static camera"], out["moving camera"] = _summary(err[st]), _summary(err[~st])
     sv = np.array([r["sun_in_view"] for r in rows])
     out["sun in view"], out["sun not in view"] = _summary(err[sv]), _summary(err[~sv])
+    kinds = np.array([r["path"] for r in rows])
+    for k in dict.fromkeys(kinds):  # camera kinds in the order met, each by sun in view or not
+        m = kinds == k
+        out[f"{k}"] = _summary(err[m])
+        out[f"{k}, sun in view"], out[f"{k}, sun not in view"] = _summary(err[m & sv]), _summary(err[m & ~sv])
     return out
 
 
-def _fused_errors(rows, net, sigma, temperature):
-    fused = [_fuse_one(r, net, sigma, temperature) for r in rows]
+def calibration_figures(err, conf, radius_deg: float = 15.0, bins: int = 5) -> dict:
+    """Does the confidence mean what it says? The Brier score of ``conf`` as the probability of an error
+    within ``radius_deg``, the share within it of the answers given with confidence >= 0.8, and the reliability
+    curve (mean confidence against the hit rate in ``bins`` equal-width bins)."""
+    err, conf = np.asarray(err, dtype=np.float64), np.asarray(conf, dtype=np.float64)
+    if err.size == 0:
+        return {"n": 0}
+    hit = (err <= radius_deg).astype(np.float64)
+    sure = conf >= 0.8
+    edges = np.linspace(0, 1, bins + 1)
+    idx = np.clip(np.digitize(conf, edges[1:-1]), 0, bins - 1)
+    curve = [{"confidence": float(conf[idx == b].mean()), "hit_rate": float(hit[idx == b].mean()),
+              "n": int((idx == b).sum())} for b in range(bins) if (idx == b).any()]
+    return {"n": int(err.size), "brier": float(np.mean((conf - hit) ** 2)), "hit_rate": float(hit.mean()),
+            "mean_confidence": float(conf.mean()), "sure_n": int(sure.sum()),
+            "sure_within": float(hit[sure].mean()) if sure.any() else float("nan"), "curve": curve}
+
+
+def calibration_by_group(rows: list[dict], err, conf) -> dict:
+    """:func:`calibration_figures` over all the footage and by camera kind."""
+    kinds = np.array([r["path"] for r in rows])
+    out = {"all": calibration_figures(err, conf)}
+    for k in dict.fromkeys(kinds):
+        out[k] = calibration_figures(err[kinds == k], conf[kinds == k])
+    return out
+
+
+def _fused_errors(rows, net, sigma, temperature, card=None):
+    fused = [_fuse_one(r, net, sigma, temperature, card) for r in rows]
     err = np.array([float(angular_error_deg(f.sun_world, r["truth"])) for f, r in zip(fused, rows)])
     conf = np.array([f.confidence for f in fused])
     return fused, err, conf
@@ -138,45 +253,27 @@ def method_errors(rows: list[dict]) -> tuple[dict, dict]:
     return errs, fired
 
 
-def calibration_grid(rows: list[dict]) -> list[dict]:
-    """Every setting of :data:`SIGMA_GRID` x :data:`TEMPERATURE_GRID` fused on ``rows``, with its errors and
-    the confidence's rank correlation."""
-    grid = []
-    for net in ("four-stage", "e2e"):
-        for sigma in SIGMA_GRID[net]:
-            for temp in TEMPERATURE_GRID:
-                _, e, c = _fused_errors(rows, net, sigma, temp)
-                grid.append({"network": net, "network_sigma_deg": sigma, "sky_temperature": temp,
-                             "median_deg": float(np.median(e)), "mean_deg": float(np.mean(e)),
-                             "spearman_error_vs_uncertainty": _spearman(e, 1 - c)})
-    return grid
-
-
-def choose_calibration(grid: list[dict], near_deg: float = 0.5) -> dict:
-    """The fusion's calibration from a :func:`calibration_grid` (validation only): accuracy first, scored by
-    :func:`estimator.core.inference.method_score_deg` (the mean of the median and the mean error: a median of
-    48 sequences alone jumps by degrees between neighbouring settings); among settings within ``near_deg`` of
-    the best, the best-ranking confidence, then the e2e network (it keeps the default estimate fast). The other
-    network gets its best width at the chosen sky temperature. Returns the card's ``network``,
-    ``network_sigma_deg`` and ``sky_temperature``."""
+def fit_calibration(rows: list[dict], near_deg: float = 0.5) -> tuple[dict, list[dict]]:
+    """The fusion's calibration on the validation split: every cue's width floor and outlier rate per camera
+    kind (:func:`fit_cue_calibration`); the network whose fusion scores best by
+    :func:`estimator.core.inference.method_score_deg` (the mean of the median and the mean error), the e2e
+    network where it is within ``near_deg`` (it keeps the default estimate fast); then the confidence's map per
+    camera kind on that fusion (:func:`fit_confidence_map`). Returns (the card's ``network``,
+    ``cue_calibration``, ``confidence_calibration`` and ``sky_temperature``, the networks' scores)."""
     from .core.inference import method_score_deg
 
-    score = {id(c): method_score_deg({"median": c["median_deg"], "mean": c["mean_deg"]}) for c in grid}
-    best = min(score.values())
-    near = [c for c in grid if score[id(c)] <= best + near_deg]
-    choice = max(near, key=lambda c: (np.nan_to_num(c["spearman_error_vs_uncertainty"], nan=-1),
-                                      c["network"] == "e2e", -score[id(c)]))
-    temp = choice["sky_temperature"]
-    sigmas = {}
-    for n in ("four-stage", "e2e"):
-        if n == choice["network"]:
-            sigmas[n] = choice["network_sigma_deg"]
-        else:
-            same_temp = [c for c in grid if c["network"] == n and c["sky_temperature"] == temp]
-            sigmas[n] = min(same_temp, key=lambda c: score[id(c)])["network_sigma_deg"]
-    for c in grid:
-        c["score_deg"] = score[id(c)]
-    return {"network": choice["network"], "network_sigma_deg": sigmas, "sky_temperature": temp}
+    cal = {"cue_calibration": fit_cue_calibration(rows), "sky_temperature": 1.0}
+    scores, fused = [], {}
+    for net in ("four-stage", "e2e"):
+        f, e, _ = _fused_errors(rows, net, None, 1.0, cal)
+        fused[net] = (f, e)
+        scores.append({"network": net, "median_deg": float(np.median(e)), "mean_deg": float(np.mean(e)),
+                       "score_deg": method_score_deg({"median": float(np.median(e)), "mean": float(np.mean(e))})})
+    by = {c["network"]: c["score_deg"] for c in scores}
+    cal["network"] = "e2e" if by["e2e"] <= by["four-stage"] + near_deg else "four-stage"
+    f, e = fused[cal["network"]]
+    cal["confidence_calibration"] = fit_confidence_map(rows, f, e)
+    return cal, scores
 
 
 def data_provenance(data_dirs) -> list[dict]:
@@ -208,7 +305,7 @@ def _fused_block(rows: list[dict], errs: dict, card: dict) -> dict:
     temp = float(card.get("sky_temperature", 1.0))
     fused_res, conf = {}, {}
     for net in ("four-stage", "e2e"):
-        f, e, c = _fused_errors(rows, net, float(sigmas.get(net, 40.0)), temp)
+        f, e, c = _fused_errors(rows, net, float(sigmas.get(net, 40.0)), temp, card)
         errs[f"fused ({net})"], conf[net], fused_res[net] = e, c, f
     key = f"fused ({net_default})"
     rank = {
@@ -219,7 +316,7 @@ def _fused_block(rows: list[dict], errs: dict, card: dict) -> dict:
     }
     return {"network": net_default, "sigmas": sigmas, "temperature": temp, "key": key, "results": fused_res[net_default],
             "confidence": conf[net_default], "uncertain": np.array([f.uncertain for f in fused_res[net_default]]),
-            "rank": rank}
+            "rank": rank, "calibration": calibration_by_group(rows, errs[key], conf[net_default])}
 
 
 def _report_lines(rows, split, per, summary_cues, fired, fb, errs, t) -> list[str]:
@@ -252,6 +349,22 @@ def _report_lines(rows, split, per, summary_cues, fired, fb, errs, t) -> list[st
         f"  uncertain: {int(uncertain.sum())} of {len(rows)}; median error "
         f"{np.median(errs[key][uncertain]) if uncertain.any() else float('nan'):.1f} where uncertain, "
         f"{np.median(errs[key][~uncertain]) if (~uncertain).any() else float('nan'):.1f} where not")
+    kinds = list(dict.fromkeys(r["path"] for r in rows))
+    if len(kinds) > 1 or kinds[0] != "panorama":
+        cols = [g for k in kinds for g in (k, f"{k}, sun in view", f"{k}, sun not in view")]
+        lines += ["", "by camera kind and sun in view (median, degrees; n):",
+                  f"  {'':<20} " + " ".join(f"{g.replace('sun not in view', 'out').replace('sun in view', 'in'):>16}"
+                                            for g in cols)]
+        for k, br in per.items():
+            lines.append(f"  {k:<20} " + " ".join(
+                f"{br[g]['median']:>10.1f} ({br[g]['n']:>2d})" if br[g]["n"] else f"{'-':>16}" for g in cols))
+    lines += ["", f"confidence of {key} (probability within 15 deg): Brier score, hit rate vs mean confidence, "
+                  "answers with confidence >= 0.8 within 15 deg"]
+    for g, c in fb["calibration"].items():
+        if c["n"]:
+            lines.append(f"  {g:<12} Brier {c['brier']:.3f}, hits {100 * c['hit_rate']:.0f} % vs confidence "
+                         f"{100 * c['mean_confidence']:.0f} %, sure {c['sure_n']}: "
+                         + (f"{100 * c['sure_within']:.0f} % within" if c["sure_n"] else "none"))
     lines.append("time per sequence: " + ", ".join(f"{k[:-2]} {1000 * v:.0f} ms" for k, v in t.items()))
     return lines
 
@@ -279,6 +392,7 @@ def evaluate_fused(
     record: str | None = None,
     split_name: str | None = None,
     card_path=None,
+    paths=("random",),
 ) -> dict:
     """The report (see the module docstring). ``record``: ``validation`` (with ``calibrate``) or ``test``:
     the cards this split would change are proposed beside the report (:func:`propose_cards`), never written
@@ -297,12 +411,16 @@ def evaluate_fused(
     seqs = find_sequences(data_dirs)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    rows = [_one(s, fs_model, e2e_model, seed) for s in tqdm(seqs, desc="eval fused", unit="seq", disable=not progress)]
+    jobs = [(s, p if s.name.startswith("pano_") else None) for s in seqs
+            for p in (paths if s.name.startswith("pano_") else (None,))]
+    rows = [_one(s, fs_model, e2e_model, seed, p)
+            for s, p in tqdm(jobs, desc="eval fused", unit="seq", disable=not progress)]
     errs, fired = method_errors(rows)
     card = dict(fusion_card()) if card_path is None else _read_card(card_path)
-    calibration = calibration_grid(rows) if calibrate else []
+    calibration = []
     if calibrate:
-        card.update(choose_calibration(calibration))
+        chosen, calibration = fit_calibration(rows)
+        card.update(chosen)
     fb = _fused_block(rows, errs, card)
     per = {k: _breakdown(rows, v) for k, v in errs.items() if len(v) == len(rows)}
     summary_cues = {k: _summary(v) for k, v in errs.items() if len(v) != len(rows)}
@@ -312,15 +430,19 @@ def evaluate_fused(
     plot_cumulative({k: v for k, v in errs.items() if len(v) == len(rows)}, out / "cumulative_error.png",
                     f"Cues and fusion on {split} footage: cumulative angular error")
     _plot_confidence(errs[fb["key"]], fb["confidence"], fb["uncertain"], out / "confidence.png", fb["key"], save_figure)
-    lines.append(f"plots: {out / 'cumulative_error.png'}, {out / 'confidence.png'}; report: {out / 'report.json'}")
+    _plot_reliability(fb["calibration"], out / "calibration.png", f"{fb['key']} on {split} footage", save_figure)
+    lines.append(f"plots: {out / 'cumulative_error.png'}, {out / 'confidence.png'}, {out / 'calibration.png'}; "
+                 f"report: {out / 'report.json'}")
     report = {
         "split": split,
         "data": [str(d) for d in data_dirs],
-        "provenance": {"data": data_provenance(data_dirs), "sequences": len(rows), "eval_seed": int(seed)},
+        "provenance": {"data": data_provenance(data_dirs), "sequences": len(rows), "eval_seed": int(seed),
+                       "panorama_paths": list(paths)},
         "by_group": per,
         "cues": summary_cues,
         "fired": {k: int(v.sum()) for k, v in fired.items()},
         "rank_correlation": fb["rank"],
+        "confidence_calibration": fb["calibration"],
         "uncertain": int(fb["uncertain"].sum()),
         "calibration": calibration,
         "fusion": {"network": fb["network"], "network_sigma_deg": fb["sigmas"], "sky_temperature": fb["temperature"]},
@@ -416,4 +538,30 @@ def _plot_confidence(err, conf, uncertain, out: Path, label: str, save_figure) -
     ax.set_title(f"{label}: does the confidence rank the errors?", fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
+    return save_figure(fig, out)
+
+
+def _plot_reliability(calibration: dict, out: Path, label: str, save_figure) -> Path:
+    """The reliability curve of the confidence per camera kind: the hit rate within 15 deg against the mean
+    confidence of each bin, the diagonal being a confidence that means what it says."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 4.5), dpi=120)
+    ax.plot([0, 1], [0, 1], color="0.6", lw=1, ls="--", label="calibrated")
+    for g, c in calibration.items():
+        if not c.get("curve"):
+            continue
+        x = [b["confidence"] for b in c["curve"]]
+        y = [b["hit_rate"] for b in c["curve"]]
+        ax.plot(x, y, marker="o", lw=2 if g == "all" else 1, label=f"{g} (n {c['n']}, Brier {c['brier']:.2f})")
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1)
+    ax.set_xlabel("confidence (stated probability within 15 deg)")
+    ax.set_ylabel("share of answers within 15 deg")
+    ax.set_title(f"{label}: does the confidence mean what it says?", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="upper left")
     return save_figure(fig, out)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -63,38 +64,62 @@ def find_sequences(data_dirs, panorama_every: int = 1) -> list[Path]:
     return seqs
 
 
-def panorama_sequence(pano_dir: Path, seed: int, frames: int = 8, size=(320, 240)):
-    """A footage-like sequence cut from a held-back panorama (:func:`estimator.panoseq.cut_sequence`).
-    Returns (Footage, truth sun_world, meta)."""
+def panorama_sequence(pano_dir: Path, seed: int, frames: int = 8, size=(320, 240), path: str = "random"):
+    """A footage-like sequence cut from a held-back panorama. ``path``: ``random`` views (Sec. 4.3.2,
+    :func:`estimator.panoseq.cut_sequence`), or the footage users bring (:func:`estimator.panoseq.cut_path`): a
+    continuous ``pan`` with its poses, as a camera solve gives them, or a locked-off ``static`` plate without
+    poses, whose truth is then in its own camera frame as the CLI's answer is. Pans and plates see the sun in
+    a third of the panoramas (by index). Returns (Footage, truth sun_world, meta); ``meta["sun_in_view"]``
+    says whether a frame sees the sun."""
     from .exr import read_exr
     from .footage import Footage
-    from .panoseq import cut_sequence
+    from .panoseq import cut_path, cut_sequence
 
     meta = json.loads((pano_dir / "meta.json").read_text())
     pano = read_exr(pano_dir / "image.exr")[..., :3]
-    rng = np.random.default_rng([seed, int(meta.get("index", 0))])
-    imgs, poses, hfov = cut_sequence(pano, rng, frames, size)
+    index = int(meta.get("index", 0))
+    truth = np.asarray(meta["sun_world"], dtype=np.float64)
     names = [f"{pano_dir.name}#{k}" for k in range(frames)]
-    return Footage(imgs, names, poses, [hfov] * frames, False), np.asarray(meta["sun_world"]), meta
+    if path == "random":
+        rng = np.random.default_rng([seed, index])
+        imgs, poses, hfov = cut_sequence(pano, rng, frames, size)
+        return Footage(imgs, names, poses, [hfov] * frames, False), truth, meta
+    rng = np.random.default_rng([seed, index, 1 + ("pan", "static").index(path)])
+    imgs, poses, hfov, seen = cut_path(pano, rng, path, frames, size, truth, sun_in_view=index % 3 == 0)
+    meta = {**meta, "sun_in_view": seen}
+    if path == "static":  # no poses: the world is the camera's own frame
+        truth = poses[0].T @ truth
+        poses = [np.eye(3)] * frames
+    return Footage(imgs, names, poses, [hfov] * frames, path == "static"), truth, meta
 
 
-def load_eval_sequence(s: Path, seed: int, work_width: int):
-    """(footage, truth sun_world, truth sky 9-vector or None, path kind) of a sequence folder or panorama."""
+class EvalSequence(NamedTuple):
+    footage: object
+    truth: np.ndarray  # the sun in the footage's world frame
+    lm: np.ndarray | None  # the true sky's 9-vector, where known
+    kind: str  # the camera path: random views of a panorama ("panorama"), pan, static, or a sequence's path
+    sun_in_view: bool  # whether a frame sees the sun
+
+
+def load_eval_sequence(s: Path, seed: int, work_width: int, path: str | None = None) -> EvalSequence:
+    """The footage of a sequence folder or panorama and its truth (``path``: what to cut from a panorama,
+    :func:`panorama_sequence`; random views by default)."""
     from .core.e2e import lm_vector
 
     if s.name.startswith("pano_"):
-        fo, truth, meta = panorama_sequence(s, seed)
+        fo, truth, meta = panorama_sequence(s, seed, path=path or "random")
         fo.frames = [resize_to_width(f, work_width) for f in fo.frames]
-        kind = "panorama"
+        kind = "panorama" if path is None else path
     else:
         poses = json.loads((s / "poses.json").read_text())
         truth = np.asarray(poses["sun_world"])
         fo = load_footage(s, s / "poses.json", work_width=work_width, warn=lambda m: None)
         meta_path = s / Path(poses["frames"][0]["image"]).parent / "meta.json"
         meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
+        meta = {**meta, "sun_in_view": bool(poses.get("sun_in_view", False))}
         kind = poses.get("path") or "sequence"
     lm = (meta.get("sky") or {}).get("lalonde_matthews")
-    return fo, truth, (lm_vector(lm) if lm else None), kind
+    return EvalSequence(fo, truth, lm_vector(lm) if lm else None, kind, bool(meta.get("sun_in_view", False)))
 
 
 _MODELS: dict = {}  # loaded models per (method, path), reused by the tasks a Ray worker process runs
@@ -115,7 +140,7 @@ def _models(method: str, model_path):
 def _four_stage_one(s: Path, model, crops: int, seed: int) -> dict:
     """Everything the four-stage report needs from one sequence."""
     work_width = card_work_width(model)
-    fo, truth, _, path_kind = load_eval_sequence(s, seed, work_width)
+    fo, truth, _, path_kind, _ = load_eval_sequence(s, seed, work_width)
     res = estimate_sequence(fo, model, crops, seed)
     err = {k: [] for k in FOUR_STAGE_KEYS}
     for f, fr, R, hf in zip(res.frames, fo.frames, fo.poses, fo.hfovs):
@@ -250,7 +275,7 @@ def _e2e_one(s: Path, model, baseline, seed: int) -> dict:
     from .core.four_stage import estimate_sequence as estimate_four_stage
 
     ang = angular_error_deg
-    fo, truth, lm_true, path_kind = load_eval_sequence(s, seed, model.work_width)
+    fo, truth, lm_true, path_kind, _ = load_eval_sequence(s, seed, model.work_width)
     res = estimate_sequence_e2e(fo, model, seed)
     tok = np.concatenate([f.crops_world for f in res.frames])
     e = float(ang(res.sun_world, truth))

@@ -49,6 +49,7 @@ class TrainE2EConfig:
     hfov_deg: tuple[float, float] = (50.0, 80.0)
     pitch_deg: tuple[float, float] = (-10.0, 10.0)
     yaw_span_deg: tuple[float, ...] = ()  # (lo, hi): panorama sequences pan over an arc of lo..hi deg; (): any yaws
+    static_share: float = 0.0  # share of panorama sequences cut as a locked-off plate (one view, repeated)
     posenc: str = "cyclic"
     alpha: float = 1.0
     loss: str = "light"  # light: L_sun + L_param | sun: L_sun only
@@ -86,6 +87,8 @@ def load_train_config(path=None, preset=None) -> TrainE2EConfig:
         raise InputError(f"config: sun_loss must be one of {', '.join(LOSSES)}, not {cfg.sun_loss!r}")
     if cfg.yaw_span_deg and (len(cfg.yaw_span_deg) != 2 or not 0 <= cfg.yaw_span_deg[0] <= cfg.yaw_span_deg[1]):
         raise InputError("config: yaw_span_deg must be [lo, hi] with 0 <= lo <= hi, or [] for any yaws")
+    if not 0.0 <= cfg.static_share <= 1.0:
+        raise InputError(f"config: static_share must lie in [0, 1], got {cfg.static_share}")
     if not 1 <= cfg.frames <= MAX_FRAMES or cfg.crops_per_frame < 1:
         raise InputError(f"config: need 1 <= frames <= {MAX_FRAMES} and crops_per_frame >= 1")
     return cfg
@@ -138,14 +141,18 @@ def load_pixels(src: SeqSource) -> None:
 def make_sequence(src: SeqSource, cfg: TrainE2EConfig, rng: np.random.Generator, width: int, size: int):
     """One training sequence: crops (T,3,S,S), posenc (T,W), poses (T,3,3)."""
     from .core.crops import resize_to_width
-    from .panoseq import cut_sequence
+    from .panoseq import cut_path, cut_sequence
 
     if src.kind == "panorama":
         w = cfg.work_width
         h = int(round(w / float(rng.choice(cfg.aspect))))
-        imgs, poses, hfov = cut_sequence(src.pixels.astype(np.float32), rng, cfg.frames, (w, h), cfg.hfov_deg,
-                                         cfg.pitch_deg, pipeline=cfg.pipeline,
-                                         yaw_span_deg=tuple(cfg.yaw_span_deg) or None)
+        if cfg.static_share and rng.random() < cfg.static_share:  # a locked-off plate, as users film them
+            imgs, poses, hfov, _ = cut_path(src.pixels.astype(np.float32), rng, "static", cfg.frames, (w, h),
+                                            src.sun_world, None, cfg.hfov_deg, cfg.pipeline, cfg.pitch_deg)
+        else:
+            imgs, poses, hfov = cut_sequence(src.pixels.astype(np.float32), rng, cfg.frames, (w, h), cfg.hfov_deg,
+                                             cfg.pitch_deg, pipeline=cfg.pipeline,
+                                             yaw_span_deg=tuple(cfg.yaw_span_deg) or None)
         hfovs = [hfov] * cfg.frames
     else:
         pick = rng.choice(len(src.frames), cfg.frames, replace=len(src.frames) < cfg.frames)

@@ -114,7 +114,10 @@ def test_sky_fit_recovers_the_sun_of_the_analytic_sky_through_random_poses():
     noise, lens glare and JPEG: the fit finds the sun to a few degrees; a low sun in a hazy sky is harder.
     The cameras develop at the estimators' working size (160 x 120), where noise and JPEG bite hardest, and
     a smooth analytic sky needs no more than a 512-pixel panorama (a quarter of the cost of 320 x 240 from
-    1024; the figures: median 1.1 deg, worst 25.7 deg, against 0.9 and 22.8)."""
+    1024; the figures: median 1.1 deg, worst 25.7 deg, against 0.9 and 22.8). Since only bluish sky pixels are
+    fitted (SKY_BLUISH, chosen on the physically based validation skies, where it lowered the fused mean error
+    and the confidence's Brier score), the whitish sky around the sun of Preetham's model is left out: median
+    3.5 deg here."""
     errors = []
     for seed in range(1, 7):
         rng = np.random.default_rng(seed)
@@ -126,9 +129,9 @@ def test_sky_fit_recovers_the_sun_of_the_analytic_sky_through_random_poses():
             for _ in range(8)
         ]
         cue = sky_cue(_frames(pano, poses, 60.0, rng, size=(160, 120)), poses, [60.0] * 8)
-        assert cue.fired and cue.detail["r2"] > 0.8
+        assert cue.fired and cue.detail["r2"] > 0.6, cue.detail
         errors.append(float(angular_error_deg(cue.sun_world, truth)))
-    assert np.median(errors) < 3.0, errors
+    assert np.median(errors) < 5.0, errors
     assert max(errors) < 30.0, errors
 
 
@@ -263,3 +266,23 @@ def test_the_numpy_morphology_gives_what_scipy_ndimage_gives():
         assert np.array_equal(connected_to_top(m, top), np.isin(want, list(ids))), trial
         a = rng.normal(size=(h, w))
         np.testing.assert_allclose(box_mean3(a), ndimage.uniform_filter(a, 3), rtol=0, atol=1e-12)
+
+
+def test_a_bright_spot_that_the_other_frames_do_not_see_is_not_the_sun():
+    """A pan over a real disc: every frame that sees its direction detects it, and the cue fires. A bright gap
+    among leaves pasted into one frame of a pan of a sunless view is unconfirmed by the frames beside it that
+    look the same way, and the cue does not fire; alone (a single frame) nothing can refute it."""
+    yaws = (95.0, 100.0, 105.0, 110.0)
+    shots = [_sun_frame(20.0, 100.0, y, 10.0, seed=k) for k, y in enumerate(yaws)]
+    cue = visible_sun_cue([f for f, _, _ in shots], [R for _, R, _ in shots], [60.0] * 4)
+    assert cue.fired and cue.detail["frames_detected"] >= 3 and "unconfirmed" not in cue.detail
+    assert angular_error_deg(cue.sun_world, shots[0][2]) < 1.0
+    # the same pan, the sun moved out of view (behind the camera): one frame gets the disc pasted in
+    dark = [_sun_frame(20.0, 280.0, y, 10.0, seed=k) for k, y in enumerate(yaws)]
+    imgs = [f.copy() for f, _, _ in dark]
+    imgs[1][:60] = shots[1][0][:60]  # the top of a frame that showed a disc: a bright blob in one frame only
+    poses = [R for _, R, _ in dark]
+    assert detect_sun_blob(imgs[1], 60.0, poses[1]) is not None
+    cue = visible_sun_cue(imgs, poses, [60.0] * 4)
+    assert not cue.fired and cue.detail["unconfirmed"] == 1 and "leaves" in cue.detail["reason"]
+    assert visible_sun_cue(imgs[1:2], poses[1:2], [60.0]).fired

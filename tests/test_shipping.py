@@ -4,6 +4,7 @@ of rewriting the shipped ones (tier 1: no models run)."""
 
 import json
 
+import numpy as np
 import pytest
 
 
@@ -99,26 +100,56 @@ def test_recording_proposes_cards_beside_the_report_and_leaves_the_shipped_ones(
     assert any("test_figures" in line for line in test_lines)
 
 
-def test_the_calibration_choice_is_accuracy_first_then_the_confidence_then_e2e():
-    from estimator.eval_fused import check_record_arguments, choose_calibration
+def test_the_calibration_is_fitted_per_camera_kind_and_the_split_rules_hold():
+    """A sky fit that claims 3 deg: on static plates it was 25 deg off, on moving footage 4 deg. The fitted
+    calibration widens it on static plates only; the fused answer of a static plate then follows the network,
+    which was 8 deg off there; the confidence's map is fitted per kind."""
+    from types import SimpleNamespace
 
-    def c(net, sigma, temp, med, mean, rho):
-        return {"network": net, "network_sigma_deg": sigma, "sky_temperature": temp, "median_deg": med,
-                "mean_deg": mean, "spearman_error_vs_uncertainty": rho}
+    from estimator.core.cues import Cue, vmf_loglik
+    from estimator.core.four_stage import SequenceResult
+    from estimator.core.fusion import camera_kind
+    from estimator.core.geometry import angular_error_deg, camera_pose, sun_vector
+    from estimator.eval_fused import _fused_errors, check_record_arguments, fit_calibration
 
-    # scores (median + mean) / 2: 23.0, 22.95, 22.9, 22.5, then two at 35.0 with sky temperature 3
-    grid = [c("e2e", 20.0, 1.0, 17.0, 29.0, 0.60), c("e2e", 30.0, 1.0, 17.0, 28.9, 0.70),
-            c("four-stage", 40.0, 1.0, 17.0, 28.8, 0.90), c("four-stage", 60.0, 1.0, 16.0, 29.0, 0.10),
-            c("e2e", 45.0, 3.0, 30.0, 40.0, 0.99), c("four-stage", 25.0, 3.0, 10.0, 60.0, 0.50)]
-    # within 0.5 deg of the best (22.5) are the first four; the best-ranking confidence among them (0.90) wins,
-    # and the other network gets its best width at the chosen temperature (e2e 30: 22.95)
-    assert choose_calibration(grid) == {"network": "four-stage", "network_sigma_deg": {"four-stage": 40.0, "e2e": 30.0},
-                                        "sky_temperature": 1.0}
-    grid[2]["spearman_error_vs_uncertainty"] = 0.70  # a tie on the confidence: the e2e network
-    assert choose_calibration(grid) == {"network": "e2e", "network_sigma_deg": {"four-stage": 60.0, "e2e": 30.0},
-                                        "sky_temperature": 1.0}
-    assert choose_calibration(grid, near_deg=0.0)["network"] == "four-stage"  # accuracy alone: the best score
-    assert choose_calibration(grid, near_deg=0.0)["network_sigma_deg"] == {"four-stage": 60.0, "e2e": 30.0}
+    rng = np.random.default_rng(0)
+
+    def off(v, deg):  # v turned by deg about a random axis
+        a = np.cross(v, rng.normal(size=3))
+        a /= np.linalg.norm(a)
+        t = np.radians(deg)
+        return v * np.cos(t) + np.cross(a, v) * np.sin(t) + a * (a @ v) * (1 - np.cos(t))
+
+    rows = []
+    for i in range(60):
+        static = i % 2 == 0
+        truth = sun_vector(rng.uniform(5, 60), rng.uniform(0, 360))
+        poses = [np.eye(3)] * 4 if static else [camera_pose(30.0 * k) for k in range(4)]
+        sky_sun = off(truth, abs(rng.normal(0, 25 if static else 4)))
+        net_sun = off(truth, abs(rng.normal(0, 8 if static else 30)))
+        footage = SimpleNamespace(static=static, poses=poses)
+        # the cues are read in the fusion frame (a static camera is taken to be level)
+        from estimator.core.fusion import cue_poses
+
+        R_f = cue_poses(footage)[1]
+        sky = Cue("sky", True, R_f @ sky_sun, 3.0, {}, vmf_loglik(R_f @ sky_sun, 3.0))
+        net = SequenceResult(net_sun, 0.0, 0.0, 0.0, [], "e2e")
+        rows.append({"footage": footage, "truth": truth, "nets": {"e2e": net, "four-stage": net}, "cues": [sky],
+                     "name": f"r{i}", "path": "static" if static else "pan"})
+    assert camera_kind(rows[0]["footage"]) == "static" and camera_kind(rows[1]["footage"]) == "moving"
+    cal, scores = fit_calibration(rows)
+    assert cal["cue_calibration"]["static"]["sky"]["sigma_deg"] >= 15.0
+    assert cal["cue_calibration"]["moving"]["sky"]["sigma_deg"] <= 6.0
+    assert cal["cue_calibration"]["static"]["network:e2e"]["sigma_deg"] <= 12.0
+    assert {c["network"] for c in scores} == {"e2e", "four-stage"} and cal["network"] == "e2e"
+    assert set(cal["confidence_calibration"]) <= {"static", "moving"}
+    fused, err, _ = _fused_errors(rows, "e2e", None, 1.0, cal)
+    _, raw, _ = _fused_errors(rows, "e2e", 20.0, 1.0, None)
+    st = np.array([r["footage"].static for r in rows])
+    assert np.median(err[st]) < np.median(raw[st])  # the static plates follow the better network
+    assert np.median(err[~st]) <= np.median(raw[~st]) + 1.0  # moving footage keeps its sky
+    assert all(f.camera_kind == ("static" if s else "moving") for f, s in zip(fused, st))
+    assert float(angular_error_deg(fused[1].sun_world, rows[1]["truth"])) < 20.0
     with pytest.raises(Exception, match="calibrate"):
         check_record_arguments(calibrate=False, record="validation")
     with pytest.raises(Exception, match="never chosen on"):

@@ -56,6 +56,8 @@ GLARE_SIGMA_DEG = 15.0
 HORIZON_SCALE_DEG = 12.0  # e-folding elevation of the free horizon-brightening term
 CHROMA_WEIGHT = 1.0  # weight of the sky fit's chromaticity terms (0: luminance only); chosen on validation
 SKY_TURBIDITIES = (2.0, 2.6, 3.4, 4.5, 6.5)
+SKY_BLUISH = True  # keep only sky pixels at least SKY_BLUE_RATIO as blue as red (drops haze, warm walls)
+SKY_BLUE_RATIO = 1.0  # chosen on validation footage
 SCORE_THREADS = min(4, os.cpu_count() or 1)  # threads that score the sky fit's candidate suns at once
 SCORE_BLOCK = 32  # candidate suns per block: 32 x 720 sky pixels is 184 kB an array, cache-sized
 LOG_CLIP = float(np.log(luminance(srgb_decode(np.full(3, CLIP_LEVEL / 255.0)))))
@@ -212,23 +214,65 @@ def detect_sun_blob(frame_u8: np.ndarray, hfov_deg: float, R_world_from_camera=N
     return best
 
 
+SUN_AGREE_DEG = 4.0  # detections of one sun in several frames of a posed sequence agree within this
+SUN_MIN_SUPPORT = 0.5  # share of the frames that see a detection's direction and detect it there too
+
+
+def _frame_sees(R, d_world, hfov_deg: float, shape, margin: float = 0.8) -> bool:
+    """Whether world direction ``d_world`` falls well inside a frame (within ``margin`` of its half-widths)."""
+    v = np.asarray(R).T @ d_world
+    if v[2] >= -1e-6:
+        return False
+    h, w = shape[:2]
+    t = np.tan(np.radians(hfov_deg) / 2)
+    return abs(v[0] / -v[2]) <= margin * t and abs(v[1] / -v[2]) <= margin * t * h / w
+
+
+def consistent_hits(hits, poses, hfovs, shapes) -> tuple[list, int]:
+    """The detections that a posed sequence confirms: the sun stays put in the world, so every frame whose
+    view holds a detection's direction must detect it there too (within :data:`SUN_AGREE_DEG`), in at least
+    :data:`SUN_MIN_SUPPORT` of them. A sky gap among leaves is seen from one place only and shifts, flickers or
+    closes as the camera moves; a real disc does not. A static camera's frames are one view and confirm
+    nothing. Returns (kept hits, how many were dropped)."""
+    if distinct_views(poses) < 2:
+        return hits, 0
+    kept = []
+    for hit in hits:
+        d = hit[1]
+        seeing = [i for i, (R, hf, sh) in enumerate(zip(poses, hfovs, shapes)) if _frame_sees(R, d, hf, sh)]
+        if len(seeing) < 2:
+            kept.append(hit)  # nothing else to confirm it with
+            continue
+        found = sum(any(h[3] == i and np.degrees(np.arccos(np.clip(h[1] @ d, -1, 1))) <= SUN_AGREE_DEG
+                        for h in hits) for i in seeing)
+        if found / len(seeing) >= SUN_MIN_SUPPORT:
+            kept.append(hit)
+    return kept, len(hits) - len(kept)
+
+
 def visible_sun_cue(frames, poses, hfovs, min_score: float = 0.35) -> Cue:
-    """The visible-sun cue over a sequence: every frame's blob (if any) through its pose, combined as the
-    mean of the detections; fires when at least one frame detects a sun with a score of ``min_score``."""
+    """The visible-sun cue over a sequence: every frame's blob (if any) through its pose, kept where the other
+    frames confirm it (:func:`consistent_hits`), combined as the mean of the detections; fires when at least
+    one frame detects a sun with a score of ``min_score``."""
     hits = []
-    for img, R, hf in zip(frames, poses, hfovs):
+    for i, (img, R, hf) in enumerate(zip(frames, poses, hfovs)):
         b = detect_sun_blob(img, hf, R)
         if b is not None and b["score"] >= min_score:
-            hits.append((b["score"], np.asarray(R) @ b["sun_camera"], R))
+            hits.append((b["score"], np.asarray(R) @ b["sun_camera"], R, i))
+    hits, dropped = consistent_hits(hits, poses, hfovs, [np.shape(f) for f in frames])
     detail = {"frames_detected": int(len(hits)), "frames": len(frames)}
+    if dropped:
+        detail["unconfirmed"] = int(dropped)
     if not hits:
+        if dropped:
+            detail["reason"] = "the bright spots are not where the other frames see them (gaps among leaves?)"
         return Cue("visible_sun", False, None, 180.0, detail)
-    wts = np.array([s for s, _, _ in hits])
-    v = (wts[:, None] * np.stack([d for _, d, _ in hits])).sum(axis=0)
+    wts = np.array([h[0] for h in hits])
+    v = (wts[:, None] * np.stack([h[1] for h in hits])).sum(axis=0)
     v /= np.linalg.norm(v)
     # distinct views that agree make it surer (a static camera's frames are one view); disagreement widens it
-    scatter = float(np.degrees(np.sqrt(np.mean([np.arccos(np.clip(d @ v, -1, 1)) ** 2 for _, d, _ in hits]))))
-    sigma = float(np.hypot(SUN_SIGMA_DEG / np.sqrt(distinct_views([R for _, _, R in hits])), scatter))
+    scatter = float(np.degrees(np.sqrt(np.mean([np.arccos(np.clip(h[1] @ v, -1, 1)) ** 2 for h in hits]))))
+    sigma = float(np.hypot(SUN_SIGMA_DEG / np.sqrt(distinct_views([h[2] for h in hits])), scatter))
     detail["score"] = float(wts.max())
     return Cue("visible_sun", True, v, sigma, detail, vmf_loglik(v, sigma))
 
@@ -252,6 +296,8 @@ def sky_mask(frame_u8: np.ndarray, dirs_world: np.ndarray | None = None) -> np.n
     ok &= v > 0.3
     ok &= ~((g > b * 1.08) & (g > r * 1.02))  # foliage, lawn
     ok &= ~((r > b * 1.5) & (v < 0.6))  # brown, brick, dark warm surfaces
+    if SKY_BLUISH:
+        ok &= (b >= SKY_BLUE_RATIO * r) | clipped
     if dirs_world is not None:
         ok &= dirs_world[..., 2] > np.sin(np.radians(0.5))
     ok = erode4(ok)

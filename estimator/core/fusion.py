@@ -39,15 +39,80 @@ class Fused:
     uncertain: bool
     reasons: list[str]
     cues: list[Cue]
+    raw_confidence: float = float("nan")  # the posterior's own probability, before the card's calibration map
+    features: dict | None = None  # what the confidence's map read (confidence_features)
+
+
+CAMERA_KINDS = ("static", "moving")
+
+
+def camera_kind(footage) -> str:
+    """``static`` (a locked-off camera: one view of the sky, repeated) or ``moving`` (a pan, a walk, views
+    around the sky): the cues' calibration and the confidence's map are chosen on validation per kind."""
+    from .cues import distinct_views
+
+    return "static" if getattr(footage, "static", False) or distinct_views(footage.poses) == 1 else "moving"
+
+
+def cue_key(cue: Cue) -> str:
+    """A cue's name in the calibration: ``network:<method>`` for a network's vote, else the cue's name."""
+    return f"network:{cue.detail.get('method')}" if cue.name == "network" else cue.name
+
+
+def calibrate_cue(cue: Cue, calibration: dict | None) -> Cue:
+    """A fired cue as its calibration on validation footage says (the fusion card's ``cue_calibration`` of
+    this camera kind, fitted by :func:`estimator.eval_fused.fit_cue_calibration`): never narrower than the
+    widths its errors had there, and wrong as often as it was there. The cue's own likelihood keeps its shape
+    (a sky fit that knows the elevation better than the azimuth stays so), tempered to the wider width; the
+    chance of its being wrong goes into ``detail["outlier"]`` for :func:`robust_loglik`. A shadow, the user's
+    own measurement, is never recalibrated."""
+    c = (calibration or {}).get(cue_key(cue))
+    if not c or not cue.fired or cue.loglik is None or cue.name == "shadow":
+        return cue
+    floor = float(c.get("sigma_deg", 0.0))
+    detail = {**cue.detail, "outlier": float(c.get("outlier", OUTLIER.get(cue.name, 0.2)))}
+    if cue.name == "network" and not detail.get("beside_shadow"):  # a network's vote has no width of its own
+        return replace(cue, sigma_deg=floor, loglik=vmf_loglik(np.asarray(cue.sun_world), floor), detail=detail)
+    if cue.sigma_deg >= floor:
+        return replace(cue, detail=detail)
+    widened = cue.tempered((floor / max(cue.sigma_deg, 0.1)) ** 2)
+    return replace(widened, detail={**detail, "own_sigma_deg": detail.get("own_sigma_deg", float(cue.sigma_deg))})
+
+
+def confidence_features(raw_conf: float, rms_deg: float, sun, active: list[Cue]) -> dict:
+    """What the confidence's map reads (:func:`map_confidence`): the posterior's own log-odds of the sun within
+    ``CONFIDENCE_RADIUS_DEG``, its root mean square width (log, per 10 deg), which physical cues fired, and how
+    far the network's vote lies from the answer (per 30 deg: a fusion that overrules its network is a bet)."""
+    p = float(np.clip(raw_conf, 1e-4, 1 - 1e-4))
+    net = next((c for c in active if c.name == "network"), None)
+    fired = {c.name for c in active}
+    return {"log_odds": float(np.log(p / (1 - p))), "log_rms": float(np.log(max(rms_deg, 0.5) / 10.0)),
+            **{n: float(n in fired) for n in ("visible_sun", "glare", "sky")},
+            "network_gap": _angle_deg(net.sun_world, sun) / 30.0 if net is not None else 0.0}
+
+
+def map_confidence(raw_conf: float, cmap: dict | None, features: dict | None = None) -> float:
+    """The posterior's probability of the sun within ``CONFIDENCE_RADIUS_DEG`` through the card's map for this
+    camera kind (``confidence_calibration``, fitted on validation footage by
+    :func:`estimator.eval_fused.fit_confidence_map` so that the stated probability is the share of answers
+    within the radius): ``sigmoid(b + sum of w[name] * features[name])`` over :func:`confidence_features`.
+    Without a map, the posterior's own probability."""
+    if not cmap:
+        return raw_conf
+    f = features if features is not None else {"log_odds": float(np.log(np.clip(raw_conf, 1e-4, 1 - 1e-4)
+                                                                      / (1 - np.clip(raw_conf, 1e-4, 1 - 1e-4))))}
+    z = float(cmap.get("b", 0.0)) + sum(float(w) * f.get(n, 0.0) for n, w in (cmap.get("w") or {}).items())
+    return float(1.0 / (1.0 + np.exp(-z)))
 
 
 def robust_loglik(cue: Cue, dirs: np.ndarray) -> np.ndarray:
-    """A cue's log-likelihood as a mixture with a uniform outlier: with probability ``OUTLIER[cue]`` a cue is
-    wrong and says nothing. The uniform level relative to the cue's peak is ``sigma^2 / 2`` (a von
-    Mises-Fisher peak density against 1 / 4 pi). Two sharp cues that disagree then leave two modes, and the
-    posterior's width (hence the confidence) says so, instead of a sharp answer between or at one of them."""
+    """A cue's log-likelihood as a mixture with a uniform outlier: with probability ``OUTLIER[cue]`` (or the
+    calibrated ``detail["outlier"]``) a cue is wrong and says nothing. The uniform level relative to the cue's
+    peak is ``sigma^2 / 2`` (a von Mises-Fisher peak density against 1 / 4 pi). Two sharp cues that disagree
+    then leave two modes, and the posterior's width (hence the confidence) says so, instead of a sharp answer
+    between or at one of them."""
     ll = cue.loglik(dirs)
-    eps = OUTLIER.get(cue.name, 0.2)
+    eps = float(cue.detail.get("outlier", OUTLIER.get(cue.name, 0.2)))
     u = max(np.radians(cue.sigma_deg) ** 2 / 2, 1e-8)
     return np.logaddexp(np.log1p(-eps) + ll, np.log(eps * u))
 
@@ -86,9 +151,12 @@ def _support(active: list[Cue], n_grid: int):
     return grid, np.where(inside, 0.0, w_grid), caps, w_caps
 
 
-def fuse(cues: list[Cue], n_grid: int = GRID_N) -> Fused:
-    """Fused sun, confidence and ``uncertain`` from cues (at least one must have fired). The cues given are
-    left as they are: ``Fused.cues`` holds copies with their ``weight`` set."""
+def fuse(cues: list[Cue], n_grid: int = GRID_N, calibration: dict | None = None,
+         confidence_map: dict | None = None) -> Fused:
+    """Fused sun, confidence and ``uncertain`` from cues (at least one must have fired). ``calibration`` and
+    ``confidence_map``: the fusion card's, for this camera kind (:func:`calibrate_cue`, :func:`map_confidence`).
+    The cues given are left as they are: ``Fused.cues`` holds copies, calibrated, with their ``weight`` set."""
+    cues = [calibrate_cue(c, calibration) for c in cues]
     active = [c for c in cues if c.fired and c.loglik is not None]
     if not active:
         raise ValueError("fuse: no cue fired")
@@ -108,7 +176,9 @@ def fuse(cues: list[Cue], n_grid: int = GRID_N) -> Fused:
     p /= p.sum()
     ang = np.arccos(np.clip(dirs @ best, -1, 1))
     rms = float(np.degrees(np.sqrt(np.sum(p * ang**2))))
-    conf = float(np.sum(p[ang <= np.radians(CONFIDENCE_RADIUS_DEG)]))
+    raw_conf = float(np.sum(p[ang <= np.radians(CONFIDENCE_RADIUS_DEG)]))
+    features = confidence_features(raw_conf, rms, best, active)
+    conf = map_confidence(raw_conf, confidence_map, features)
     # each cue's weight: its share of the precision at the fused sun
     prec = np.array([1.0 / max(c.sigma_deg, 0.5) ** 2 for c in active])
     weights = {id(c): float(w) for c, w in zip(active, prec / prec.sum())}
@@ -134,7 +204,7 @@ def fuse(cues: list[Cue], n_grid: int = GRID_N) -> Fused:
             f"{CONFIDENCE_RADIUS_DEG:.0f} deg)"
         )
     weighted = [replace(c, weight=weights.get(id(c), 0.0)) for c in cues]
-    return Fused(best, rms, conf, bool(reasons), reasons, weighted)
+    return Fused(best, rms, conf, bool(reasons), reasons, weighted, raw_conf, features)
 
 
 def cue_poses(footage) -> tuple[list[np.ndarray], np.ndarray]:
@@ -188,7 +258,8 @@ def under_shadow(cue: Cue, shadow: Cue) -> Cue:
                    detail={**cue.detail, "beside_shadow": True, "own_sigma_deg": float(cue.sigma_deg)})
 
 
-def apply_cues(result, footage, seed: int = 0, network_sigma_deg: float | None = None, cues=None):
+def apply_cues(result, footage, seed: int = 0, network_sigma_deg: float | None = None, cues=None,
+               calibration: dict | None = None, confidence_map: dict | None = None):
     """Fuse a network's :class:`estimator.core.four_stage.SequenceResult` with the physical cues (``cues`` from
     :func:`physical_cues`, computed here when not given); returns a new result, the network's sun replaced by
     the fused one and ``confidence``, ``uncertain`` and ``cues`` filled in. Neither ``result`` nor ``cues``
@@ -205,7 +276,7 @@ def apply_cues(result, footage, seed: int = 0, network_sigma_deg: float | None =
     shadow = next((c for c in cues if c.name == "shadow"), None)
     if shadow is not None:  # the network, too, reads pixels: beside a clicked shadow it is a check
         net = under_shadow(net, shadow)
-    fused = fuse([net, *cues])
+    fused = fuse([net, *cues], calibration=calibration, confidence_map=confidence_map)
     sun = R_f.T @ fused.sun_world
     world_cues = [c.turned(R_f.T) for c in fused.cues]  # every cue reported in the footage's world frame
     el, az = elevation_azimuth(sun)
@@ -213,6 +284,7 @@ def apply_cues(result, footage, seed: int = 0, network_sigma_deg: float | None =
         result, sun_world=sun, elevation_deg=float(el), azimuth_deg=float(az), confidence=fused.confidence,
         uncertain=fused.uncertain, uncertain_reasons=fused.reasons, cues=world_cues,
         expected_error_deg=fused.expected_error_deg, network_method=result.method, method="fused",
+        raw_confidence=fused.raw_confidence, camera_kind=camera_kind(footage), confidence_features=fused.features,
         timings={**result.timings, "cues_s": t1 - t0, "fusion_s": time.perf_counter() - t1})
 
 
@@ -226,6 +298,8 @@ def fusion_settings() -> dict:
         "network": card.get("network", "e2e"),
         "network_sigma_deg": sig,
         "sky_temperature": float(card.get("sky_temperature", 1.0)),
+        "cue_calibration": card.get("cue_calibration") or {},
+        "confidence_calibration": card.get("confidence_calibration") or {},
         "card": card,
     }
 
@@ -276,7 +350,9 @@ def run_estimate(footage, network: str, model, fused: bool, seed: int = 0, crops
     if fused:
         settings = fusion_settings()
         cues = physical_cues(footage, seed, settings["sky_temperature"], suns)
-        res = apply_cues(res, footage, seed, settings["network_sigma_deg"].get(network), cues)
+        kind = camera_kind(footage)
+        res = apply_cues(res, footage, seed, settings["network_sigma_deg"].get(network), cues,
+                         settings["cue_calibration"].get(kind), settings["confidence_calibration"].get(kind))
     return res
 
 
