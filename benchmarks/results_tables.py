@@ -10,6 +10,10 @@ REPORT`` instead prints Table 3.1's analogue from a ``sunlit eval intrinsic`` re
 and split, test first:
 
     python benchmarks/results_tables.py --intrinsic docs/eval/intrinsic/report.json
+
+``--calibration REPORT`` prints the default's confidence calibration per camera kind (Brier score, hit rate
+against mean stated confidence, the answers given with confidence >= 0.8 and how many of them were within
+15 deg).
 """
 
 import argparse
@@ -53,12 +57,28 @@ def intrinsic_table(path: str) -> str:
     return "\n".join(out)
 
 
+def calibration_table(path: str) -> str:
+    rep = json.loads(Path(path).read_text())
+    out = ["| camera kind | n | Brier score | within 15 deg | mean confidence | confidence >= 0.8 | of those within 15 deg |",
+           "|---|---|---|---|---|---|---|"]
+    for k, c in rep["confidence_calibration"].items():
+        if c.get("n"):
+            sure = f"{100 * c['sure_within']:.0f} %" if c["sure_n"] else "-"
+            out.append(f"| {k} | {c['n']} | {c['brier']:.3f} | {100 * c['hit_rate']:.0f} % | "
+                       f"{100 * c['mean_confidence']:.0f} % | {c['sure_n']} | {sure} |")
+    return "\n".join(out)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("specs", nargs="*", help="LABEL=REPORT[:METHOD,...]")
     ap.add_argument("--groups", nargs="*", default=GROUPS)
     ap.add_argument("--intrinsic", metavar="REPORT", help="Table 3.1's analogue from a sunlit eval intrinsic report")
+    ap.add_argument("--calibration", metavar="REPORT", help="the confidence's calibration per camera kind")
     a = ap.parse_args()
+    if a.calibration:
+        print(calibration_table(a.calibration))
+        return
     if a.intrinsic:
         print(intrinsic_table(a.intrinsic))
         return

@@ -23,6 +23,8 @@ from .core.geometry import angular_error_deg, elevation_azimuth
 from .core.inference import choose_default_method, fusion_card, fusion_card_path
 
 BANDS = ((0.0, 15.0, "el < 15"), (15.0, 35.0, "15 <= el < 35"), (35.0, 91.0, "el >= 35"))
+# the report's camera kinds: datagen's rendered paths by what they are to a user
+KIND_LABELS = {"panorama": "random", "driving": "walk", "continuous_pan": "pan 3-D", "orbit": "orbit"}
 
 
 def _one(s: Path, fs_model, e2e_model, seed: int, path: str | None = None) -> dict:
@@ -51,7 +53,7 @@ def _one(s: Path, fs_model, e2e_model, seed: int, path: str | None = None) -> di
         "elevation": float(elevation_azimuth(R_f @ truth)[0]),
         "static": static,
         "sun_in_view": ev.sun_in_view,
-        "path": "static" if static and ev.kind in ("panorama", "sequence") else ev.kind,
+        "path": "static" if static and ev.kind in ("panorama", "sequence") else KIND_LABELS.get(ev.kind, ev.kind),
         "footage": fo,
         "nets": {"four-stage": fs, "e2e": e2},
         "cues": cues,
@@ -316,7 +318,8 @@ def _fused_block(rows: list[dict], errs: dict, card: dict) -> dict:
     }
     return {"network": net_default, "sigmas": sigmas, "temperature": temp, "key": key, "results": fused_res[net_default],
             "confidence": conf[net_default], "uncertain": np.array([f.uncertain for f in fused_res[net_default]]),
-            "rank": rank, "calibration": calibration_by_group(rows, errs[key], conf[net_default])}
+            "rank": rank, "calibration": calibration_by_group(rows, errs[key], conf[net_default]),
+            "calibrated_kinds": sorted(card.get("cue_calibration") or {})}
 
 
 def _report_lines(rows, split, per, summary_cues, fired, fb, errs, t) -> list[str]:
@@ -325,7 +328,10 @@ def _report_lines(rows, split, per, summary_cues, fired, fb, errs, t) -> list[st
         f"fused estimator on {len(rows)} sequences ({split}; {int(sum(r['static'] for r in rows))} static, "
         f"{int(sum(r['sun_in_view'] for r in rows))} with the sun in view, "
         f"{int(sum(r['elevation'] < 15 for r in rows))} with the sun below 15 deg)",
-        f"fusion: network {fb['network']}, network sigma {fb['sigmas']}, sky temperature {fb['temperature']}",
+        f"fusion: network {fb['network']}, "
+        + (f"calibrated per camera kind ({', '.join(fb['calibrated_kinds'])}; cue_calibration and "
+           "confidence_calibration in the card)" if fb["calibrated_kinds"] else
+           f"network sigma {fb['sigmas']}, sky temperature {fb['temperature']} (no calibration per camera kind)"),
         "",
         "sequence error, degrees: median / mean / % within 15 / % within 30",
     ]

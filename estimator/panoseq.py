@@ -42,8 +42,8 @@ PATH_KINDS = ("random", "pan", "static")
 PAN_SPAN_DEG = (50.0, 100.0)  # a continuous pan's arc, in order, evenly stepped (6-14 deg apart over 8 frames)
 
 
-def sun_in_frame(R_world_from_camera, sun_world, hfov_deg: float, aspect: float, margin: float = 0.9) -> bool:
-    """Whether the sun projects inside the frame (within ``margin`` of its half-widths) of a camera."""
+def sun_in_frame(R_world_from_camera, sun_world, hfov_deg: float, aspect: float, margin: float = 1.0) -> bool:
+    """Whether the sun's centre projects inside the frame (within ``margin`` of its half-widths) of a camera."""
     v = np.asarray(R_world_from_camera).T @ np.asarray(sun_world, dtype=np.float64)
     if v[2] >= -1e-6:  # behind the camera (it looks along -Z)
         return False

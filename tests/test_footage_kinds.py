@@ -105,3 +105,18 @@ def test_calibration_figures_score_a_confidence_that_lies_and_one_that_does_not(
     assert good["brier"] < 0.2 and abs(good["hit_rate"] - good["mean_confidence"]) < 0.03
     assert all(abs(b["hit_rate"] - b["confidence"]) < 0.06 for b in good["curve"])
     assert sure_and_wrong["brier"] == pytest.approx(0.9025) and sure_and_wrong["sure_within"] == 0.0
+
+
+def test_camera_kinds_by_how_much_sky_the_footage_sweeps():
+    from types import SimpleNamespace
+
+    from estimator.core.fusion import camera_kind, view_arc_deg
+    from estimator.core.geometry import camera_pose
+
+    plate = SimpleNamespace(static=True, poses=[np.eye(3)] * 8)
+    walk = SimpleNamespace(static=False, poses=[camera_pose(100 + 3 * k, 2.0) for k in range(8)])
+    pan = SimpleNamespace(static=False, poses=[camera_pose(100 + 10 * k, 2.0) for k in range(8)])
+    assert view_arc_deg(walk.poses) == pytest.approx(21.0, abs=0.1)
+    assert [camera_kind(f) for f in (plate, walk, pan)] == ["static", "narrow", "moving"]
+    # a posed camera that never turns sees one view of the sky, as a plate does
+    assert camera_kind(SimpleNamespace(static=False, poses=[camera_pose(40.0)] * 8)) == "static"

@@ -49,6 +49,7 @@ SUN_MIN_COMPACTNESS = 0.6  # blob area / area of its enclosing circle
 SUN_MIN_RADIUS_DEG = 0.75  # a sun's clipped core with its glare is never smaller at ordinary exposures
 SUN_MIN_PIXELS = 4  # at the working width (WORK_WIDTH px): single clipped pixels are noise and JPEG ringing
 SUN_SIGMA_DEG = 2.0  # angular uncertainty of a detected sun
+SUN_MIN_RING = 0.72  # mean 8-bit level (0-1) of the ring just outside a sun blob: a disc sits in its bloom
 SKY_MIN_SIGMA_DEG = 3.0
 GRID_N = 600  # candidate suns of the sky fit's coarse search and of the fusion (one grid: evaluated once)
 GRID_MIN_ELEVATION_DEG = -5.0
@@ -191,7 +192,7 @@ def detect_sun_blob(frame_u8: np.ndarray, hfov_deg: float, R_world_from_camera=N
         if cov2 < 0.6:  # mostly outside the frame: the blob sits on the border, its bloom cannot be read
             continue
         bloom = m2 - 0.5 * m4  # bright close by, falling off outward
-        if m2 < 0.72 or m4 > m2:
+        if m2 < SUN_MIN_RING or m4 > m2:
             continue
         sun_camera = pixel_direction_camera(cx, cy, w, h, hfov_deg)
         if R_world_from_camera is not None:

@@ -80,6 +80,9 @@ class SequenceResult:
             out["uncertain_reasons"] = list(self.uncertain_reasons)
             out["expected_error_deg"] = float(self.expected_error_deg)
             out["network_method"] = self.network_method
+            if self.camera_kind is not None:
+                out["camera_kind"] = self.camera_kind
+                out["raw_confidence"] = float(self.raw_confidence)
             out["cues"] = {c.name: c.as_json() for c in self.cues}
         return out
 

@@ -43,15 +43,26 @@ class Fused:
     features: dict | None = None  # what the confidence's map read (confidence_features)
 
 
-CAMERA_KINDS = ("static", "moving")
+CAMERA_KINDS = ("static", "narrow", "moving")
+NARROW_ARC_DEG = 35.0  # footage whose views all lie within this of each other sees one arc of the sky
+
+
+def view_arc_deg(poses) -> float:
+    """The largest angle between two frames' viewing directions (-Z camera), degrees."""
+    f = np.stack([-np.asarray(R)[:, 2] for R in poses])
+    return float(np.degrees(np.arccos(np.clip((f @ f.T).min(), -1.0, 1.0))))
 
 
 def camera_kind(footage) -> str:
-    """``static`` (a locked-off camera: one view of the sky, repeated) or ``moving`` (a pan, a walk, views
-    around the sky): the cues' calibration and the confidence's map are chosen on validation per kind."""
+    """What the cues' calibration and the confidence's map are chosen for, on validation, per kind: ``static``
+    (a locked-off camera: one view of the sky, repeated), ``narrow`` (a camera that moves but keeps looking
+    one way, as a walk down a path does: its views within :data:`NARROW_ARC_DEG`) or ``moving`` (a pan, views
+    around the sky)."""
     from .cues import distinct_views
 
-    return "static" if getattr(footage, "static", False) or distinct_views(footage.poses) == 1 else "moving"
+    if getattr(footage, "static", False) or distinct_views(footage.poses) == 1:
+        return "static"
+    return "narrow" if view_arc_deg(footage.poses) < NARROW_ARC_DEG else "moving"
 
 
 def cue_key(cue: Cue) -> str:
