@@ -555,19 +555,23 @@ def _plot_reliability(calibration: dict, out: Path, label: str, save_figure) -> 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(5, 4.5), dpi=120)
+    fig, ax = plt.subplots(figsize=(7.5, 4.5), dpi=120)
     ax.plot([0, 1], [0, 1], color="0.6", lw=1, ls="--", label="calibrated")
     for g, c in calibration.items():
         if not c.get("curve"):
             continue
         x = [b["confidence"] for b in c["curve"]]
         y = [b["hit_rate"] for b in c["curve"]]
-        ax.plot(x, y, marker="o", lw=2 if g == "all" else 1, label=f"{g} (n {c['n']}, Brier {c['brier']:.2f})")
+        line, = ax.plot(x, y, lw=2.5 if g == "all" else 1, alpha=1.0 if g == "all" else 0.6,
+                        label=f"{g} (n {c['n']}, Brier {c['brier']:.2f})")
+        ax.scatter(x, y, s=[8 + 6 * b["n"] for b in c["curve"]], color=line.get_color(), zorder=3,
+                   alpha=1.0 if g == "all" else 0.6)  # a dot's area: how many answers its bin holds
     ax.set_xlim(0, 1)
     ax.set_ylim(0, 1)
     ax.set_xlabel("confidence (stated probability within 15 deg)")
     ax.set_ylabel("share of answers within 15 deg")
-    ax.set_title(f"{label}: does the confidence mean what it says?", fontsize=9)
+    ax.set_title(f"{label}: does the confidence mean what it says?\n(dot area: answers in the bin)", fontsize=9)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="upper left")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
+    fig.subplots_adjust(left=0.09, right=0.66, bottom=0.12, top=0.88)
     return save_figure(fig, out)

@@ -73,7 +73,7 @@ def panorama_sequence(pano_dir: Path, seed: int, frames: int = 8, size=(320, 240
     says whether a frame sees the sun."""
     from .exr import read_exr
     from .footage import Footage
-    from .panoseq import cut_path, cut_sequence
+    from .panoseq import cut_path, cut_sequence, sun_in_frame
 
     meta = json.loads((pano_dir / "meta.json").read_text())
     pano = read_exr(pano_dir / "image.exr")[..., :3]
@@ -83,7 +83,8 @@ def panorama_sequence(pano_dir: Path, seed: int, frames: int = 8, size=(320, 240
     if path == "random":
         rng = np.random.default_rng([seed, index])
         imgs, poses, hfov = cut_sequence(pano, rng, frames, size)
-        return Footage(imgs, names, poses, [hfov] * frames, False), truth, meta
+        seen = any(sun_in_frame(R, truth, hfov, size[0] / size[1]) for R in poses)
+        return Footage(imgs, names, poses, [hfov] * frames, False), truth, {**meta, "sun_in_view": seen}
     rng = np.random.default_rng([seed, index, 1 + ("pan", "static").index(path)])
     imgs, poses, hfov, seen = cut_path(pano, rng, path, frames, size, truth, sun_in_view=index % 3 == 0)
     meta = {**meta, "sun_in_view": seen}

@@ -313,6 +313,27 @@ def test_panning_sequences_stay_within_their_arc(tmp_path):
         load_train_config(bad)
 
 
+def test_training_cuts_locked_off_plates_at_their_share(tmp_path):
+    from dataclasses import replace
+
+    from synthetic import panorama
+
+    from estimator.core.geometry import sun_vector
+    from estimator.train_e2e import SeqSource, TrainE2EConfig, make_sequence
+
+    pano = panorama(64, 30, 100).astype(np.float16)
+    src = SeqSource("panorama", tmp_path / "p.exr", sun_vector(30.0, 100.0), None, pixels=pano)
+    cfg = replace(TrainE2EConfig(), frames=4, crops_per_frame=2, work_width=96, static_share=1.0)
+    _, _, R = make_sequence(src, cfg, np.random.default_rng(0), 64, 16)
+    assert all(np.allclose(r, R[0]) for r in R)  # one view, repeated
+    _, _, R = make_sequence(src, replace(cfg, static_share=0.0), np.random.default_rng(0), 64, 16)
+    assert not all(np.allclose(r, R[0]) for r in R)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("static_share: 1.5\n")
+    with pytest.raises(InputError, match="static_share"):
+        load_train_config(bad)
+
+
 def _shifted_run(src, dst, delta=0.01, card_change=None):
     """A copy of training run ``src`` whose weights are all shifted by ``delta`` (a second soup member)."""
     import shutil

@@ -22,10 +22,12 @@ CLI = [sys.executable, "-m", "estimator.cli", "estimate"]
 FOOTAGE = Path(__file__).with_name("data") / "footage" / "seq_000000"  # a validation-recipe render, seed 90000
 # the shipped default's error on FOOTAGE at the commit that shipped the fusion card (tests/test_accuracy.py)
 DEFAULT_ERROR_DEG, MARGIN_DEG = 23.4, 3.0  # the sun overhead is 27.9 deg off, the naive rule 50.1
-# FOOTAGE's first frame alone, unposed: 40.5 deg off at that commit. Worse than posed footage (and than "straight
-# up in the camera", 27.9 deg off): one view of a sky with no sun in it says little. A frame error (the answer
-# left in the level frame the cues use) would put it about 90 deg off.
-STATIC_BOUND_DEG = 40.5 + 5.0
+# FOOTAGE's first frame alone, unposed: 40.5 deg off at that commit, 48.2 since the fusion is calibrated per
+# camera kind (which lowered the median of 48 validation plates from 30.4 to 21.4 deg and of the test plates to
+# 19.5: one plate is one draw). Worse than posed footage (and than "straight up in the camera", 27.9 deg off):
+# one view of a sky with no sun in it says little. A frame error (the answer left in the level frame the cues
+# use) would put it about 90 deg off.
+STATIC_BOUND_DEG = 48.2 + 5.0
 # `sunlit demo` (seed 7): the truth 44.6 deg high, the default 20.4 deg off when the sun range was set; the sun
 # overhead would be 45.4 deg off. A fresh render differs within Cycles' noise, hence the wider margin.
 DEMO_ERROR_DEG, DEMO_MARGIN_DEG = 20.4, 10.0
