@@ -46,18 +46,19 @@ def _one(s: Path, fs_model, e2e_model, seed: int, path: str | None = None) -> di
     cues = physical_cues(fo, seed)  # untempered: each calibration tempers the sky cue itself
     t3 = time.perf_counter()
     static = ev.kind == "static" or all(np.allclose(R, fo.poses[0]) for R in fo.poses)
-    _, R_f = cue_poses(fo)
+    cue_frames, R_f = cue_poses(fo)
     return {
         "name": s.name if path is None else f"{s.name}/{path}",
         "truth": truth,
-        "elevation": float(elevation_azimuth(R_f @ truth)[0]),
+        "R_f": R_f,  # R_fusion_from_world: the cues' suns are in the fusion frame
+        "elevation": ev.elevation_deg,
         "static": static,
         "sun_in_view": ev.sun_in_view,
         "path": "static" if static and ev.kind in ("panorama", "sequence") else KIND_LABELS.get(ev.kind, ev.kind),
         "footage": fo,
         "nets": {"four-stage": fs, "e2e": e2},
         "cues": cues,
-        "naive": naive_rule(fo.frames, fo.poses, fo.hfovs),
+        "naive": R_f.T @ naive_rule(fo.frames, cue_frames, fo.hfovs),  # its fallback is "up", so level frames
         "time": {"four-stage_s": t1 - t0, "e2e_s": t2 - t1, "cues_s": t3 - t2},
     }
 
@@ -66,19 +67,20 @@ def _fuse_one(r: dict, net: str, sigma: float, temperature: float = 1.0, card: d
     """The fusion of one sequence's cached network result and cues, as :func:`estimator.core.fusion.run_estimate`
     makes it with this calibration (the same :meth:`estimator.core.cues.Cue.tempered` widening of the sky, the
     card's cue calibration and confidence map for the sequence's camera kind)."""
-    from .core.fusion import apply_cues, camera_kind
+    from .core.fusion import apply_cues, camera_kind, confidence_map_for
 
     kind = camera_kind(r["footage"])
     cues = [c.tempered(temperature) if c.name == "sky" else c for c in r["cues"]]
     card = card or {}
     return apply_cues(r["nets"][net], r["footage"], network_sigma_deg=sigma, cues=cues,
                       calibration=(card.get("cue_calibration") or {}).get(kind),
-                      confidence_map=(card.get("confidence_calibration") or {}).get(kind))
+                      confidence_map=confidence_map_for(card.get("confidence_calibration"), kind))
 
 
 SIGMA_FLOORS_DEG = (2.0, 3.0, 4.0, 6.0, 8.0, 10.0, 12.0, 15.0, 20.0, 25.0, 30.0, 40.0, 50.0, 60.0, 80.0)
 OUTLIER_RATES = (0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8)
 CONFIDENCE_MAP_FEATURES = ("log_odds", "log_rms", "visible_sun", "glare", "sky", "network_gap")
+MIN_MAP_ANSWERS = 40  # a confidence map of its own for a camera kind with at least this many validation answers
 MIN_FIRED = 6  # a cue that fired on fewer validation sequences of a kind keeps the built-in width and rate
 
 
@@ -133,8 +135,8 @@ def fit_cue_calibration(rows: list[dict]) -> dict:
 def fit_confidence_map(rows: list[dict], fused: list, err, features=CONFIDENCE_MAP_FEATURES) -> dict:
     """Per camera kind, the logistic map of :func:`estimator.core.fusion.map_confidence` from ``features`` of
     :func:`estimator.core.fusion.confidence_features` to "within ``CONFIDENCE_RADIUS_DEG``", fitted on
-    validation footage (L2-regularised; a kind with too few answers, or with only hits or only misses, keeps
-    the posterior's own probability)."""
+    validation footage (L2-regularised), and one over every kind together (``all``), which a kind with fewer
+    than :data:`MIN_MAP_ANSWERS` answers (or with only hits or only misses) takes instead."""
     from sklearn.linear_model import LogisticRegression
 
     from .core.fusion import CAMERA_KINDS, CONFIDENCE_RADIUS_DEG, camera_kind
@@ -143,9 +145,9 @@ def fit_confidence_map(rows: list[dict], fused: list, err, features=CONFIDENCE_M
     kinds = np.array([camera_kind(r["footage"]) for r in rows])
     X = np.array([[f.confidence_features[n] for n in features] for f in fused], dtype=np.float64)
     y = np.asarray(err) <= CONFIDENCE_RADIUS_DEG
-    for kind in CAMERA_KINDS:
-        m = kinds == kind
-        if m.sum() < 2 * MIN_FIRED or y[m].all() or not y[m].any():
+    for kind in ("all", *CAMERA_KINDS):  # "all": the map of the kinds with too few answers of their own
+        m = np.ones(len(kinds), bool) if kind == "all" else kinds == kind
+        if m.sum() < MIN_MAP_ANSWERS or y[m].all() or not y[m].any():
             continue
         lr = LogisticRegression(C=1.0).fit(X[m], y[m])
         out[kind] = {"b": float(lr.intercept_[0]), "w": {n: float(w) for n, w in zip(features, lr.coef_[0])},
@@ -206,7 +208,7 @@ def calibration_figures(err, conf, radius_deg: float = 15.0, bins: int = 5) -> d
               "n": int((idx == b).sum())} for b in range(bins) if (idx == b).any()]
     return {"n": int(err.size), "brier": float(np.mean((conf - hit) ** 2)), "hit_rate": float(hit.mean()),
             "mean_confidence": float(conf.mean()), "sure_n": int(sure.sum()),
-            "sure_within": float(hit[sure].mean()) if sure.any() else float("nan"), "curve": curve}
+            "sure_within": float(hit[sure].mean()) if sure.any() else None, "curve": curve}
 
 
 def calibration_by_group(rows: list[dict], err, conf) -> dict:
@@ -248,7 +250,7 @@ def method_errors(rows: list[dict]) -> tuple[dict, dict]:
         cue_err = []
         for r, t in zip(rows, truth):
             c = next(c for c in r["cues"] if c.name == name)
-            cue_err.append(float(angular_error_deg(c.sun_world, t)) if c.fired else np.nan)
+            cue_err.append(float(angular_error_deg(r["R_f"].T @ c.sun_world, t)) if c.fired else np.nan)
         cue_err = np.array(cue_err)
         fired[name] = ~np.isnan(cue_err)
         errs[f"{name} (where fired)"] = cue_err[fired[name]]

@@ -100,6 +100,7 @@ class EvalSequence(NamedTuple):
     lm: np.ndarray | None  # the true sky's 9-vector, where known
     kind: str  # the camera path: random views of a panorama ("panorama"), pan, static, or a sequence's path
     sun_in_view: bool  # whether a frame sees the sun
+    elevation_deg: float  # the true sun's elevation above the real horizon (a plate's truth is in its camera frame)
 
 
 def load_eval_sequence(s: Path, seed: int, work_width: int, path: str | None = None) -> EvalSequence:
@@ -120,7 +121,9 @@ def load_eval_sequence(s: Path, seed: int, work_width: int, path: str | None = N
         meta = {**meta, "sun_in_view": bool(poses.get("sun_in_view", False))}
         kind = poses.get("path") or "sequence"
     lm = (meta.get("sky") or {}).get("lalonde_matthews")
-    return EvalSequence(fo, truth, lm_vector(lm) if lm else None, kind, bool(meta.get("sun_in_view", False)))
+    elevation = float(np.degrees(np.arcsin(np.clip(np.asarray(meta.get("sun_world", truth))[2], -1, 1))))
+    return EvalSequence(fo, truth, lm_vector(lm) if lm else None, kind, bool(meta.get("sun_in_view", False)),
+                        elevation)
 
 
 _MODELS: dict = {}  # loaded models per (method, path), reused by the tasks a Ray worker process runs
@@ -141,7 +144,7 @@ def _models(method: str, model_path):
 def _four_stage_one(s: Path, model, crops: int, seed: int) -> dict:
     """Everything the four-stage report needs from one sequence."""
     work_width = card_work_width(model)
-    fo, truth, _, path_kind, _ = load_eval_sequence(s, seed, work_width)
+    fo, truth, _, path_kind = load_eval_sequence(s, seed, work_width)[:4]
     res = estimate_sequence(fo, model, crops, seed)
     err = {k: [] for k in FOUR_STAGE_KEYS}
     for f, fr, R, hf in zip(res.frames, fo.frames, fo.poses, fo.hfovs):
@@ -276,7 +279,7 @@ def _e2e_one(s: Path, model, baseline, seed: int) -> dict:
     from .core.four_stage import estimate_sequence as estimate_four_stage
 
     ang = angular_error_deg
-    fo, truth, lm_true, path_kind, _ = load_eval_sequence(s, seed, model.work_width)
+    fo, truth, lm_true, path_kind = load_eval_sequence(s, seed, model.work_width)[:4]
     res = estimate_sequence_e2e(fo, model, seed)
     tok = np.concatenate([f.crops_world for f in res.frames])
     e = float(ang(res.sun_world, truth))

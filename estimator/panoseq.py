@@ -73,6 +73,7 @@ def path_poses(kind: str, rng: np.random.Generator, frames: int, hfov_deg: float
                                  float(rng.uniform(*roll_range))) for _ in range(frames)]
         else:
             start = float(rng.uniform(0, 360))
+            span = float(rng.uniform(*PAN_SPAN_DEG)) if kind == "pan" else 0.0
             if sun_in_view and sun_world is not None:  # aim at the sun: it falls somewhere in the frames
                 from .core.geometry import elevation_azimuth
 
@@ -80,12 +81,10 @@ def path_poses(kind: str, rng: np.random.Generator, frames: int, hfov_deg: float
                 reach = pitch + 0.4 * vfov
                 if el > reach:
                     pitch = min(el - float(rng.uniform(-0.3, 0.3)) * vfov, 60.0)
-                span = float(rng.uniform(*PAN_SPAN_DEG)) if kind == "pan" else 0.0
                 start = az - float(rng.uniform(0.0, 1.0)) * span + float(rng.uniform(-0.35, 0.35)) * hfov_deg
             if kind == "static":
                 poses = [camera_pose(start, pitch, roll)] * frames
             else:
-                span = float(rng.uniform(*PAN_SPAN_DEG))
                 step = span / max(frames - 1, 1)
                 yaws = start + step * np.arange(frames) + rng.uniform(-0.15, 0.15, frames) * step
                 tilt = pitch + np.cumsum(rng.normal(0, 0.3, frames))

@@ -286,3 +286,6 @@ def test_a_bright_spot_that_the_other_frames_do_not_see_is_not_the_sun():
     cue = visible_sun_cue(imgs, poses, [60.0] * 4)
     assert not cue.fired and cue.detail["unconfirmed"] == 1 and "leaves" in cue.detail["reason"]
     assert visible_sun_cue(imgs[1:2], poses[1:2], [60.0]).fired
+    # two frames that look the same way: the one without the blob refutes it (a frame never confirms itself)
+    two = visible_sun_cue(imgs[:2], poses[:2], [60.0] * 2)
+    assert not two.fired and two.detail["unconfirmed"] == 1

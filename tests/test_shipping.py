@@ -36,7 +36,7 @@ def test_the_shipped_card_names_the_default_that_its_validation_figures_choose()
     card = fusion_card()
     assert card["default_method"] == choose_default_method(card["validation_figures"], card["fused_key"])
     assert auto_method() == card["default_method"]
-    assert card["test_split"]["status"] == "spent" and card["test_split"]["seed"] == 82000
+    assert card["test_split"]["status"] == "spent" and card["test_split"]["seed"] == 84000
     assert set(card["cue_calibration"]) == {"static", "narrow", "moving"}  # calibrated per camera kind
 
 
@@ -143,7 +143,9 @@ def test_the_calibration_is_fitted_per_camera_kind_and_the_split_rules_hold():
     assert cal["cue_calibration"]["moving"]["sky"]["sigma_deg"] <= 6.0
     assert cal["cue_calibration"]["static"]["network:e2e"]["sigma_deg"] <= 12.0
     assert {c["network"] for c in scores} == {"e2e", "four-stage"} and cal["network"] == "e2e"
-    assert set(cal["confidence_calibration"]) <= {"static", "moving"}
+    maps = cal["confidence_calibration"]
+    assert "all" in maps and maps["all"]["n"] == 60  # pooled; the kinds have fewer than MIN_MAP_ANSWERS each
+    assert set(maps) == {"all"} and set(maps["all"]["w"]) >= {"log_odds", "network_gap", "sky"}
     fused, err, _ = _fused_errors(rows, "e2e", None, 1.0, cal)
     _, raw, _ = _fused_errors(rows, "e2e", 20.0, 1.0, None)
     st = np.array([r["footage"].static for r in rows])

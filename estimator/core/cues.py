@@ -230,8 +230,8 @@ def _frame_sees(R, d_world, hfov_deg: float, shape, margin: float = 0.8) -> bool
 
 
 def consistent_hits(hits, poses, hfovs, shapes) -> tuple[list, int]:
-    """The detections that a posed sequence confirms: the sun stays put in the world, so every frame whose
-    view holds a detection's direction must detect it there too (within :data:`SUN_AGREE_DEG`), in at least
+    """The detections that a posed sequence confirms: the sun stays put in the world, so the other frames whose
+    view holds a detection's direction must detect it there too (within :data:`SUN_AGREE_DEG`), at least
     :data:`SUN_MIN_SUPPORT` of them. A sky gap among leaves is seen from one place only and shifts, flickers or
     closes as the camera moves; a real disc does not. A static camera's frames are one view and confirm
     nothing. Returns (kept hits, how many were dropped)."""
@@ -240,13 +240,14 @@ def consistent_hits(hits, poses, hfovs, shapes) -> tuple[list, int]:
     kept = []
     for hit in hits:
         d = hit[1]
-        seeing = [i for i, (R, hf, sh) in enumerate(zip(poses, hfovs, shapes)) if _frame_sees(R, d, hf, sh)]
-        if len(seeing) < 2:
+        others = [i for i, (R, hf, sh) in enumerate(zip(poses, hfovs, shapes))
+                  if i != hit[3] and _frame_sees(R, d, hf, sh)]
+        if not others:
             kept.append(hit)  # nothing else to confirm it with
             continue
         found = sum(any(h[3] == i and np.degrees(np.arccos(np.clip(h[1] @ d, -1, 1))) <= SUN_AGREE_DEG
-                        for h in hits) for i in seeing)
-        if found / len(seeing) >= SUN_MIN_SUPPORT:
+                        for h in hits) for i in others)
+        if found / len(others) >= SUN_MIN_SUPPORT:
             kept.append(hit)
     return kept, len(hits) - len(kept)
 

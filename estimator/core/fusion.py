@@ -116,6 +116,12 @@ def map_confidence(raw_conf: float, cmap: dict | None, features: dict | None = N
     return float(1.0 / (1.0 + np.exp(-z)))
 
 
+def confidence_map_for(maps: dict | None, kind: str) -> dict | None:
+    """The card's confidence map of a camera kind, else the one fitted on every kind together (``all``)."""
+    maps = maps or {}
+    return maps.get(kind) or maps.get("all")
+
+
 def robust_loglik(cue: Cue, dirs: np.ndarray) -> np.ndarray:
     """A cue's log-likelihood as a mixture with a uniform outlier: with probability ``OUTLIER[cue]`` (or the
     calibrated ``detail["outlier"]``) a cue is wrong and says nothing. The uniform level relative to the cue's
@@ -189,7 +195,9 @@ def fuse(cues: list[Cue], n_grid: int = GRID_N, calibration: dict | None = None,
     rms = float(np.degrees(np.sqrt(np.sum(p * ang**2))))
     raw_conf = float(np.sum(p[ang <= np.radians(CONFIDENCE_RADIUS_DEG)]))
     features = confidence_features(raw_conf, rms, best, active)
-    conf = map_confidence(raw_conf, confidence_map, features)
+    # the map was fitted on footage without clicked shadows: beside one, the posterior says what it knows
+    shadowed = any(c.name == "shadow" for c in active)
+    conf = raw_conf if shadowed else map_confidence(raw_conf, confidence_map, features)
     # each cue's weight: its share of the precision at the fused sun
     prec = np.array([1.0 / max(c.sigma_deg, 0.5) ** 2 for c in active])
     weights = {id(c): float(w) for c, w in zip(active, prec / prec.sum())}
@@ -363,7 +371,7 @@ def run_estimate(footage, network: str, model, fused: bool, seed: int = 0, crops
         cues = physical_cues(footage, seed, settings["sky_temperature"], suns)
         kind = camera_kind(footage)
         res = apply_cues(res, footage, seed, settings["network_sigma_deg"].get(network), cues,
-                         settings["cue_calibration"].get(kind), settings["confidence_calibration"].get(kind))
+                         settings["cue_calibration"].get(kind), confidence_map_for(settings["confidence_calibration"], kind))
     return res
 
 
