@@ -7,7 +7,7 @@
 # Tried 2026-12-17 on 330 fresh panoramas (seeds 5000-5329), 3 epochs of 60 steps on the 2-core CPU before it
 # was stopped: the best epoch (the first) made the network alone worse on the validation footage (median 36.5
 # against the shipped 29.1 deg; static plates 46.2 against 44.7) and the fused default too (15.0 against 14.6);
-# it did not ship (docs/eval/e2e-footage-finetune/training-log.csv). More panoramas and epochs (a GPU) are the
+# it did not ship (docs/eval/e2e-footage-finetune/: report.txt, training-log.csv). More panoramas and epochs (a GPU) are the
 # next try.
 base: finetune-e2e-compact-v2-decoupled.yaml
 init_from: estimator/assets/lineage/e2e-decoupled-v2.onnx
