@@ -107,20 +107,30 @@ ablations: triplets
 # panoramas of the held-out park scene family under Blender's multiple-scattering sky, each cut into a
 # continuous pan with its poses, a locked-off plate without poses and eight random views (--paths), plus walks
 # rendered through the park; the camera responses are the training's.
-# About 10 + 8 minutes of rendering for validation and 7 + 6 for test on a fast day here, then the calibration
-# on validation (every cue's width and outlier rate and the confidence's map, per camera kind) and the test split
-# reported once. Both evaluations write their report (with the recipes, seeds and counts of the footage) and
-# propose the cards beside it (proposed-*.json, with the difference from estimator/assets/ printed); validation
-# also names the default method by the rule in estimator/core/inference.py. Shipping is copying the proposals
-# over estimator/assets/ and committing them.
-# Test splits: seeds 80000+ and 81000+ are spent (81000+ was scored about seven times); 82000+ and 84000+
-# (panoramas; walks at TEST_SEED + 500) were scored once for issue #29; the next release takes TEST_SEED 86000.
-TEST_SEED ?= 86000
+# Validation is the pool VAL_SEEDS (panoramas at SEED, 32 or 48 of them; walks at SEED + 500 for the former test
+# splits): 71000/72000 rendered for validation, and the test splits of earlier releases (82000, 84000), each
+# scored once and spent, which then joined validation. About 10 + 8 minutes of rendering per 48 panoramas and
+# 16 walks on a fast day here, then the calibration on validation (every cue's width and outlier rate and the
+# confidence's map, per camera kind; 376 pieces take about 20 minutes) and the test split reported once. Both
+# evaluations write their report (with the recipes, seeds and counts of the footage) and propose the cards beside
+# it (proposed-*.json, with the difference from estimator/assets/ printed); validation also names the default
+# method by the rule in estimator/core/inference.py. Shipping is copying the proposals over estimator/assets/
+# and committing them.
+# Test splits: seeds 80000+ and 81000+ are spent (81000+ was scored about seven times); 82000+, 84000+ and 86000+
+# (panoramas; walks at TEST_SEED + 500) were scored once each for issue #29; the next release takes TEST_SEED
+# 88000 (and may move 86000 into validation).
+TEST_SEED ?= 88000
 FUSION_PATHS := pan,static,random
+VAL_DATA := $(DATA)/val-pano $(DATA)/val-walks $(DATA)/test-pano-82000 $(DATA)/test-walks-82000 \
+	$(DATA)/test-pano-84000 $(DATA)/test-walks-84000
 fusion: $(STAMP)
 	$(BIN)/sunlit render estimator/recipes/val-panoramas.yaml --out $(DATA)/val-pano --count 48 --seed 71000 --workers 2 --resume
 	$(BIN)/sunlit render estimator/recipes/val-walk-sequences.yaml --out $(DATA)/val-walks --count 16 --seed 72000 --workers 2 --resume
-	$(BIN)/sunlit render estimator/recipes/val-panoramas.yaml --out $(DATA)/test-pano-$(TEST_SEED) --count 32 --seed $(TEST_SEED) --workers 2 --resume
-	$(BIN)/sunlit render estimator/recipes/val-walk-sequences.yaml --out $(DATA)/test-walks-$(TEST_SEED) --count 12 --seed $$(( $(TEST_SEED) + 500 )) --workers 2 --resume
-	$(BIN)/sunlit eval estimator --method fused --data $(DATA)/val-pano $(DATA)/val-walks --paths $(FUSION_PATHS) --out docs/eval/fused-validation-footage --calibrate --record-fusion-card validation
+	for s in 82000 84000; do \
+	  $(BIN)/sunlit render estimator/recipes/val-panoramas.yaml --out $(DATA)/test-pano-$$s --count 32 --seed $$s --workers 2 --resume && \
+	  $(BIN)/sunlit render estimator/recipes/val-walk-sequences.yaml --out $(DATA)/test-walks-$$s --count 12 --seed $$(( s + 500 )) --workers 2 --resume \
+	  || exit 1; done
+	$(BIN)/sunlit render estimator/recipes/val-panoramas.yaml --out $(DATA)/test-pano-$(TEST_SEED) --count 48 --seed $(TEST_SEED) --workers 2 --resume
+	$(BIN)/sunlit render estimator/recipes/val-walk-sequences.yaml --out $(DATA)/test-walks-$(TEST_SEED) --count 16 --seed $$(( $(TEST_SEED) + 500 )) --workers 2 --resume
+	$(BIN)/sunlit eval estimator --method fused --data $(VAL_DATA) --paths $(FUSION_PATHS) --out docs/eval/fused-validation-footage --calibrate --record-fusion-card validation
 	$(BIN)/sunlit eval estimator --method fused --data $(DATA)/test-pano-$(TEST_SEED) $(DATA)/test-walks-$(TEST_SEED) --paths $(FUSION_PATHS) --out docs/eval/fused-test-$(TEST_SEED) --fusion-card docs/eval/fused-validation-footage/proposed-fusion.json --record-fusion-card test

@@ -28,3 +28,14 @@ def ablation_runs(variants: dict, only, out):
             continue
         slug = "".join(c if c.isalnum() else "-" for c in name).strip("-")[:40]
         yield name, change, Path(out) / slug
+
+
+def emit(lines, out=None) -> int:
+    """Print a benchmark's report and, with ``out``, write it there too; the exit status 0."""
+    from pathlib import Path
+
+    text = "\n".join(lines)
+    print(text)
+    if out:
+        Path(out).write_text(text + "\n")
+    return 0

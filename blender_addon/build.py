@@ -83,12 +83,24 @@ def download_wheels(dest: Path, pythons, platforms, cache: Path | None = None) -
 
 
 def build_extension(out_dir, pythons=("3.11", "3.13"), platforms=("linux-x64",), wheels: bool = True) -> Path:
+    """Write the extension zip into the folder ``out_dir`` (named by the add-on and the version), or to
+    ``out_dir`` itself where it ends in ``.zip``; returns its path."""
     model = ESTIMATOR / "assets" / "sunnet-compact.onnx"
     if not model.is_file():
         raise SunlitError(f"the shipped model {model} is missing; train it first (see README)")
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    target = out_dir / f"{ADDON_ID}-{version('sunlit').split('+')[0]}.zip"
+    out = Path(out_dir)
+    if out.suffix.lower() == ".zip":  # the zip's own path
+        out_dir, target = out.parent, out
+    else:
+        out_dir, target = out, out / f"{ADDON_ID}-{version('sunlit').split('+')[0]}.zip"
+    if target.is_dir():
+        raise SunlitError(f"--out {out}: {target} is a folder")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        hint = "" if out.suffix.lower() == ".zip" else " (give a folder, or the zip's path ending in .zip)"
+        raise SunlitError(f"--out {out}: {out_dir} or a folder above it is a file, not a folder"
+                          f"{hint}") from None
     with tempfile.TemporaryDirectory() as tmp:
         wheel_dir = Path(tmp) / "wheels"
         wheel_dir.mkdir()

@@ -11,7 +11,8 @@ def register(sub, groups: dict) -> None:
                                  "Install from Disk (or bpy.ops.extensions.package_install_files). It bundles the "
                                  "estimator core, the shipped ONNX model and wheels of onnxruntime and scikit-learn "
                                  "(with scipy, joblib, threadpoolctl), downloaded from PyPI.")
-    b.add_argument("--out", required=True, help="folder to write the zip into")
+    b.add_argument("--out", required=True,
+                   help="folder to write the zip into, or the zip's own path (ending in .zip)")
     b.add_argument("--python", nargs="+", default=["3.11", "3.13"],
                    help="Blender Python versions to bundle wheels for (default 3.11 3.13)")
     b.add_argument("--platform", nargs="+", default=["linux-x64"],

@@ -233,7 +233,33 @@ def main(argv: list[str] | None = None) -> int:
         code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
         if isinstance(exc.code, str):
             print(exc.code, file=sys.stderr)
+    except BrokenPipeError:  # while argparse printed the help into a pipe whose reader had gone
+        code = _reader_gone()
     _exit_now(code)
+
+
+PIPE_CLOSED = 141  # 128 + SIGPIPE: the status of a program whose output pipe's reader went away (| head)
+
+
+def _stdout_closed() -> bool:
+    """Whether standard output is a pipe whose reader has gone (polled, without writing to it)."""
+    import select
+
+    try:
+        p = select.poll()
+        p.register(sys.stdout.fileno(), select.POLLOUT)
+        return any(ev & select.POLLERR for _, ev in p.poll(0))
+    except (AttributeError, OSError, ValueError):  # no poll (Windows), no real stdout: the error's word
+        return True
+
+
+def _reader_gone() -> int:
+    """The reader of standard output went away (``sunlit ... | head``): nothing more to say, and nothing to
+    say it to; the rest of the output goes nowhere, so the final flush cannot fail again."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    os.close(devnull)
+    return PIPE_CLOSED
 
 
 def _exit_now(code: int) -> None:
@@ -250,6 +276,9 @@ def _exit_now(code: int) -> None:
         for stream in (sys.stdout, sys.stderr):
             try:
                 stream.flush()
+            except BrokenPipeError:  # the output was buffered until now: its reader had gone (| head)
+                if stream is sys.stdout:
+                    code = _reader_gone()
             except (OSError, ValueError):
                 pass
         os._exit(code)
@@ -322,6 +351,10 @@ def _run(args) -> int:
         return 2
     except KeyboardInterrupt:
         raise
+    except BrokenPipeError:
+        if debug or not _stdout_closed():  # another pipe (a child's): an error like any other
+            raise
+        return _reader_gone()
     except OSError as exc:  # a file system refused something the checks could not foresee
         if debug:
             raise

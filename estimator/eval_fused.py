@@ -18,8 +18,8 @@ import numpy as np
 
 from .core.defaults import CROPS_PER_FRAME, WORK_WIDTH
 from .core.errors import InputError
-from .core.fusion import cue_poses
-from .core.geometry import angular_error_deg, elevation_azimuth
+from .core.fusion import FUSED_CUES, PHYSICAL_CUES, card_cues, cue_poses
+from .core.geometry import angular_error_deg
 from .core.inference import choose_default_method, fusion_card, fusion_card_path
 
 BANDS = ((0.0, 15.0, "el < 15"), (15.0, 35.0, "15 <= el < 35"), (35.0, 91.0, "el >= 35"))
@@ -43,7 +43,7 @@ def _one(s: Path, fs_model, e2e_model, seed: int, path: str | None = None) -> di
     t1 = time.perf_counter()
     e2 = estimate_sequence_e2e(fo_e, e2e_model, seed)
     t2 = time.perf_counter()
-    cues = physical_cues(fo, seed)  # untempered: each calibration tempers the sky cue itself
+    cues = physical_cues(fo, seed, names=PHYSICAL_CUES)  # every cue, untempered: each fusion picks, tempers
     t3 = time.perf_counter()
     static = ev.kind == "static" or all(np.allclose(R, fo.poses[0]) for R in fo.poses)
     cue_frames, R_f = cue_poses(fo)
@@ -70,8 +70,9 @@ def _fuse_one(r: dict, net: str, sigma: float, temperature: float = 1.0, card: d
     from .core.fusion import apply_cues, camera_kind, confidence_map_for
 
     kind = camera_kind(r["footage"])
-    cues = [c.tempered(temperature) if c.name == "sky" else c for c in r["cues"]]
     card = card or {}
+    names = set(card_cues(card))  # the physical cues this card fuses
+    cues = [c.tempered(temperature) if c.name == "sky" else c for c in r["cues"] if c.name in names]
     return apply_cues(r["nets"][net], r["footage"], network_sigma_deg=sigma, cues=cues,
                       calibration=(card.get("cue_calibration") or {}).get(kind),
                       confidence_map=confidence_map_for(card.get("confidence_calibration"), kind))
@@ -79,7 +80,9 @@ def _fuse_one(r: dict, net: str, sigma: float, temperature: float = 1.0, card: d
 
 SIGMA_FLOORS_DEG = (2.0, 3.0, 4.0, 6.0, 8.0, 10.0, 12.0, 15.0, 20.0, 25.0, 30.0, 40.0, 50.0, 60.0, 80.0)
 OUTLIER_RATES = (0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8)
-CONFIDENCE_MAP_FEATURES = ("log_odds", "log_rms", "visible_sun", "glare", "sky", "network_gap")
+CONFIDENCE_MAP_FEATURES = ("log_odds", "log_rms", "visible_sun", "glare", "sky", "cast_shadows",
+                           "network_gap")
+CONFIDENCE_MAP_C = 0.1  # the logistic maps' inverse L2 strength (cross-validated on the validation footage)
 MIN_MAP_ANSWERS = 40  # a confidence map of its own for a camera kind with at least this many validation answers
 MIN_FIRED = 6  # a cue that fired on fewer validation sequences of a kind keeps the built-in width and rate
 
@@ -107,11 +110,43 @@ def fit_mixture(errors_deg, own_sigma_deg) -> dict:
     return {"sigma_deg": best[1], "outlier": best[2], "n": int(th.size)}
 
 
+def fit_axial_mixture(errors_deg, own_sigma_deg) -> dict:
+    """:func:`fit_mixture` for a cue of the azimuth's axis alone (the cast shadows): its axial errors (0 to 90
+    deg) as a von Mises distribution of twice the error, of width ``max(own width, floor)``, and a uniform
+    outlier."""
+    from scipy.special import i0e
+
+    from .core.cast_shadows import axial_kappa
+
+    e = np.radians(np.asarray(errors_deg, dtype=np.float64))
+    own = np.asarray(own_sigma_deg, dtype=np.float64)
+    best = None
+    for f in SIGMA_FLOORS_DEG:
+        k = np.array([axial_kappa(s) for s in np.maximum(own, f)])
+        lv = np.log(2.0 / np.pi) + k * (np.cos(2 * e) - 1.0) - np.log(i0e(k))  # density over 0..pi/2
+        for eps in OUTLIER_RATES:
+            ll = float(np.sum(np.logaddexp(np.log1p(-eps) + lv, np.log(eps * 2.0 / np.pi))))
+            if best is None or ll > best[0]:
+                best = (ll, f, eps)
+    return {"sigma_deg": best[1], "outlier": best[2], "n": int(e.size)}
+
+
+def cue_error_deg(cue, r: dict) -> float:
+    """A fired cue's error on a row: the angle from its sun to the truth, or for an axis of azimuths (the cast
+    shadows) the axial azimuth error."""
+    from .core.cast_shadows import axial_error_deg
+
+    R_f = r["R_f"] if "R_f" in r else cue_poses(r["footage"])[1]  # the cues' frame
+    if cue.detail.get("axial"):
+        return axial_error_deg(cue.detail["axis_azimuth_deg"], R_f @ np.asarray(r["truth"]))
+    return float(angular_error_deg(R_f.T @ cue.sun_world, r["truth"]))
+
+
 def fit_cue_calibration(rows: list[dict]) -> dict:
     """Per camera kind (:func:`estimator.core.fusion.camera_kind`) and cue (each network, the visible sun,
     the glare, the sky), the width floor and outlier rate of :func:`fit_mixture` from the cue's errors where
     it fired: what ``calibrate_cue`` applies at run time."""
-    from .core.fusion import CAMERA_KINDS, camera_kind
+    from .core.fusion import CAMERA_KINDS, PHYSICAL_CUES, camera_kind
 
     out = {}
     kinds = [camera_kind(r["footage"]) for r in rows]
@@ -122,17 +157,18 @@ def fit_cue_calibration(rows: list[dict]) -> dict:
             e = [float(angular_error_deg(r["nets"][net].sun_world, r["truth"])) for r in sel]
             if len(e) >= MIN_FIRED:
                 cal[f"network:{net}"] = fit_mixture(e, np.zeros(len(e)))
-        for name in ("visible_sun", "glare", "sky"):
+        for name in PHYSICAL_CUES:
             fired = [(c, r) for r in sel for c in r["cues"] if c.name == name and c.fired]
             if len(fired) < MIN_FIRED:
                 continue
-            e = [float(angular_error_deg(cue_poses(r["footage"])[1].T @ c.sun_world, r["truth"])) for c, r in fired]
-            cal[name] = fit_mixture(e, [c.sigma_deg for c, _ in fired])
+            e = [cue_error_deg(c, r) for c, r in fired]
+            fit = fit_axial_mixture if name == "cast_shadows" else fit_mixture
+            cal[name] = fit(e, [c.sigma_deg for c, _ in fired])
         out[kind] = cal
     return out
 
 
-def fit_confidence_map(rows: list[dict], fused: list, err, features=CONFIDENCE_MAP_FEATURES) -> dict:
+def fit_confidence_map(rows: list[dict], fused: list, err, features=None) -> dict:
     """Per camera kind, the logistic map of :func:`estimator.core.fusion.map_confidence` from ``features`` of
     :func:`estimator.core.fusion.confidence_features` to "within ``CONFIDENCE_RADIUS_DEG``", fitted on
     validation footage (L2-regularised), and one over every kind together (``all``), which a kind with fewer
@@ -142,6 +178,7 @@ def fit_confidence_map(rows: list[dict], fused: list, err, features=CONFIDENCE_M
     from .core.fusion import CAMERA_KINDS, CONFIDENCE_RADIUS_DEG, camera_kind
 
     out = {}
+    features = CONFIDENCE_MAP_FEATURES if features is None else features
     kinds = np.array([camera_kind(r["footage"]) for r in rows])
     X = np.array([[f.confidence_features[n] for n in features] for f in fused], dtype=np.float64)
     y = np.asarray(err) <= CONFIDENCE_RADIUS_DEG
@@ -149,7 +186,7 @@ def fit_confidence_map(rows: list[dict], fused: list, err, features=CONFIDENCE_M
         m = np.ones(len(kinds), bool) if kind == "all" else kinds == kind
         if m.sum() < MIN_MAP_ANSWERS or y[m].all() or not y[m].any():
             continue
-        lr = LogisticRegression(C=1.0).fit(X[m], y[m])
+        lr = LogisticRegression(C=CONFIDENCE_MAP_C).fit(X[m], y[m])
         out[kind] = {"b": float(lr.intercept_[0]), "w": {n: float(w) for n, w in zip(features, lr.coef_[0])},
                      "n": int(m.sum())}
     return out
@@ -246,18 +283,18 @@ def method_errors(rows: list[dict]) -> tuple[dict, dict]:
         errs[net] = np.array([float(angular_error_deg(r["nets"][net].sun_world, t)) for r, t in zip(rows, truth)])
     errs["naive rule"] = np.array([float(angular_error_deg(r["naive"], t)) for r, t in zip(rows, truth)])
     fired = {}
-    for name in ("visible_sun", "glare", "sky"):
+    for name in PHYSICAL_CUES:
         cue_err = []
-        for r, t in zip(rows, truth):
-            c = next(c for c in r["cues"] if c.name == name)
-            cue_err.append(float(angular_error_deg(r["R_f"].T @ c.sun_world, t)) if c.fired else np.nan)
+        for r in rows:
+            c = next((c for c in r["cues"] if c.name == name), None)
+            cue_err.append(cue_error_deg(c, r) if c is not None and c.fired else np.nan)
         cue_err = np.array(cue_err)
         fired[name] = ~np.isnan(cue_err)
         errs[f"{name} (where fired)"] = cue_err[fired[name]]
     return errs, fired
 
 
-def fit_calibration(rows: list[dict], near_deg: float = 0.5) -> tuple[dict, list[dict]]:
+def fit_calibration(rows: list[dict], near_deg: float = 0.5, cues=FUSED_CUES) -> tuple[dict, list[dict]]:
     """The fusion's calibration on the validation split: every cue's width floor and outlier rate per camera
     kind (:func:`fit_cue_calibration`); the network whose fusion scores best by
     :func:`estimator.core.inference.method_score_deg` (the mean of the median and the mean error), the e2e
@@ -266,7 +303,7 @@ def fit_calibration(rows: list[dict], near_deg: float = 0.5) -> tuple[dict, list
     ``cue_calibration``, ``confidence_calibration`` and ``sky_temperature``, the networks' scores)."""
     from .core.inference import method_score_deg
 
-    cal = {"cue_calibration": fit_cue_calibration(rows), "sky_temperature": 1.0}
+    cal = {"cues": list(cues), "cue_calibration": fit_cue_calibration(rows), "sky_temperature": 1.0}
     scores, fused = [], {}
     for net in ("four-stage", "e2e"):
         f, e, _ = _fused_errors(rows, net, None, 1.0, cal)
@@ -345,8 +382,8 @@ def _report_lines(rows, split, per, summary_cues, fired, fb, errs, t) -> list[st
     for k, br in per.items():
         lines.append(f"  {k:<20} " + " ".join(
             f"{br[g]['median']:>10.1f} ({br[g]['n']:>2d})" if br[g]["n"] else f"{'-':>16}" for g in groups))
-    lines += ["", "cues where they fired:"]
-    for name in ("visible_sun", "glare", "sky"):
+    lines += ["", "cues where they fired (cast_shadows: the error of its axis of azimuths, 0 to 90 deg):"]
+    for name in PHYSICAL_CUES:
         s_ = summary_cues.get(f"{name} (where fired)", {"n": 0})
         lines.append(f"  {name:<12} fired on {int(fired[name].sum())} of {len(rows)}" + (
             f": median {s_['median']:.1f}, mean {s_['mean']:.1f}, {s_['within_15']:.0f} % within 15, "
@@ -427,7 +464,7 @@ def evaluate_fused(
     card = dict(fusion_card()) if card_path is None else _read_card(card_path)
     calibration = []
     if calibrate:
-        chosen, calibration = fit_calibration(rows)
+        chosen, calibration = fit_calibration(rows, cues=card_cues(card))
         card.update(chosen)
     fb = _fused_block(rows, errs, card)
     per = {k: _breakdown(rows, v) for k, v in errs.items() if len(v) == len(rows)}

@@ -522,3 +522,35 @@ def test_new_exr_files_get_the_umask_mode(tmp_path):
     r = sunlit("sky", "--model", "lm", "--sun-elevation", "31", "--sun-azimuth", "0", "--turbidity", "3",
                "--width", "64", "--out", out)
     assert r.returncode == 0 and out.stat().st_mode & 0o777 == 0o640
+
+
+@pytest.mark.parametrize("buffered", [True, False])
+def test_a_reader_that_goes_away_is_not_an_error(buffered):
+    """``sunlit ... | head``: the pipe's reader closes before the output is written; the command ends quietly
+    with the shell's status for it, without a traceback or an error line, whether its output was buffered
+    until the end (as a user's shell gives it) or written at once."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
+    if not buffered:
+        env["PYTHONUNBUFFERED"] = "1"
+    for args in (["sun-position", "--lat", "48", "--lon", "2", "--time", "2026-06-21T12:00:00+02:00"],
+                 ["--version"]):
+        r, w = os.pipe()
+        os.close(r)
+        try:
+            p = subprocess.run([sys.executable, "-m", "estimator.cli", *args], stdout=w, stderr=subprocess.PIPE,
+                               text=True, timeout=120, check=False, env=env)
+        finally:
+            os.close(w)
+        assert p.returncode == 141 and p.stderr == "", (args, p.returncode, p.stderr)
+
+
+def test_addon_build_out_may_name_the_zip_and_never_a_file_as_folder(tmp_path):
+    blocker = tmp_path / "taken"
+    blocker.write_text("x")
+    res = sunlit("addon", "build", "--out", blocker, "--no-wheels")
+    assert res.returncode == 2 and res.stderr.count("\n") == 1 and "is a file, not a folder" in res.stderr
+    res = sunlit("addon", "build", "--out", blocker / "deeper" / "mine.zip", "--no-wheels")
+    assert res.returncode == 2 and "a folder above it is a file" in res.stderr
+    res = sunlit("addon", "build", "--out", tmp_path / "sub" / "mine.zip", "--no-wheels")
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "sub" / "mine.zip").is_file() and "mine.zip" in res.stdout

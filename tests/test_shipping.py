@@ -36,8 +36,9 @@ def test_the_shipped_card_names_the_default_that_its_validation_figures_choose()
     card = fusion_card()
     assert card["default_method"] == choose_default_method(card["validation_figures"], card["fused_key"])
     assert auto_method() == card["default_method"]
-    assert card["test_split"]["status"] == "spent" and card["test_split"]["seed"] == 84000
+    assert card["test_split"]["status"] == "spent" and card["test_split"]["seed"] == 86000
     assert set(card["cue_calibration"]) == {"static", "narrow", "moving"}  # calibrated per camera kind
+    assert set(card["cues"]) == {"visible_sun", "glare", "sky"}  # the cast shadows are evaluated, not fused
 
 
 def test_auto_reads_the_cards_default_and_never_its_test_figures(tmp_path, monkeypatch):

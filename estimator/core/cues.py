@@ -89,9 +89,13 @@ class Cue:
     def turned(self, R) -> "Cue":
         """This cue with its sun (and each clicked shadow's, for the shadow cue) in another frame:
         ``R @ v`` (``R`` = R_new_from_old)."""
+        R = np.asarray(R, dtype=np.float64)
+        if self.detail.get("axis_world") is not None:  # an axis of azimuths (the cast shadows), no sun
+            # its azimuth stays the one read in the cues' frame (level where the camera was taken to be level)
+            a = R @ np.asarray(self.detail["axis_world"], dtype=np.float64)
+            return replace(self, detail={**self.detail, "axis_world": [float(x) for x in a]})
         if self.sun_world is None:
             return self
-        R = np.asarray(R, dtype=np.float64)
         detail = self.detail
         if detail.get("shadows"):
             detail = {**detail, "shadows": [{**s, "sun_world": [float(x) for x in R @ np.asarray(s["sun_world"])]}

@@ -25,7 +25,12 @@ from .defaults import CROPS_PER_FRAME
 
 NETWORK_SIGMA_DEG = {"four-stage": 40.0, "e2e": 30.0}  # defaults; the fusion card's calibrated widths win
 # chance that a fired cue is wrong; a shadow is the artist's own measurement (its clicks' noise is in its width)
-OUTLIER = {"network": 0.05, "visible_sun": 0.2, "glare": 0.3, "sky": 0.25, "shadow": 0.01}
+OUTLIER = {"network": 0.05, "visible_sun": 0.2, "glare": 0.3, "sky": 0.25, "cast_shadows": 0.2,
+           "shadow": 0.01}
+PHYSICAL_CUES = ("visible_sun", "glare", "sky", "cast_shadows")  # from the pixels; "shadow" is the user's
+# the physical cues the fusion reads unless its card names others ("cues"): the cast shadows are evaluated on
+# every validation run but not fused, since they did not hold beyond the park family (docs/cues.md)
+FUSED_CUES = ("visible_sun", "glare", "sky")
 CONFIDENCE_RADIUS_DEG = 15.0  # confidence: the posterior probability of the sun within this of the answer
 UNCERTAIN_BELOW = 0.5  # confidence under which the answer is called uncertain
 DISAGREE_SIGMAS = 3.0
@@ -98,7 +103,7 @@ def confidence_features(raw_conf: float, rms_deg: float, sun, active: list[Cue])
     net = next((c for c in active if c.name == "network"), None)
     fired = {c.name for c in active}
     return {"log_odds": float(np.log(p / (1 - p))), "log_rms": float(np.log(max(rms_deg, 0.5) / 10.0)),
-            **{n: float(n in fired) for n in ("visible_sun", "glare", "sky")},
+            **{n: float(n in fired) for n in PHYSICAL_CUES},
             "network_gap": _angle_deg(net.sun_world, sun) / 30.0 if net is not None else 0.0}
 
 
@@ -130,7 +135,10 @@ def robust_loglik(cue: Cue, dirs: np.ndarray) -> np.ndarray:
     between or at one of them."""
     ll = cue.loglik(dirs)
     eps = float(cue.detail.get("outlier", OUTLIER.get(cue.name, 0.2)))
-    u = max(np.radians(cue.sigma_deg) ** 2 / 2, 1e-8)
+    if cue.detail.get("axial"):  # a likelihood of the azimuth alone, as a ratio to a uniform one
+        u = 1.0
+    else:
+        u = max(np.radians(cue.sigma_deg) ** 2 / 2, 1e-8)
     return np.logaddexp(np.log1p(-eps) + ll, np.log(eps * u))
 
 
@@ -202,12 +210,15 @@ def fuse(cues: list[Cue], n_grid: int = GRID_N, calibration: dict | None = None,
     prec = np.array([1.0 / max(c.sigma_deg, 0.5) ** 2 for c in active])
     weights = {id(c): float(w) for c, w in zip(active, prec / prec.sum())}
     reasons = []
-    physical = [c for c in active if c.name != "network"]
-    if not physical:
+    physical = [c for c in active if c.name != "network" and c.sun_world is not None]
+    if not physical:  # an axis of azimuths (the cast shadows) leaves the elevation to the network
         reasons.append("no physical cue fired (no sun in view, no readable sky)")
     for a_i in range(len(active)):
         for b_i in range(a_i + 1, len(active)):
             a, b = active[a_i], active[b_i]
+            if a.sun_world is None or b.sun_world is None:
+                reasons.extend(_axis_disagreement(a, b))
+                continue
             sa, sb = (c.detail.get("own_sigma_deg", c.sigma_deg) for c in (a, b))  # widths before any widening
             lim = DISAGREE_SIGMAS * float(np.hypot(sa, sb))
             if _angle_deg(a.sun_world, b.sun_world) > max(lim, 15.0) and min(sa, sb) < 30:
@@ -226,6 +237,22 @@ def fuse(cues: list[Cue], n_grid: int = GRID_N, calibration: dict | None = None,
     return Fused(best, rms, conf, bool(reasons), reasons, weighted, raw_conf, features)
 
 
+def _axis_disagreement(a: Cue, b: Cue) -> list[str]:
+    """Where one of two cues is an axis of azimuths (the cast shadows) and the other a sun below 70 deg: their
+    disagreement in azimuth, as :func:`fuse` words the others'."""
+    axis, other = (a, b) if a.sun_world is None else (b, a)
+    high = other.sun_world is not None and other.sun_world[2] > np.sin(np.radians(70.0))
+    if other.sun_world is None or "axis_azimuth_deg" not in axis.detail or high:
+        return []
+    from .cast_shadows import axial_error_deg
+
+    off = axial_error_deg(axis.detail["axis_azimuth_deg"], other.sun_world)
+    sa, sb = (c.detail.get("own_sigma_deg", c.sigma_deg) for c in (axis, other))
+    if off > max(DISAGREE_SIGMAS * float(np.hypot(sa, sb)), 15.0) and min(sa, sb) < 30:
+        return [f"the {other.name} cue's azimuth lies {off:.0f} deg off the {axis.name} cue's axis"]
+    return []
+
+
 def cue_poses(footage) -> tuple[list[np.ndarray], np.ndarray]:
     """(poses the cues read the frames with, R_fusion_from_world). A static camera without poses is taken to
     be level (its up is world +Z), so that the horizon and the zenith, which the cues need, are known; the
@@ -239,18 +266,30 @@ def cue_poses(footage) -> tuple[list[np.ndarray], np.ndarray]:
     return list(footage.poses), np.eye(3)
 
 
-def physical_cues(footage, seed: int = 0, sky_temperature: float = 1.0, shadow_suns=None) -> list[Cue]:
-    """The visible-sun, glare and sky cues of a footage, in the fusion frame of :func:`cue_poses`; the sky
-    likelihood widened by ``sky_temperature`` (:meth:`estimator.core.cues.Cue.tempered`). ``shadow_suns``
+def physical_cues(footage, seed: int = 0, sky_temperature: float = 1.0, shadow_suns=None,
+                  names=FUSED_CUES) -> list[Cue]:
+    """The physical cues ``names`` (of :data:`PHYSICAL_CUES`: the visible sun, the glare, the sky, the cast
+    shadows) of a footage, in the fusion frame of :func:`cue_poses`; the sky likelihood widened by
+    ``sky_temperature`` (:meth:`estimator.core.cues.Cue.tempered`). ``shadow_suns``
     (:class:`estimator.core.shadow.ShadowSun`, read in that frame from the user's clicks) add the ``shadow``
     cue, beside which the other cues are widened (:func:`under_shadow`)."""
+    from .cast_shadows import cast_shadow_cue
     from .cues import gather_sky, glare_cue, sky_cue, visible_sun_cue
 
     poses, _ = cue_poses(footage)
-    samples = gather_sky(footage.frames, poses, footage.hfovs, seed=seed)
-    sky = sky_cue(footage.frames, poses, footage.hfovs, seed=seed, samples=samples)
-    cues = [visible_sun_cue(footage.frames, poses, footage.hfovs), glare_cue(samples),
-            sky.tempered(sky_temperature)]
+    fo = footage
+    cues = []
+    if "visible_sun" in names:
+        cues.append(visible_sun_cue(fo.frames, poses, fo.hfovs))
+    if "glare" in names or "sky" in names:
+        samples = gather_sky(fo.frames, poses, fo.hfovs, seed=seed)
+        if "glare" in names:
+            cues.append(glare_cue(samples))
+        if "sky" in names:
+            sky = sky_cue(fo.frames, poses, fo.hfovs, seed=seed, samples=samples)
+            cues.append(sky.tempered(sky_temperature))
+    if "cast_shadows" in names:
+        cues.append(cast_shadow_cue(fo.frames, poses, fo.hfovs))
     if shadow_suns:
         from .shadow import shadow_cue
 
@@ -270,9 +309,13 @@ def under_shadow(cue: Cue, shadow: Cue) -> Cue:
     (a sky fit that explains the pixels weakly, sky gaps among leaves taken for the sun), and a sky fit's
     likelihood can be steeper away from its peak than its width says: on rendered pole plates, exact clicks
     were pulled 5.5 deg by the cues as they were, 2.4 deg with this rule at twice the shadow's width."""
-    if not cue.fired or cue.loglik is None or cue.sun_world is None:
+    if not cue.fired or cue.loglik is None:
         return cue
     sigma = max(cue.sigma_deg, SHADOW_PRIORITY * shadow.sigma_deg)
+    if cue.sun_world is None:  # an axis of azimuths (the cast shadows): the same likelihood, widened
+        widened = cue.tempered((sigma / max(cue.sigma_deg, 0.1)) ** 2)
+        return replace(widened, detail={**cue.detail, "beside_shadow": True,
+                                        "own_sigma_deg": float(cue.sigma_deg)})
     return replace(cue, sigma_deg=sigma, loglik=vmf_loglik(np.asarray(cue.sun_world), sigma),
                    detail={**cue.detail, "beside_shadow": True, "own_sigma_deg": float(cue.sigma_deg)})
 
@@ -307,6 +350,17 @@ def apply_cues(result, footage, seed: int = 0, network_sigma_deg: float | None =
         timings={**result.timings, "cues_s": t1 - t0, "fusion_s": time.perf_counter() - t1})
 
 
+def card_cues(card: dict) -> tuple[str, ...]:
+    """The physical cues a fusion card fuses (its ``cues``, a list of :data:`PHYSICAL_CUES`; an empty list:
+    the network alone), :data:`FUSED_CUES` where it names none."""
+    cues = card.get("cues", FUSED_CUES)
+    if not isinstance(cues, (list, tuple)) or any(c not in PHYSICAL_CUES for c in cues):
+        from .errors import ModelError
+
+        raise ModelError(f"the fusion card's cues: {cues!r} is not a list of {', '.join(PHYSICAL_CUES)}")
+    return tuple(cues)
+
+
 def fusion_settings() -> dict:
     """The fusion's calibration from its card (``estimator/assets/fusion.json``), or the built-in defaults."""
     from .inference import fusion_card
@@ -319,6 +373,7 @@ def fusion_settings() -> dict:
         "sky_temperature": float(card.get("sky_temperature", 1.0)),
         "cue_calibration": card.get("cue_calibration") or {},
         "confidence_calibration": card.get("confidence_calibration") or {},
+        "cues": card_cues(card),
         "card": card,
     }
 
@@ -368,10 +423,11 @@ def run_estimate(footage, network: str, model, fused: bool, seed: int = 0, crops
         res = estimate_sequence(footage, model, crops or CROPS_PER_FRAME, seed, progress)
     if fused:
         settings = fusion_settings()
-        cues = physical_cues(footage, seed, settings["sky_temperature"], suns)
+        cues = physical_cues(footage, seed, settings["sky_temperature"], suns, settings["cues"])
         kind = camera_kind(footage)
         res = apply_cues(res, footage, seed, settings["network_sigma_deg"].get(network), cues,
-                         settings["cue_calibration"].get(kind), confidence_map_for(settings["confidence_calibration"], kind))
+                         settings["cue_calibration"].get(kind),
+                         confidence_map_for(settings["confidence_calibration"], kind))
     return res
 
 
@@ -380,7 +436,10 @@ def describe_cues(res) -> list[str]:
     lines = []
     for c in res.cues:
         if c.fired:
-            lines.append(f"  cue {c.name}: fired, weight {c.weight:.2f}, about {c.sigma_deg:.0f} deg")
+            axis = c.detail.get("axis_azimuth_deg")
+            lines.append(f"  cue {c.name}: fired, weight {c.weight:.2f}, about {c.sigma_deg:.0f} deg"
+                         + (f" (shadows on the ground run along azimuth {axis:.0f} / {axis + 180:.0f} deg)"
+                            if axis is not None else ""))
             for i, s in enumerate(c.detail.get("shadows") or []):
                 lines.append(f"    shadow {i + 1} on {s['frame']}: elevation {s['elevation_deg']:.1f} +- "
                              f"{s['elevation_sigma_deg']:.1f} deg, azimuth {s['azimuth_deg']:.1f} +- "
