@@ -29,12 +29,11 @@ def compute_rows(data_dirs, paths=("pan", "static", "random"), seed: int = 0, pr
 
     from estimator.core.e2e import load_e2e_model
     from estimator.core.inference import load_model
-    from estimator.eval_fused import _one
+    from estimator.eval_fused import _one, eval_jobs
     from estimator.evaluate import find_sequences
 
     fs, e2 = load_model(None), load_e2e_model(None)
-    jobs = [(s, p if s.name.startswith("pano_") else None) for s in find_sequences(data_dirs)
-            for p in (paths if s.name.startswith("pano_") else (None,))]
+    jobs = eval_jobs(find_sequences(data_dirs), paths)
     rows = []
     for s, p in tqdm(jobs, desc="cues and networks", unit="piece", disable=not progress):
         r = _one(s, fs, e2, seed, p)

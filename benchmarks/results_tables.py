@@ -13,7 +13,8 @@ and split, test first:
 
 ``--calibration REPORT`` prints the default's confidence calibration per camera kind (Brier score, hit rate
 against mean stated confidence, the answers given with confidence >= 0.8 and how many of them were within
-15 deg).
+15 deg). ``--bootstrap REPORT`` prints the default's median error per camera kind with a 95 % bootstrap
+interval over the report's pieces (how far a split of that size can move it).
 """
 
 import argparse
@@ -69,13 +70,35 @@ def calibration_table(path: str) -> str:
     return "\n".join(out)
 
 
+def bootstrap_table(path: str, method: str = "fused (e2e)", reps: int = 4000, seed: int = 0) -> str:
+    import numpy as np
+
+    rows_ = json.loads(Path(path).read_text())["sequences"]
+    rng = np.random.default_rng(seed)
+    groups = [("all", lambda r: True)] + [(k, lambda r, k=k: r["path"] == k)
+                                         for k in dict.fromkeys(r["path"] for r in rows_)]
+    groups.insert(2, ("pan, sun not in view", lambda r: r["path"] == "pan" and not r["sun_in_view"]))
+    out = [f"| {method}: camera kind | n | median (deg) | 95 % bootstrap interval |", "|---|---|---|---|"]
+    for name, sel in groups:
+        e = np.array([r[f"{method}_deg"] for r in rows_ if sel(r)])
+        if e.size:
+            b = np.median(rng.choice(e, (reps, e.size)), axis=1)
+            out.append(f"| {name} | {e.size} | {np.median(e):.1f} | {np.percentile(b, 2.5):.1f} - "
+                       f"{np.percentile(b, 97.5):.1f} |")
+    return "\n".join(out)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("specs", nargs="*", help="LABEL=REPORT[:METHOD,...]")
     ap.add_argument("--groups", nargs="*", default=GROUPS)
     ap.add_argument("--intrinsic", metavar="REPORT", help="Table 3.1's analogue from a sunlit eval intrinsic report")
     ap.add_argument("--calibration", metavar="REPORT", help="the confidence's calibration per camera kind")
+    ap.add_argument("--bootstrap", metavar="REPORT", help="the default's median per camera kind, 95 %% interval")
     a = ap.parse_args()
+    if a.bootstrap:
+        print(bootstrap_table(a.bootstrap))
+        return
     if a.calibration:
         print(calibration_table(a.calibration))
         return

@@ -428,6 +428,13 @@ def _sequence_rows(rows, errs, fb) -> list[dict]:
     return out
 
 
+def eval_jobs(seqs, paths) -> list[tuple[Path, str | None]]:
+    """(sequence folder, footage kind) of every piece: each panorama cut into each of ``paths``, each rendered
+    sequence as it is (kind None)."""
+    return [(s, p if s.name.startswith("pano_") else None) for s in seqs
+            for p in (paths if s.name.startswith("pano_") else (None,))]
+
+
 def evaluate_fused(
     data_dirs,
     out_dir="eval-fused",
@@ -453,11 +460,9 @@ def evaluate_fused(
 
     check_record_arguments(calibrate, record)
     fs_model, e2e_model = load_model(None), load_e2e_model(None)
-    seqs = find_sequences(data_dirs)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [(s, p if s.name.startswith("pano_") else None) for s in seqs
-            for p in (paths if s.name.startswith("pano_") else (None,))]
+    jobs = eval_jobs(find_sequences(data_dirs), paths)
     rows = [_one(s, fs_model, e2e_model, seed, p)
             for s, p in tqdm(jobs, desc="eval fused", unit="seq", disable=not progress)]
     errs, fired = method_errors(rows)

@@ -277,8 +277,7 @@ def physical_cues(footage, seed: int = 0, sky_temperature: float = 1.0, shadow_s
     from .cues import gather_sky, glare_cue, sky_cue, visible_sun_cue
 
     poses, _ = cue_poses(footage)
-    fo = footage
-    cues = []
+    fo, cues = footage, []
     if "visible_sun" in names:
         cues.append(visible_sun_cue(fo.frames, poses, fo.hfovs))
     if "glare" in names or "sky" in names:
