@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-fast install model model-e2e models-v2 finetune-v2 soup-e2e-v2 soup-compact-v2 decoupled-v2 triplets intrinsic ablations fusion clean
+.PHONY: demo test test-fast install model model-e2e models-v2 finetune-v2 soup-e2e-v2 soup-compact-v2 decoupled-v2 triplets intrinsic ablations fusion shadow-edges clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -103,6 +103,13 @@ intrinsic: triplets
 ablations: triplets
 	$(BIN)/python benchmarks/intrinsic_ablations.py --data $(TRIPLETS) --minutes 10 --out runs/intrinsic-ablations
 
+# The cast-shadows cue's edge classifier (docs/cues.md): 240 four-frame walks through the training scene families
+# under the training skies, with their shading and normal passes (seeds 95000+; about 40 minutes with 2 workers),
+# each edge below the horizon labelled from the passes, and a small perceptron fitted on the pixels alone.
+shadow-edges: $(STAMP)
+	$(BIN)/sunlit render estimator/recipes/shadow-edge-sequences.yaml --out $(DATA)/shadow-edges --count 240 --seed 95000 --workers 2 --resume
+	$(BIN)/sunlit train shadow-edges --data $(DATA)/shadow-edges --out estimator/assets/shadow_edges.json
+
 # The fusion's calibration and the release's test figures (docs/cues.md), on footage shaped like what users bring:
 # panoramas of the held-out park scene family under Blender's multiple-scattering sky, each cut into a
 # continuous pan with its poses, a locked-off plate without poses and eight random views (--paths), plus walks
@@ -116,10 +123,14 @@ ablations: triplets
 # it (proposed-*.json, with the difference from estimator/assets/ printed); validation also names the default
 # method by the rule in estimator/core/inference.py. Shipping is copying the proposals over estimator/assets/
 # and committing them.
-# Test splits: seeds 80000+ and 81000+ are spent (81000+ was scored about seven times); 82000+, 84000+ and 86000+
-# (panoramas; walks at TEST_SEED + 500) were scored once each for issue #29; the next release takes TEST_SEED
-# 88000 (and may move 86000 into validation).
+# Test splits: seeds 80000+ and 81000+ are spent (81000+ was scored about seven times); 82000+, 84000+, 86000+ and
+# 88000+ (panoramas; walks at TEST_SEED + 500) were scored once each for issue #29; the next release takes
+# TEST_SEED 92000 (and may move 86000 and 88000 into validation).
+# The cues read from the scene (the cast shadows) are calibrated on the training families' panoramas as well
+# (SCENE_DATA: the first 80 of the training recipe's seed 5000, cues only, no network), so that they are trusted
+# as they fare across scenes, not only in the park.
 TEST_SEED ?= 88000
+SCENE_DATA := $(DATA)/scene-cue-pano
 FUSION_PATHS := pan,static,random
 VAL_DATA := $(DATA)/val-pano $(DATA)/val-walks $(DATA)/test-pano-82000 $(DATA)/test-walks-82000 \
 	$(DATA)/test-pano-84000 $(DATA)/test-walks-84000
@@ -132,5 +143,6 @@ fusion: $(STAMP)
 	  || exit 1; done
 	$(BIN)/sunlit render estimator/recipes/val-panoramas.yaml --out $(DATA)/test-pano-$(TEST_SEED) --count 48 --seed $(TEST_SEED) --workers 2 --resume
 	$(BIN)/sunlit render estimator/recipes/val-walk-sequences.yaml --out $(DATA)/test-walks-$(TEST_SEED) --count 16 --seed $$(( $(TEST_SEED) + 500 )) --workers 2 --resume
-	$(BIN)/sunlit eval estimator --method fused --data $(VAL_DATA) --paths $(FUSION_PATHS) --out docs/eval/fused-validation-footage --calibrate --record-fusion-card validation
+	$(BIN)/sunlit render estimator/recipes/train-panoramas-v2.yaml --out $(SCENE_DATA) --count 80 --seed 5000 --workers 2 --resume
+	$(BIN)/sunlit eval estimator --method fused --data $(VAL_DATA) --paths $(FUSION_PATHS) --out docs/eval/fused-validation-footage --calibrate --record-fusion-card validation --scene-cue-data $(SCENE_DATA)
 	$(BIN)/sunlit eval estimator --method fused --data $(DATA)/test-pano-$(TEST_SEED) $(DATA)/test-walks-$(TEST_SEED) --paths $(FUSION_PATHS) --out docs/eval/fused-test-$(TEST_SEED) --fusion-card docs/eval/fused-validation-footage/proposed-fusion.json --record-fusion-card test

@@ -5,10 +5,15 @@ fold is calibrated on the others (:func:`estimator.eval_fused.fit_calibration`) 
 median / mean error by camera kind, each cue's error where it fired, the confidence's Brier score and how
 the answers given with confidence >= 0.8 fared, for each variant:
 
-- ``shipped cues``: the physical cues the shipped fusion reads (the visible sun, the glare, the sky);
-- ``with cast_shadows``: those and the cast shadows on the ground (:mod:`estimator.core.cast_shadows`).
+- ``sky cues only``: the visible sun, the glare, the sky;
+- ``with cast_shadows``: those and the cast shadows on the ground (:mod:`estimator.core.cast_shadows`, its
+  edges picked by the shipped edge classifier), as the shipped card fuses them.
 
-    python benchmarks/fusion_cv.py --data data/val-pano data/val-walks [--folds 2] [--out report.txt]
+With ``--scene-cue-data`` (panoramas of other scene families), the cast shadows' width and outlier rate are
+fitted on those pieces too, as ``sunlit eval estimator --method fused --calibrate --scene-cue-data`` fits them.
+
+    python benchmarks/fusion_cv.py --data data/val-pano data/val-walks [--scene-cue-data DIR ...] [--folds 2]
+                                   [--out report.txt]
 
 It runs the networks and the cues once per piece (about 4 s each on two cores) and refits per fold and
 variant. Validation only: it chooses designs, and its figures are labelled so.
@@ -20,7 +25,7 @@ import sys
 import common  # repository on the path, single-threaded BLAS
 import numpy as np
 
-VARIANTS = {"shipped cues": ("visible_sun", "glare", "sky"),
+VARIANTS = {"sky cues only": ("visible_sun", "glare", "sky"),
             "with cast_shadows": ("visible_sun", "glare", "sky", "cast_shadows")}
 
 
@@ -42,7 +47,17 @@ def compute_rows(data_dirs, paths=("pan", "static", "random"), seed: int = 0, pr
     return rows
 
 
-def cross_validate(rows: list, cues, folds: int = 2) -> dict:
+def scene_rows(data_dirs, paths=("pan", "static", "random"), seed: int = 0, progress: bool = True) -> list:
+    from tqdm import tqdm
+
+    from estimator.eval_fused import _scene_cue_one, eval_jobs
+    from estimator.evaluate import find_sequences
+
+    jobs = eval_jobs(find_sequences(data_dirs), paths)
+    return [_scene_cue_one(s, seed, p) for s, p in tqdm(jobs, desc="scene cues", unit="piece", disable=not progress)]
+
+
+def cross_validate(rows: list, cues, folds: int = 2, scene: list = ()) -> dict:
     """Errors, confidences and cue errors of the default fusion (e2e) on every piece, each scored by a
     calibration fitted on the folds that do not hold its source."""
     from estimator.eval_fused import _fused_errors, cue_error_deg, fit_calibration
@@ -54,7 +69,7 @@ def cross_validate(rows: list, cues, folds: int = 2) -> dict:
     for k in range(folds):
         train = [r for r in rows if fold_of[r["source"]] != k]
         held = [i for i, r in enumerate(rows) if fold_of[r["source"]] == k]
-        cal, _ = fit_calibration(train, cues=cues)
+        cal, _ = fit_calibration(train, cues=cues, scene_rows=scene)
         cal["network"] = "e2e"
         _, e, c = _fused_errors([rows[i] for i in held], "e2e", None, 1.0, cal)
         err[held], conf[held] = e, c
@@ -90,14 +105,19 @@ def main(argv=None) -> int:
                                  formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--data", nargs="+", required=True,
                     help="validation folders (panoramas and/or sequences)")
+    ap.add_argument("--scene-cue-data", nargs="+", default=(), help="panoramas of other scene families for the "
+                    "scene cues' calibration")
     ap.add_argument("--folds", type=int, default=2, help="folds by source panorama or walk (default 2)")
     ap.add_argument("--out", help="also write the report here")
     a = ap.parse_args(argv)
     rows = compute_rows(a.data)
+    scene = scene_rows(a.scene_cue_data) if a.scene_cue_data else []
     lines = [f"# Validation (development): the fusion's calibration {a.folds}-fold cross-validated by "
-             f"source, {len(rows)} pieces of {', '.join(a.data)}. Median / mean deg."]
+             f"source, {len(rows)} pieces of {', '.join(a.data)}"
+             + (f"; the scene cues also on {len(scene)} pieces of {', '.join(a.scene_cue_data)}" if scene else "")
+             + ". Median / mean deg."]
     for name, cues in VARIANTS.items():
-        lines += report_lines(rows, name, cross_validate(rows, cues, a.folds))
+        lines += report_lines(rows, name, cross_validate(rows, cues, a.folds, scene))
     return common.emit(lines, a.out)
 
 

@@ -14,7 +14,8 @@ and split, test first:
 ``--calibration REPORT`` prints the default's confidence calibration per camera kind (Brier score, hit rate
 against mean stated confidence, the answers given with confidence >= 0.8 and how many of them were within
 15 deg). ``--bootstrap REPORT`` prints the default's median error per camera kind with a 95 % bootstrap
-interval over the report's pieces (how far a split of that size can move it).
+interval over the report's pieces (how far a split of that size can move it), and the confidence's Brier
+score with its interval.
 """
 
 import argparse
@@ -78,13 +79,19 @@ def bootstrap_table(path: str, method: str = "fused (e2e)", reps: int = 4000, se
     groups = [("all", lambda r: True)] + [(k, lambda r, k=k: r["path"] == k)
                                          for k in dict.fromkeys(r["path"] for r in rows_)]
     groups.insert(2, ("pan, sun not in view", lambda r: r["path"] == "pan" and not r["sun_in_view"]))
-    out = [f"| {method}: camera kind | n | median (deg) | 95 % bootstrap interval |", "|---|---|---|---|"]
+    out = [f"| {method}: camera kind | n | median (deg) | 95 % bootstrap interval | Brier score | 95 % interval |",
+           "|---|---|---|---|---|---|"]
     for name, sel in groups:
         e = np.array([r[f"{method}_deg"] for r in rows_ if sel(r)])
+        c = np.array([r["confidence"] for r in rows_ if sel(r)])
         if e.size:
-            b = np.median(rng.choice(e, (reps, e.size)), axis=1)
+            idx = rng.integers(0, e.size, (reps, e.size))
+            b = np.median(e[idx], axis=1)
+            sq = (c - (e <= 15)) ** 2
+            bb = sq[idx].mean(axis=1)
             out.append(f"| {name} | {e.size} | {np.median(e):.1f} | {np.percentile(b, 2.5):.1f} - "
-                       f"{np.percentile(b, 97.5):.1f} |")
+                       f"{np.percentile(b, 97.5):.1f} | {sq.mean():.3f} | {np.percentile(bb, 2.5):.3f} - "
+                       f"{np.percentile(bb, 97.5):.3f} |")
     return "\n".join(out)
 
 
@@ -94,7 +101,7 @@ def main():
     ap.add_argument("--groups", nargs="*", default=GROUPS)
     ap.add_argument("--intrinsic", metavar="REPORT", help="Table 3.1's analogue from a sunlit eval intrinsic report")
     ap.add_argument("--calibration", metavar="REPORT", help="the confidence's calibration per camera kind")
-    ap.add_argument("--bootstrap", metavar="REPORT", help="the default's median per camera kind, 95 %% interval")
+    ap.add_argument("--bootstrap", metavar="REPORT", help="the default's median and Brier score per camera kind, 95 %% intervals")
     a = ap.parse_args()
     if a.bootstrap:
         print(bootstrap_table(a.bootstrap))

@@ -97,6 +97,18 @@ def register(sub, groups: dict) -> None:
     tp.add_argument("runs", nargs="+", help="training run folders (or their .pt files)")
     tp.add_argument("--out", required=True, help="folder for model.onnx, model.json and best.pt")
     tp.set_defaults(func=cmd_train_soup)
+    tsh = train_sub.add_parser(
+        "shadow-edges", help="the cast-shadows cue's edge classifier (from datagen's shading and normal passes)",
+        description="Label every strong edge below the horizon of rendered sequences from their shading and "
+                    "normal passes (a shadow's boundary: the shading steps as the image does, on one surface; "
+                    "not: albedo edges, outlines, folds), fit a small perceptron on the frames' pixels alone "
+                    "and write its card (the weights, the threshold and its held-out precision and recall; "
+                    "every 6th sequence is held out). Render the data with "
+                    "estimator/recipes/shadow-edge-sequences.yaml; the shipped card is estimator/assets/shadow_edges.json.")
+    tsh.add_argument("--data", nargs="+", required=True, help="datagen sequence folders with shading and normals")
+    tsh.add_argument("--out", required=True, help="the classifier card to write (.json)")
+    tsh.add_argument("--seed", type=seed_arg(), default=0)
+    tsh.set_defaults(func=cmd_train_shadow_edges)
 
     v = sub.add_parser("eval", help="evaluate a model", description="Evaluate one of the project's models.")
     eval_sub = groups["eval"] = v.add_subparsers(dest="eval_kind", metavar="MODEL", required=True)
@@ -139,6 +151,10 @@ def register(sub, groups: dict) -> None:
                     help="with --method fused: evaluate with this fusion card (e.g. the validation run's "
                          "proposed-fusion.json) instead of the shipped one, so that the test split is scored "
                          "with the calibration that validation chose before anything is shipped")
+    ve.add_argument("--scene-cue-data", nargs="+", default=(), metavar="DIR",
+                    help="with --method fused --calibrate: folders of other scene families (e.g. panoramas of the "
+                         "training families) whose pieces calibrate the cues read from the scene (the cast "
+                         "shadows) as well, so that they are trusted as they fare across scenes")
     ve.set_defaults(func=cmd_eval_estimator)
 
 
@@ -402,6 +418,15 @@ def cmd_train_soup(args) -> int:
     return 0
 
 
+def cmd_train_shadow_edges(args) -> int:
+    from .outputs import check_output_file
+    from .shadow_edges import train_shadow_edges
+
+    out = check_output_file(args.out, "--out", suffixes=(".json",))
+    train_shadow_edges(args.data, out, seed=args.seed)
+    return 0
+
+
 def cmd_eval_estimator(args) -> int:
     import os
 
@@ -417,12 +442,15 @@ def cmd_eval_estimator(args) -> int:
 
         if args.model or args.ray:
             raise InputError("--method fused: evaluates the shipped models here (no --model, no --ray)")
+        if args.scene_cue_data and not args.calibrate:
+            raise InputError("--scene-cue-data: only with --calibrate (it calibrates the scene cues)")
         report = evaluate_fused(args.data, args.out, args.seed, calibrate=args.calibrate,
-                                record=args.record_fusion_card, card_path=args.fusion_card, paths=args.paths)
+                                record=args.record_fusion_card, card_path=args.fusion_card, paths=args.paths,
+                                scene_cue_data=args.scene_cue_data)
         print(report["text"])
         return 0
-    if args.calibrate or args.fusion_card or args.paths != ("random",):
-        raise InputError("--calibrate, --fusion-card, --paths: only with --method fused")
+    if args.calibrate or args.fusion_card or args.paths != ("random",) or args.scene_cue_data:
+        raise InputError("--calibrate, --fusion-card, --paths, --scene-cue-data: only with --method fused")
 
     report = evaluate_sequences(args.data, args.model, args.out, args.crops, args.seed,
                                 panorama_every=args.panorama_every, method=args.method,

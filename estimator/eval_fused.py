@@ -63,6 +63,21 @@ def _one(s: Path, fs_model, e2e_model, seed: int, path: str | None = None) -> di
     }
 
 
+SCENE_CUES = ("cast_shadows",)  # cues read from the scene, not the sky: calibrated across scene families too
+
+
+def _scene_cue_one(s: Path, seed: int, path: str | None = None) -> dict:
+    """The scene cues alone (:data:`SCENE_CUES`) on one piece of footage, for their calibration across scene
+    families (``--scene-cue-data``): no networks, no sky."""
+    from .core.fusion import physical_cues
+    from .evaluate import load_eval_sequence
+
+    ev = load_eval_sequence(s, seed, WORK_WIDTH, path)
+    _, R_f = cue_poses(ev.footage)
+    return {"name": s.name if path is None else f"{s.name}/{path}", "truth": ev.truth, "R_f": R_f,
+            "footage": ev.footage, "cues": physical_cues(ev.footage, seed, names=SCENE_CUES)}
+
+
 def _fuse_one(r: dict, net: str, sigma: float, temperature: float = 1.0, card: dict | None = None):
     """The fusion of one sequence's cached network result and cues, as :func:`estimator.core.fusion.run_estimate`
     makes it with this calibration (the same :meth:`estimator.core.cues.Cue.tempered` widening of the sky, the
@@ -142,23 +157,29 @@ def cue_error_deg(cue, r: dict) -> float:
     return float(angular_error_deg(R_f.T @ cue.sun_world, r["truth"]))
 
 
-def fit_cue_calibration(rows: list[dict]) -> dict:
+def fit_cue_calibration(rows: list[dict], scene_rows: list[dict] = ()) -> dict:
     """Per camera kind (:func:`estimator.core.fusion.camera_kind`) and cue (each network, the visible sun,
-    the glare, the sky), the width floor and outlier rate of :func:`fit_mixture` from the cue's errors where
-    it fired: what ``calibrate_cue`` applies at run time."""
+    the glare, the sky, the cast shadows), the width floor and outlier rate of :func:`fit_mixture` from the
+    cue's errors where it fired: what ``calibrate_cue`` applies at run time. ``scene_rows``
+    (:func:`_scene_cue_one`: footage of other scene families) add their errors to the scene cues'
+    (:data:`SCENE_CUES`), so that a cue read from the scene is trusted as it fares across scenes, not only in the
+    validation family."""
     from .core.fusion import CAMERA_KINDS, PHYSICAL_CUES, camera_kind
 
     out = {}
     kinds = [camera_kind(r["footage"]) for r in rows]
+    scene_kinds = [camera_kind(r["footage"]) for r in scene_rows]
     for kind in CAMERA_KINDS:
         sel = [r for r, k in zip(rows, kinds) if k == kind]
+        scene_sel = [r for r, k in zip(scene_rows, scene_kinds) if k == kind]
         cal = {}
         for net in ("four-stage", "e2e"):
             e = [float(angular_error_deg(r["nets"][net].sun_world, r["truth"])) for r in sel]
             if len(e) >= MIN_FIRED:
                 cal[f"network:{net}"] = fit_mixture(e, np.zeros(len(e)))
         for name in PHYSICAL_CUES:
-            fired = [(c, r) for r in sel for c in r["cues"] if c.name == name and c.fired]
+            pool = sel + scene_sel if name in SCENE_CUES else sel
+            fired = [(c, r) for r in pool for c in r["cues"] if c.name == name and c.fired]
             if len(fired) < MIN_FIRED:
                 continue
             e = [cue_error_deg(c, r) for c, r in fired]
@@ -294,16 +315,18 @@ def method_errors(rows: list[dict]) -> tuple[dict, dict]:
     return errs, fired
 
 
-def fit_calibration(rows: list[dict], near_deg: float = 0.5, cues=FUSED_CUES) -> tuple[dict, list[dict]]:
+def fit_calibration(rows: list[dict], near_deg: float = 0.5, cues=FUSED_CUES,
+                    scene_rows: list[dict] = ()) -> tuple[dict, list[dict]]:
     """The fusion's calibration on the validation split: every cue's width floor and outlier rate per camera
     kind (:func:`fit_cue_calibration`); the network whose fusion scores best by
     :func:`estimator.core.inference.method_score_deg` (the mean of the median and the mean error), the e2e
     network where it is within ``near_deg`` (it keeps the default estimate fast); then the confidence's map per
-    camera kind on that fusion (:func:`fit_confidence_map`). Returns (the card's ``network``,
+    camera kind on that fusion (:func:`fit_confidence_map`). ``scene_rows``: footage of other scene families
+    for the scene cues' widths (:func:`fit_cue_calibration`). Returns (the card's ``network``,
     ``cue_calibration``, ``confidence_calibration`` and ``sky_temperature``, the networks' scores)."""
     from .core.inference import method_score_deg
 
-    cal = {"cues": list(cues), "cue_calibration": fit_cue_calibration(rows), "sky_temperature": 1.0}
+    cal = {"cues": list(cues), "cue_calibration": fit_cue_calibration(rows, scene_rows), "sky_temperature": 1.0}
     scores, fused = [], {}
     for net in ("four-stage", "e2e"):
         f, e, _ = _fused_errors(rows, net, None, 1.0, cal)
@@ -445,11 +468,13 @@ def evaluate_fused(
     split_name: str | None = None,
     card_path=None,
     paths=("random",),
+    scene_cue_data=(),
 ) -> dict:
     """The report (see the module docstring). ``record``: ``validation`` (with ``calibrate``) or ``test``:
     the cards this split would change are proposed beside the report (:func:`propose_cards`), never written
     over the shipped ones. ``card_path``: a fusion card to evaluate with instead of the shipped one (the
-    validation run's proposal, for the test split)."""
+    validation run's proposal, for the test split). ``scene_cue_data``: with ``calibrate``, folders of other
+    scene families whose pieces calibrate the scene cues' widths too (:func:`fit_cue_calibration`)."""
     from tqdm import tqdm
 
     from .core.e2e import load_e2e_model
@@ -468,8 +493,15 @@ def evaluate_fused(
     errs, fired = method_errors(rows)
     card = dict(fusion_card()) if card_path is None else _read_card(card_path)
     calibration = []
+    scene_rows: list[dict] = []
     if calibrate:
-        chosen, calibration = fit_calibration(rows, cues=card_cues(card))
+        scene_jobs = eval_jobs(find_sequences(scene_cue_data), paths) if scene_cue_data else []
+        scene_rows = [_scene_cue_one(s, seed, p)
+                      for s, p in tqdm(scene_jobs, desc="scene cues", unit="seq", disable=not progress)]
+        chosen, calibration = fit_calibration(rows, cues=card_cues(card), scene_rows=scene_rows)
+        if scene_rows:
+            chosen["scene_cue_provenance"] = {"data": data_provenance(scene_cue_data), "pieces": len(scene_rows),
+                                              "cues": list(SCENE_CUES)}
         card.update(chosen)
     fb = _fused_block(rows, errs, card)
     per = {k: _breakdown(rows, v) for k, v in errs.items() if len(v) == len(rows)}
@@ -477,6 +509,13 @@ def evaluate_fused(
     split = split_name or ("validation" if calibrate else "test" if record == "test" else "evaluation")
     t = {k: float(np.mean([r["time"][k] for r in rows])) for k in rows[0]["time"]}
     lines = _report_lines(rows, split, per, summary_cues, fired, fb, errs, t)
+    if scene_rows:
+        lines += ["", f"scene cues also calibrated on {len(scene_rows)} pieces of other scene families "
+                      f"({', '.join(map(str, scene_cue_data))}):"]
+        for name in SCENE_CUES:
+            e = [cue_error_deg(c, r) for r in scene_rows for c in r["cues"] if c.name == name and c.fired]
+            lines.append(f"  {name:<12} fired on {len(e)} of {len(scene_rows)}" + (
+                f": median {np.median(e):.1f}, {100 * np.mean(np.asarray(e) <= 15):.0f} % within 15" if e else ""))
     plot_cumulative({k: v for k, v in errs.items() if len(v) == len(rows)}, out / "cumulative_error.png",
                     f"Cues and fusion on {split} footage: cumulative angular error")
     _plot_confidence(errs[fb["key"]], fb["confidence"], fb["uncertain"], out / "confidence.png", fb["key"], save_figure)

@@ -107,11 +107,152 @@ def test_the_card_names_the_cues_the_fusion_reads(monkeypatch):
 
     f, R = _ground_frame(0.0, 30.0)
     fo = Footage(frames=[f], names=["a"], poses=[R], hfovs=[60.0], static=False)
-    assert "cast_shadows" not in fusion_settings()["cues"]  # the shipped card evaluates it, does not fuse it
-    assert [c.name for c in physical_cues(fo)] == list(FUSED_CUES)
+    assert "cast_shadows" in fusion_settings()["cues"]  # the shipped card fuses it ...
+    shipped = physical_cues(fo, names=fusion_settings()["cues"])
+    assert [c.name for c in shipped] == [*FUSED_CUES, "cast_shadows"]
+    assert shipped[-1].detail["edges_by"] == "classifier"  # ... its edges picked by the shipped classifier
+    assert [c.name for c in physical_cues(fo)] == list(FUSED_CUES)  # a card that names none: the sky's cues
     monkeypatch.setattr(inference, "fusion_card", lambda: {"cues": ["sky", "cast_shadows"]})
     assert [c.name for c in physical_cues(fo, names=fusion_settings()["cues"])] == ["sky", "cast_shadows"]
     assert card_cues({}) == FUSED_CUES and card_cues({"cues": []}) == ()  # none named: the network alone
     for bad in ("sky", ["sky", "shadows"], None):
         with pytest.raises(ModelError, match="fusion card's cues"):
             card_cues({"cues": bad})
+
+
+def _ground_passes(yaw_deg, shadow_az_deg, path_az_deg, shape=(120, 160), hfov=60.0, pitch=-35.0, seed=0):
+    """A level ground with long shadow stripes along ``shadow_az_deg`` (in the shading) and painted stripes
+    along ``path_az_deg`` (in the albedo: paths, kerbs); the 8-bit frame, its pose, its shading and normals."""
+    rng = np.random.default_rng(seed)
+    R = camera_pose(yaw_deg, pitch, 0.0)
+    d = frame_directions(shape, hfov, R)
+    ground = d[..., 2] < -0.02
+    X = d[ground] / -d[ground][:, 2:3]
+
+    def stripes(az, width, gap):
+        a = np.array([np.sin(np.radians(az)), np.cos(np.radians(az))])
+        across = X[:, 0] * a[1] - X[:, 1] * a[0]
+        return np.abs((across + 50.0) % gap - gap / 2) < width / 2
+
+    shade = np.ones(shape + (3,))
+    shade[ground] = np.where(stripes(shadow_az_deg, 0.5, 1.6)[:, None], SHADE / LIT, 1.0)
+    albedo = np.empty(shape + (3,))
+    albedo[...] = [0.3, 0.5, 0.9]  # the sky, shading 1
+    albedo[ground] = np.where(stripes(path_az_deg, 0.4, 2.3)[:, None], [0.09, 0.10, 0.13], LIT)  # asphalt
+    albedo[ground] *= rng.uniform(0.9, 1.1, (int(ground.sum()), 1))
+    img = albedo * shade
+    srgb = np.where(img <= 0.0031308, 12.92 * img, 1.055 * np.clip(img, 0, None) ** (1 / 2.4) - 0.055)
+    normal = np.zeros(shape + (3,))
+    normal[...] = R.T @ np.array([0.0, 0.0, 1.0])  # one level ground, in camera coordinates
+    return np.clip(np.round(255 * srgb), 0, 255).astype(np.uint8), R, shade * LIT, normal
+
+
+def test_the_labels_tell_a_shadow_from_a_painted_edge():
+    """A shadow's edge steps in the shading on one surface; a painted stripe's edge does not step there."""
+    from estimator.core.cast_shadows import EDGE_FEATURES, edge_candidates
+    from estimator.shadow_edges import frame_labels
+
+    f, R, shading, normal = _ground_passes(0.0, 30.0, 120.0)
+    X, y = frame_labels(f, 60.0, R, shading, normal)
+    c = edge_candidates(f, 60.0, R)
+    psi = c["psi"][~np.isnan(c["psi"])]
+    # the labelled shadows run along the shadows' axis, the rest along the painted stripes'
+    assert 0.2 < y.mean() < 0.8
+    err_shadow = axial_error_deg(np.degrees(np.angle(np.mean(np.exp(2j * psi[y]))) / 2) % 180, sun_vector(0, 30))
+    err_paint = axial_error_deg(np.degrees(np.angle(np.mean(np.exp(2j * psi[~y]))) / 2) % 180, sun_vector(0, 120))
+    assert err_shadow < 5 and err_paint < 5
+    # the colour rule passes both kinds (the asphalt is darker and bluer than the sunlit ground, as a shadow is)
+    rule = X[:, EDGE_FEATURES.index("bluer")] > 0.6
+    assert rule[y].mean() > 0.5 and rule[~y].mean() > 0.5
+
+
+def test_the_classifier_runs_as_scikit_learn_does():
+    from sklearn.neural_network import MLPClassifier
+
+    from estimator.core.cast_shadows import EDGE_FEATURES, shadow_probability
+
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(400, len(EDGE_FEATURES)))
+    y = X[:, 0] + 0.5 * X[:, 3] ** 2 > 0.5
+    clf = MLPClassifier(hidden_layer_sizes=(8, 4), max_iter=500, random_state=0).fit(X, y)
+    card = {"features": list(EDGE_FEATURES), "mean": [0.0] * len(EDGE_FEATURES), "scale": [1.0] * len(EDGE_FEATURES),
+            "layers": [{"W": W.tolist(), "b": b.tolist()} for W, b in zip(clf.coefs_, clf.intercepts_)]}
+    assert np.allclose(shadow_probability(X, card), clf.predict_proba(X)[:, 1], atol=1e-9)
+
+
+def _write_sequence(folder, k, shadow_az, path_az):
+    import json
+
+    import imageio.v2 as iio
+
+    from estimator.exr import write_exr
+
+    frames = []
+    for j, yaw in enumerate((0.0, 35.0)):
+        f, R, shading, normal = _ground_passes(yaw + 17 * k, shadow_az, path_az, seed=10 * k + j)
+        d = folder / f"frame_{j:02d}"
+        d.mkdir(parents=True)
+        iio.imwrite(d / "image.png", f)
+        write_exr(d / "shading.exr", shading.astype(np.float32))
+        write_exr(d / "normal.exr", normal.astype(np.float32))
+        frames.append({"image": f"frame_{j:02d}/image.png", "R_world_from_camera": R.tolist()})
+    (folder / "poses.json").write_text(json.dumps({"hfov_deg": 60.0, "frames": frames,
+                                                   "sun_world": sun_vector(20, shadow_az + 180).tolist()}))
+
+
+def test_the_trained_classifier_keeps_the_shadows_and_drops_the_paint(tmp_path):
+    """Trained on renders' passes, the classifier keeps the shadows' edges and drops the painted ones, so the
+    cue reads the shadows' axis where the colour rule reads a mixture."""
+    import json
+
+    from estimator.shadow_edges import train_shadow_edges
+
+    rng = np.random.default_rng(1)
+    for k in range(12):
+        az = rng.uniform(0, 180)
+        _write_sequence(tmp_path / "data" / f"seq_{k:06d}", k, az, az + rng.uniform(50, 130))
+    card = train_shadow_edges([tmp_path / "data"], tmp_path / "edges.json", progress=False, log=lambda m: None)
+    assert json.loads((tmp_path / "edges.json").read_text())["threshold"] == card["threshold"]
+    h = card["holdout"]
+    assert h["precision"] > 0.95 and h["recall"] > 0.7 and h["precision"] > h["rule_precision"] + 0.1
+    frames, poses, _, _ = zip(*[_ground_passes(yaw, 40.0, 110.0, seed=99 + i) for i, yaw in enumerate((0, 40, 80))])
+    sun = sun_vector(20, 220)
+    learned = cast_shadow_cue(list(frames), list(poses), [60.0] * 3, card)
+    rule = cast_shadow_cue(list(frames), list(poses), [60.0] * 3)
+    assert learned.fired and axial_error_deg(learned.detail["axis_azimuth_deg"], sun) < 4
+    assert not rule.fired or axial_error_deg(rule.detail["axis_azimuth_deg"], sun) > 8
+
+
+def test_the_scene_cues_are_calibrated_across_scene_families_too():
+    """The cast shadows were right to 5 deg in the validation family but half the time wrong elsewhere: with
+    the other families' pieces (``scene_rows``) their fitted outlier rate rises; the sky's calibration, read
+    from the validation family alone, does not move."""
+    from types import SimpleNamespace
+
+    from estimator.core.cues import vmf_loglik
+    from estimator.core.fusion import cue_poses
+    from estimator.core.geometry import camera_pose
+    from estimator.eval_fused import fit_cue_calibration
+
+    rng = np.random.default_rng(4)
+
+    def row(axis_err, sky_err=None):
+        az = rng.uniform(0, 360)
+        truth = sun_vector(20.0, az)
+        footage = SimpleNamespace(static=False, poses=[camera_pose(30.0 * k) for k in range(4)])
+        cast = Cue("cast_shadows", True, None, 5.0, {"axial": True, "axis_azimuth_deg": (az + axis_err) % 180.0},
+                   axial_loglik(np.radians(az + axis_err), 5.0))
+        cues = [cast]
+        if sky_err is not None:
+            sky_sun = sun_vector(20.0 + sky_err, az)
+            cues.append(Cue("sky", True, sky_sun, 3.0, {}, vmf_loglik(sky_sun, 3.0)))
+        return {"footage": footage, "truth": truth, "R_f": cue_poses(footage)[1], "cues": cues,
+                "nets": {n: SimpleNamespace(sun_world=truth) for n in ("e2e", "four-stage")}}
+
+    park = [row(rng.normal(0, 5), rng.normal(0, 4)) for _ in range(60)]
+    streets = [row(rng.normal(0, 5) if k % 2 else rng.uniform(0, 180)) for k in range(80)]
+    alone = fit_cue_calibration(park)["moving"]
+    both = fit_cue_calibration(park, streets)["moving"]
+    assert alone["cast_shadows"]["outlier"] <= 0.05 < 0.3 <= both["cast_shadows"]["outlier"]
+    assert both["cast_shadows"]["n"] == 140 and alone["cast_shadows"]["n"] == 60
+    assert both["sky"] == alone["sky"]

@@ -24,10 +24,11 @@ FOOTAGE = Path(__file__).with_name("data") / "footage" / "seq_000000"  # a valid
 DEFAULT_ERROR_DEG, MARGIN_DEG = 23.4, 3.0  # the sun overhead is 27.9 deg off, the naive rule 50.1
 # FOOTAGE's first frame alone, unposed: 40.5 deg off at that commit, 48.2 since the fusion is calibrated per
 # camera kind (which lowered the median of 48 validation plates from 30.4 to 21.4 deg and of the test plates to
-# 19.5: one plate is one draw). Worse than posed footage (and than "straight up in the camera", 27.9 deg off):
+# 19.5: one plate is one draw), 53.1 since the calibration of the 376-piece pool with the cast shadows (its
+# cues fire the same; the sky's calibrated width moved). Worse than posed footage (and than "straight up in the camera", 27.9 deg off):
 # one view of a sky with no sun in it says little. A frame error (the answer left in the level frame the cues
 # use) would put it about 90 deg off.
-STATIC_BOUND_DEG = 48.2 + 5.0
+STATIC_BOUND_DEG = 53.1 + 5.0
 # `sunlit demo` (seed 7): the truth 44.6 deg high, the default 20.4 deg off when the sun range was set; the sun
 # overhead would be 45.4 deg off. A fresh render differs within Cycles' noise, hence the wider margin.
 DEMO_ERROR_DEG, DEMO_MARGIN_DEG = 20.4, 10.0
@@ -132,7 +133,7 @@ def test_the_default_finds_the_known_sun_of_committed_footage(tmp_path):
     assert f"elevation {js['elevation_deg']:.1f} deg" in r.stdout
     if fused:
         assert 0 <= js["confidence"] <= 1 and isinstance(js["uncertain"], bool)
-        assert set(js["cues"]) == {"network", "visible_sun", "glare", "sky"}
+        assert set(js["cues"]) == {"network", "visible_sun", "glare", "sky", "cast_shadows"}
         assert js["network_method"] == network and "confidence" in r.stdout
     assert (tmp_path / "d.png").read_bytes()[:4] == b"\x89PNG"
 
@@ -152,7 +153,7 @@ def test_fused_estimation_of_unposed_static_footage(tmp_path):
     assert r.returncode == 0, r.stderr
     assert "static" in r.stderr and "first frame's camera frame" in r.stdout
     js = json.loads((tmp_path / "s.json").read_text())
-    assert js["method"] == "fused" and set(js["cues"]) == {"network", "visible_sun", "glare", "sky"}
+    assert js["method"] == "fused" and set(js["cues"]) == {"network", "visible_sun", "glare", "sky", "cast_shadows"}
     R0 = np.asarray(first["frames"][0]["R_world_from_camera"])
     truth_camera = R0.T @ _truth(FOOTAGE / "poses.json")
     err = float(angular_error_deg(js["sun_world"], truth_camera))

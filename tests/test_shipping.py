@@ -36,9 +36,12 @@ def test_the_shipped_card_names_the_default_that_its_validation_figures_choose()
     card = fusion_card()
     assert card["default_method"] == choose_default_method(card["validation_figures"], card["fused_key"])
     assert auto_method() == card["default_method"]
-    assert card["test_split"]["status"] == "spent" and card["test_split"]["seed"] == 86000
+    assert card["test_split"]["status"] == "spent" and card["test_split"]["seed"] == 88000
     assert set(card["cue_calibration"]) == {"static", "narrow", "moving"}  # calibrated per camera kind
-    assert set(card["cues"]) == {"visible_sun", "glare", "sky"}  # the cast shadows are evaluated, not fused
+    assert set(card["cues"]) == {"visible_sun", "glare", "sky", "cast_shadows"}
+    # the cast shadows are trusted as they fare across scene families, not in the validation family alone
+    assert card["scene_cue_provenance"]["cues"] == ["cast_shadows"] and card["scene_cue_provenance"]["pieces"] >= 200
+    assert all(card["cue_calibration"][k]["cast_shadows"]["n"] > 100 for k in ("static", "moving"))
 
 
 def test_auto_reads_the_cards_default_and_never_its_test_figures(tmp_path, monkeypatch):

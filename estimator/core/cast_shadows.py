@@ -70,22 +70,55 @@ def axial_error_deg(axis_azimuth_deg: float, sun) -> float:
     return float(abs((axis_azimuth_deg - az + 90.0) % 180.0 - 90.0))
 
 
-def shadow_edges(frame_u8: np.ndarray, hfov_deg: float, R_world_from_camera) -> tuple[np.ndarray, np.ndarray]:
-    """(orientation on the ground in radians, clockwise from north, modulo pi; weight) of every shadow-edge
-    pixel of one frame below the horizon."""
+PATCH_ACROSS = tuple(range(-4, 5))  # the oriented patch: pixels along the gradient (toward the lit side) ...
+PATCH_ALONG = (-2, 0, 2)  # ... and along the edge
+EDGE_FEATURES = (
+    "step", "step_r_b", "step_g_b", "step_r_g", "dark_b_r", "dark_g_r", "lit_b_r", "lit_g_r", "dark_level",
+    "gradient", "bluer", "texture_ratio", "texture", "coherence", "depression", "image_angle", "radial",
+    *(f"patch_{a}_{b}_{ch}" for a in PATCH_ACROSS for b in PATCH_ALONG for ch in "rgb"),
+)  # what the edge classifier (:func:`shadow_probability`) reads of each candidate edge pixel: summaries of the
+# two sides, and the log colour of a patch turned to the edge (relative to its mean), as a small network sees it
+SIDE_PX = 2.0  # the two sides of an edge are read this far from it along the gradient, in working-width pixels
+N_SUMMARY = 17  # the summaries before the patch
+
+
+def bilinear(img: np.ndarray, y: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``img (H, W[, C])`` at real pixel coordinates (row ``y``, column ``x``), clamped to the frame."""
+    h, w = img.shape[:2]
+    y = np.clip(y, 0.0, h - 1.0)
+    x = np.clip(x, 0.0, w - 1.0)
+    y0, x0 = np.minimum(np.floor(y).astype(int), h - 2), np.minimum(np.floor(x).astype(int), w - 2)
+    fy, fx = y - y0, x - x0
+    if img.ndim == 3:
+        fy, fx = fy[:, None], fx[:, None]
+    return ((1 - fy) * ((1 - fx) * img[y0, x0] + fx * img[y0, x0 + 1])
+            + fy * ((1 - fx) * img[y0 + 1, x0] + fx * img[y0 + 1, x0 + 1]))
+
+
+def edge_candidates(frame_u8: np.ndarray, hfov_deg: float, R_world_from_camera) -> dict:
+    """Every strong edge pixel of one frame at least ``GROUND_BELOW_DEG`` below the horizon: its position
+    (``v``, ``u``), unit gradient of log luminance (``ny``, ``nx``, toward the brighter side), orientation on the
+    ground (``psi``, radians clockwise from north, modulo pi; NaN where the edge's tangent leaves the ground),
+    gradient magnitude (``g``), the rule's test (``rule``: the dark side bluer) and the classifier's features
+    (``features``, (N, len(EDGE_FEATURES)))."""
     lin = srgb_decode_u8(frame_u8[..., :3]) + 1e-4
+    log_rgb = np.log(lin)
     log_l = np.log(lin @ np.array([0.2126, 0.7152, 0.0722]))
-    blue = np.log(lin[..., 2]) - np.log(lin[..., 0])
+    blue = log_rgb[..., 2] - log_rgb[..., 0]
     gy, gx = np.gradient(log_l)
     by, bx = np.gradient(blue)
     g = np.hypot(gx, gy)
     bluer = -(gx * bx + gy * by) / (g * np.hypot(bx, by) + 1e-9)
-    below = frame_directions(frame_u8.shape[:2], hfov_deg, R_world_from_camera)[..., 2] < -np.sin(
-        np.radians(GROUND_BELOW_DEG))
-    m = below & (g > EDGE_MIN_GRADIENT) & (bluer > EDGE_MIN_BLUE)
+    dirs = frame_directions(frame_u8.shape[:2], hfov_deg, R_world_from_camera)
+    below = dirs[..., 2] < -np.sin(np.radians(GROUND_BELOW_DEG))
+    m = below & (g > EDGE_MIN_GRADIENT)
     vv, uu = np.nonzero(m)
-    if vv.size == 0:
-        return np.zeros(0), np.zeros(0)
+    n = vv.size
+    out = {"v": vv, "u": uu, "g": g[m], "rule": bluer[m] > EDGE_MIN_BLUE,
+           "features": np.zeros((n, len(EDGE_FEATURES))), "psi": np.zeros(n), "ny": gy[m] / g[m] if n else vv * 0.0,
+           "nx": gx[m] / g[m] if n else vv * 0.0}
+    if n == 0:
+        return out
     # the edge's orientation from the structure tensor over 3 x 3 pixels, not from one pixel's gradient, whose
     # direction on a pixel staircase snaps to the image axes (and would pull every shadow across the view)
     jxx, jxy, jyy = (box_mean3(a)[m] for a in (gx * gx, gx * gy, gy * gy))
@@ -96,24 +129,93 @@ def shadow_edges(frame_u8: np.ndarray, hfov_deg: float, R_world_from_camera) -> 
     d0 = pixel_direction_camera(uu + 0.5, vv + 0.5, w, h, hfov_deg) @ R.T
     d1 = pixel_direction_camera(uu + 0.5 + tu, vv + 0.5 + tv, w, h, hfov_deg) @ R.T
     ok = d1[:, 2] < -1e-3  # the tangent's end is on the ground too
-    step = d1[ok] / -d1[ok, 2:3] - d0[ok] / -d0[ok, 2:3]  # on the ground plane one unit below the camera
-    return np.arctan2(step[:, 0], step[:, 1]), g[m][ok]
+    step = np.where(ok[:, None], d1 / np.maximum(-d1[:, 2:3], 1e-3) - d0 / -d0[:, 2:3], np.nan)
+    psi = np.arctan2(step[:, 0], step[:, 1])
+    out["psi"] = psi
+    # the two sides along the gradient: lit (+) and dark (-)
+    ny, nx = out["ny"], out["nx"]
+    lit = bilinear(log_rgb, vv + SIDE_PX * ny, uu + SIDE_PX * nx)
+    dark = bilinear(log_rgb, vv - SIDE_PX * ny, uu - SIDE_PX * nx)
+    lum_w = np.array([0.2126, 0.7152, 0.0722])
+    mean_l = box_mean3(log_l)
+    var_l = np.maximum(box_mean3(log_l ** 2) - mean_l ** 2, 0.0) + 1e-4
+    var_lit = bilinear(var_l, vv + 2 * SIDE_PX * ny, uu + 2 * SIDE_PX * nx)
+    var_dark = bilinear(var_l, vv - 2 * SIDE_PX * ny, uu - 2 * SIDE_PX * nx)
+    d_l = bilinear(log_l, vv + SIDE_PX * ny, uu + SIDE_PX * nx) - bilinear(log_l, vv - SIDE_PX * ny, uu - SIDE_PX * nx)
+    dd = lit - dark
+    ground_level = float(np.median(log_l[below]))
+    coherence = np.sqrt((jxx - jyy) ** 2 + 4 * jxy ** 2) / (jxx + jyy + 1e-12)
+    radial = np.arctan2(d0[:, 0], d0[:, 1])  # the ground's direction from the camera to the pixel
+    f = out["features"]
+    f[:, 0] = d_l
+    f[:, 1], f[:, 2], f[:, 3] = dd[:, 0] - dd[:, 2], dd[:, 1] - dd[:, 2], dd[:, 0] - dd[:, 1]
+    f[:, 4], f[:, 5] = dark[:, 2] - dark[:, 0], dark[:, 1] - dark[:, 0]
+    f[:, 6], f[:, 7] = lit[:, 2] - lit[:, 0], lit[:, 1] - lit[:, 0]
+    f[:, 8] = dark @ lum_w - ground_level
+    f[:, 9] = g[m]
+    f[:, 10] = bluer[m]
+    f[:, 11] = np.log(var_lit / var_dark)
+    f[:, 12] = np.log(var_lit + var_dark)
+    f[:, 13] = coherence
+    f[:, 14] = -d0[:, 2]
+    f[:, 15] = np.abs(ny)
+    f[:, 16] = np.where(ok, np.abs(np.cos(psi - radial)), 1.0)
+    patch = np.stack([bilinear(log_rgb, vv + a * ny + b * nx, uu + a * nx - b * ny)
+                      for a in PATCH_ACROSS for b in PATCH_ALONG], axis=1)  # (N, 27, 3)
+    f[:, N_SUMMARY:] = (patch - patch.mean(axis=(1, 2), keepdims=True)).reshape(n, -1)
+    return out
 
 
-def cast_shadow_cue(frames, poses, hfovs) -> Cue:
-    """The cast-shadows cue of a footage in the frame of ``poses`` (see the module docstring)."""
+def shadow_probability(features: np.ndarray, classifier: dict) -> np.ndarray:
+    """The edge classifier's probability that each candidate edge (rows of :func:`edge_candidates`'s
+    ``features``) is a shadow's boundary on the ground: a small multilayer perceptron (ReLU hidden layers, a
+    logistic output) on the standardised features, its weights from the classifier card
+    (``estimator/assets/shadow_edges.json``, fitted by ``sunlit`` recipe ``make shadow-edges``)."""
+    names = classifier["features"]
+    idx = [EDGE_FEATURES.index(k) for k in names]
+    x = (features[:, idx] - np.asarray(classifier["mean"])) / np.asarray(classifier["scale"])
+    layers = classifier["layers"]
+    for i, layer in enumerate(layers):
+        x = x @ np.asarray(layer["W"]) + np.asarray(layer["b"])
+        if i < len(layers) - 1:
+            x = np.maximum(x, 0.0)
+    return 1.0 / (1.0 + np.exp(-np.clip(x[:, 0], -30, 30)))
+
+
+def shadow_edges(frame_u8: np.ndarray, hfov_deg: float, R_world_from_camera,
+                 classifier: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(orientation on the ground in radians, clockwise from north, modulo pi; weight) of every shadow-edge
+    pixel of one frame below the horizon: by the rule (the dark side bluer; weight: the gradient), or with a
+    ``classifier`` card, every edge the classifier believes at least ``threshold`` (weight: the gradient
+    times the probability)."""
+    c = edge_candidates(frame_u8, hfov_deg, R_world_from_camera)
+    ok = ~np.isnan(c["psi"])
+    if classifier is None:
+        keep = ok & c["rule"]
+        return c["psi"][keep], c["g"][keep]
+    if not ok.any():
+        return np.zeros(0), np.zeros(0)
+    p = shadow_probability(c["features"][ok], classifier)
+    keep = p >= float(classifier.get("threshold", 0.5))
+    return c["psi"][ok][keep], (c["g"][ok] * p)[keep]
+
+
+def cast_shadow_cue(frames, poses, hfovs, classifier: dict | None = None) -> Cue:
+    """The cast-shadows cue of a footage in the frame of ``poses`` (see the module docstring); ``classifier``:
+    the edge classifier's card (:func:`shadow_edges`), or None for the rule."""
     psi, wt = [], []
     for f, R, hf in zip(frames, poses, hfovs):
-        p, w = shadow_edges(f, hf, R)
+        p, w = shadow_edges(f, hf, R, classifier)
         psi.append(p)
         wt.append(w)
     psi, wt = np.concatenate(psi), np.concatenate(wt)
+    found_by = "classifier" if classifier is not None else "colour rule"
     if psi.size < MIN_EDGES:
         reason = f"too few shadow edges on the ground ({psi.size})"
-        return Cue("cast_shadows", False, detail={"reason": reason, "edges": int(psi.size)})
+        return Cue("cast_shadows", False, detail={"reason": reason, "edges": int(psi.size), "edges_by": found_by})
     s = np.sum(wt * np.exp(2j * psi))
     resultant = float(abs(s) / wt.sum())
-    detail = {"edges": int(psi.size), "resultant": resultant, "axial": True}
+    detail = {"edges": int(psi.size), "resultant": resultant, "axial": True, "edges_by": found_by}
     if resultant < MIN_RESULTANT:
         reason = f"the shadows on the ground point every way ({resultant:.2f})"
         return Cue("cast_shadows", False, detail={**detail, "reason": reason})

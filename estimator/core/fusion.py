@@ -288,7 +288,9 @@ def physical_cues(footage, seed: int = 0, sky_temperature: float = 1.0, shadow_s
             sky = sky_cue(fo.frames, poses, fo.hfovs, seed=seed, samples=samples)
             cues.append(sky.tempered(sky_temperature))
     if "cast_shadows" in names:
-        cues.append(cast_shadow_cue(fo.frames, poses, fo.hfovs))
+        from .inference import shadow_edge_classifier
+
+        cues.append(cast_shadow_cue(fo.frames, poses, fo.hfovs, shadow_edge_classifier()))
     if shadow_suns:
         from .shadow import shadow_cue
 

@@ -39,6 +39,21 @@ def fusion_card() -> dict:
         raise ModelError(f"{card}: unreadable fusion card ({exc})") from exc
 
 
+_SHADOW_EDGES: dict = {}
+
+
+def shadow_edge_classifier() -> dict | None:
+    """The cast-shadows cue's edge classifier card (``assets/shadow_edges.json``, ``sunlit train
+    shadow-edges``), or None when none ships (the cue then keeps its colour rule); read once."""
+    card = ASSETS / "shadow_edges.json"
+    if card not in _SHADOW_EDGES:
+        try:
+            _SHADOW_EDGES[card] = json.loads(card.read_text()) if card.is_file() else None
+        except json.JSONDecodeError as exc:
+            raise ModelError(f"{card}: unreadable shadow-edge classifier ({exc})") from exc
+    return _SHADOW_EDGES[card]
+
+
 DEFAULT_METHODS = ("fused", "e2e", "four-stage")  # what a fusion card's ``default_method`` may name
 
 
