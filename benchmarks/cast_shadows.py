@@ -119,6 +119,8 @@ def main(argv=None) -> int:
     from estimator.core.inference import shadow_edge_classifier
 
     card = json.loads(open(a.classifier).read()) if a.classifier else shadow_edge_classifier()
+    if a.edges_figure and card is None:
+        ap.error("--edges-figure: no edge classifier card ships; give --classifier")
     lines = ["the colour rule:", *report_lines(family_errors(a.data, a.count))]
     if card is not None:
         lines += ["", f"the edge classifier (threshold {card.get('threshold')}):",

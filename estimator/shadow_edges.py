@@ -9,8 +9,11 @@ perceptron (scikit-learn) learns the label from the frame's pixels alone; its we
 :func:`estimator.core.cast_shadows.shadow_probability` reads in pure numpy (the add-on ships it).
 
 The sequences are split by index: every :data:`HOLDOUT_EVERY`-th is held out, and the threshold and the
-figures of the card come from those (a validation split of the classifier's own; the footage the fusion is
-validated and tested on is a scene family and a sky that these renders never use).
+figures of the card come from those (a validation split of the classifier's own, which chose the threshold, so
+its figures flatter it a little; the footage the fusion is validated and tested on is a scene family and a sky
+that these renders never use). Known limit of the labels: they do not require the surface to be level, so a
+few shadows' edges on walls and trunks count as positives (about 6 % of them), though the cue projects every
+edge onto the ground.
 """
 
 from __future__ import annotations
@@ -70,10 +73,11 @@ def sequence_samples(seq: Path, work_width: int = WORK_WIDTH) -> tuple[np.ndarra
     from .footage import load_footage
 
     fo = load_footage(seq, seq / "poses.json", work_width=work_width, warn=lambda m: None)
-    frames = json.loads((seq / "poses.json").read_text())["frames"]
+    if fo.skipped:  # a frame's labels must come from its own passes
+        raise InputError(f"{seq}: unreadable frame {fo.skipped[0][0]} ({fo.skipped[0][1]})")
     X, y = [], []
-    for f, R, hf, rec in zip(fo.frames, fo.poses, fo.hfovs, frames):
-        d = seq / Path(rec["image"]).parent
+    for f, R, hf, name in zip(fo.frames, fo.poses, fo.hfovs, fo.names):
+        d = seq / Path(name).parent
         if not (d / "shading.exr").is_file() or not (d / "normal.exr").is_file():
             raise InputError(f"{d}: no shading.exr and normal.exr (render with image.normal: true; "
                              "estimator/recipes/shadow-edge-sequences.yaml)")
@@ -117,6 +121,9 @@ def train_shadow_edges(data_dirs, out: Path, seed: int = 0, progress: bool = Tru
     # balance: every shadow edge and as many others, drawn at random
     pos, neg = np.nonzero(yt)[0], np.nonzero(~yt)[0]
     half = min(len(pos), len(neg), MAX_TRAIN // 2)
+    if half == 0:
+        raise InputError(f"--data: the training sequences hold {len(pos)} shadow edges and {len(neg)} others; "
+                         "the classifier needs both")
     idx = rng.permutation(np.concatenate([rng.choice(pos, half, replace=False), rng.choice(neg, half, replace=False)]))
     clf = MLPClassifier(hidden_layer_sizes=HIDDEN, alpha=1e-3, max_iter=300, early_stopping=True,
                         random_state=seed).fit((Xt[idx] - mean) / scale, yt[idx])

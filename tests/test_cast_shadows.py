@@ -7,7 +7,7 @@ import pytest
 
 from estimator.core.cast_shadows import MIN_EDGES, axial_error_deg, axial_loglik, cast_shadow_cue
 from estimator.core.cues import Cue, frame_directions
-from estimator.core.errors import ModelError
+from estimator.core.errors import InputError, ModelError
 from estimator.core.fusion import FUSED_CUES, card_cues, fuse, network_cue, physical_cues
 from estimator.core.geometry import camera_pose, sun_vector
 
@@ -256,3 +256,16 @@ def test_the_scene_cues_are_calibrated_across_scene_families_too():
     assert alone["cast_shadows"]["outlier"] <= 0.05 < 0.3 <= both["cast_shadows"]["outlier"]
     assert both["cast_shadows"]["n"] == 140 and alone["cast_shadows"]["n"] == 60
     assert both["sky"] == alone["sky"]
+
+
+def test_a_frame_that_cannot_be_read_is_refused_not_labelled_from_its_neighbour(tmp_path):
+    """Each frame's labels come from its own passes: an unreadable frame stops the labelling in one line."""
+    from estimator.shadow_edges import sequence_samples
+
+    seq = tmp_path / "seq_000000"
+    _write_sequence(seq, 0, 30.0, 100.0)
+    X, y = sequence_samples(seq)
+    assert len(y) == len(X) > 0
+    (seq / "frame_00" / "image.png").write_bytes(b"not a png")
+    with pytest.raises(InputError, match="unreadable frame"):
+        sequence_samples(seq)

@@ -5,11 +5,14 @@ view.
 
 The shadow that a vertical edge (a trunk, a pole, a person, a wall's corner) casts on level ground runs along
 the sun's azimuth; under a sun that is not high, such long shadows dominate the shadow boundaries on the
-ground. A shadow boundary is found where the log luminance changes strongly and the dark side is bluer (a
-shadow is lit by the sky alone): the gradient of log luminance points against the gradient of log(blue / red).
-Each such pixel below the horizon is projected with its edge's tangent (from the structure tensor) onto the
-ground plane through the pose and the field of view, and the tangents' orientations on the ground, doubled (an
-axis, not a direction), are averaged with the gradient magnitude as the weight. The mean resultant length says
+ground. Every strong edge of log luminance below the horizon is a candidate (:func:`edge_candidates`); the
+edge classifier (:func:`shadow_probability`, a small perceptron learned from datagen's shading and normal
+passes: ``estimator/shadow_edges.py``) keeps those it believes to be a shadow's boundary, not an albedo edge (a
+kerb, a path) or an outline. Without its card, a colour rule decides: the dark side bluer (a shadow is lit by
+the sky alone), the gradient of log luminance pointing against that of log(blue / red). Each edge kept is
+projected with its tangent (from the structure tensor) onto the ground plane through the pose and the field of
+view, and the tangents' orientations on the ground, doubled (an axis, not a direction), are averaged with the
+gradient magnitude (times the classifier's probability) as the weight. The mean resultant length says
 how much one orientation dominates: under a high sun the shadows are short blobs, every orientation is seen,
 and the cue does not fire.
 
@@ -17,7 +20,9 @@ Its likelihood is a von Mises distribution of twice the azimuth difference, loos
 of the azimuth given the elevation): it leaves the elevation, bar a slight lean toward lower suns, and which
 of the two opposite azimuths, to the other cues. A static camera without poses is read as level
 (:func:`estimator.core.fusion.cue_poses`); its pitch error turns the ground's orientations a little. Pure
-numpy; the thresholds were chosen on the validation footage (docs/cues.md).
+numpy; the thresholds were chosen on the validation footage (docs/cues.md). A wall's or a roof's shadow runs
+along the wall, not toward the sun: in streets the axis is often wrong, and the fusion's calibration across
+scene families says so.
 """
 
 from __future__ import annotations
