@@ -1,5 +1,5 @@
-"""Fusion of the sun cues (the network, the visible sun, the glare, the sky fit) and a confidence that ranks
-errors (docs/cues.md).
+"""Fusion of the sun cues (the network, the visible sun, the glare, the sky fit, the cast shadows) and a
+confidence that ranks errors (docs/cues.md).
 
 Each cue is a log-likelihood over candidate sun directions (:class:`estimator.core.cues.Cue`), mixed with a
 uniform outlier. The network's estimate (four-stage or end-to-end) counts as a von Mises-Fisher vote whose
