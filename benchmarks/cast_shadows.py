@@ -59,7 +59,7 @@ def edges_figure(data_dir, card, out, rows: int = 4) -> str:
     from estimator.shadow_edges import HOLDOUT_EVERY, _pool, frame_labels
 
     seqs = [s for i, s in enumerate(dataset.sequences(data_dir)) if i % HOLDOUT_EVERY == HOLDOUT_EVERY - 1]
-    fig, axes = plt.subplots(rows, 3, figsize=(9, 1.9 * rows), dpi=110)
+    fig, axes = plt.subplots(rows, 3, figsize=(9, 1.9 * rows), dpi=90)
     picked = 0
     for s in seqs:
         fo = load_footage(s, s / "poses.json", work_width=160, warn=lambda m: None)
@@ -79,7 +79,7 @@ def edges_figure(data_dir, card, out, rows: int = 4) -> str:
             img[v[m], u[m]] = [255, 30, 30]
             if both:
                 img[v[~m], u[~m]] = [30, 90, 255]
-            ax.imshow(img)
+            ax.imshow(img, interpolation="nearest")
             ax.set_axis_off()
             if picked == 0:
                 ax.set_title(title, fontsize=8)
@@ -89,7 +89,12 @@ def edges_figure(data_dir, card, out, rows: int = 4) -> str:
     fig.suptitle("Shadow edges on the ground, held-out renders (red: a shadow's boundary / kept; blue: not)",
                  fontsize=9)
     fig.tight_layout()
-    fig.savefig(out)
+    from PIL import Image
+
+    from estimator.plots import save_figure, save_palette_png
+
+    save_figure(fig, out)
+    save_palette_png(Image.open(out), out)
     return f"figure: {out}"
 
 

@@ -444,6 +444,9 @@ def cmd_eval_estimator(args) -> int:
             raise InputError("--method fused: evaluates the shipped models here (no --model, no --ray)")
         if args.scene_cue_data and not args.calibrate:
             raise InputError("--scene-cue-data: only with --calibrate (it calibrates the scene cues)")
+        same = {os.path.realpath(d) for d in args.data} & {os.path.realpath(d) for d in args.scene_cue_data}
+        if same:
+            raise InputError(f"--scene-cue-data: {sorted(same)[0]} is also a --data folder; other scene families only")
         report = evaluate_fused(args.data, args.out, args.seed, calibrate=args.calibrate,
                                 record=args.record_fusion_card, card_path=args.fusion_card, paths=args.paths,
                                 scene_cue_data=args.scene_cue_data)

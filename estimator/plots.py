@@ -23,6 +23,18 @@ def save_figure(fig, out: str | Path) -> Path:
     return out
 
 
+def save_palette_png(image, out: str | Path, colors: int = 256) -> Path:
+    """Write an RGB picture (an array or a PIL image) as a palette PNG of ``colors`` colours: renders and
+    grids of them keep their look at a third to a quarter of the bytes, which keeps committed reports small."""
+    from PIL import Image
+
+    img = image if isinstance(image, Image.Image) else Image.fromarray(np.asarray(image))
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    img.convert("RGB").quantize(colors=colors, method=Image.Quantize.MEDIANCUT).save(out, optimize=True)
+    return out
+
+
 def _polar(ax, v, **kw):
     el, az = elevation_azimuth(np.atleast_2d(v))
     ax.scatter(np.radians(az), 90 - el, **kw)

@@ -18,7 +18,7 @@ from estimator import dataset
 from estimator.core.crops import srgb_encode
 from estimator.core.errors import InputError
 from estimator.core.geometry import angular_error_deg
-from estimator.plots import plot_training_log
+from estimator.plots import plot_training_log, save_palette_png
 from estimator.stats import error_stats, plot_cumulative
 
 from estimator.training import split_name
@@ -39,7 +39,6 @@ ELEVATION_BANDS = {"el < 15": (-90.0, 15.0), "15 <= el < 35": (15.0, 35.0), "el 
 
 def evaluate(checkpoint, data_dirs, out_dir="eval-intrinsic", grid_samples: int = 4) -> dict:
     import torch
-    from PIL import Image
 
     from .losses import local_mse, si_mse
     from .train import load_model
@@ -108,7 +107,7 @@ def evaluate(checkpoint, data_dirs, out_dir="eval-intrinsic", grid_samples: int 
                 for b, v in report[key]["sun_by_elevation"].items()))
             if grid:
                 png = out / f"grid_{Path(d).name}_{split}.png"
-                Image.fromarray(np.concatenate(grid, axis=0)).save(png)
+                save_palette_png(np.concatenate(grid, axis=0), png)
                 lines.append(f"  grid (image | albedo | shading | GT albedo | GT shading): {png}")
     curves = {key: np.asarray(e) for key, e in errs_by_key.items() if key.endswith("/" + reported)}
     if base_held_back:

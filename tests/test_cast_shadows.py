@@ -269,3 +269,17 @@ def test_a_frame_that_cannot_be_read_is_refused_not_labelled_from_its_neighbour(
     (seq / "frame_00" / "image.png").write_bytes(b"not a png")
     with pytest.raises(InputError, match="unreadable frame"):
         sequence_samples(seq)
+
+
+def test_a_palette_png_keeps_a_render_s_look_in_fewer_bytes(tmp_path):
+    """Committed report pictures (the edges figure, the intrinsic grids) go through save_palette_png."""
+    from PIL import Image
+
+    from estimator.plots import save_palette_png
+
+    f, _ = _ground_frame(0.0, 30.0)
+    Image.fromarray(f).save(tmp_path / "rgb.png")
+    out = save_palette_png(f, tmp_path / "p.png")
+    back = np.asarray(Image.open(out).convert("RGB")).astype(int)
+    assert Image.open(out).mode == "P" and out.stat().st_size < (tmp_path / "rgb.png").stat().st_size
+    assert np.abs(back - f.astype(int)).mean() < 3.0

@@ -554,3 +554,15 @@ def test_addon_build_out_may_name_the_zip_and_never_a_file_as_folder(tmp_path):
     res = sunlit("addon", "build", "--out", tmp_path / "sub" / "mine.zip", "--no-wheels")
     assert res.returncode == 0, res.stderr
     assert (tmp_path / "sub" / "mine.zip").is_file() and "mine.zip" in res.stdout
+
+
+def test_scene_cue_data_is_other_families_and_only_for_a_calibration(tmp_path, shot):
+    """--scene-cue-data calibrates the scene cues on other scene families: refused without --calibrate, and
+    refused where it names a --data folder (the validation footage would count twice)."""
+    one_line(sunlit("eval", "estimator", "--method", "fused", "--data", str(shot.parent), "--scene-cue-data",
+                    str(tmp_path), "--out", str(tmp_path / "r")), "--scene-cue-data", "--calibrate")
+    one_line(sunlit("eval", "estimator", "--method", "fused", "--calibrate", "--data", str(shot.parent),
+                    "--scene-cue-data", str(shot.parent) + "/", "--out", str(tmp_path / "r")),
+             "--scene-cue-data", "also a --data folder")
+    one_line(sunlit("eval", "estimator", "--data", str(shot.parent), "--scene-cue-data", str(tmp_path),
+                    "--out", str(tmp_path / "r")), "--scene-cue-data", "only with --method fused")
