@@ -129,7 +129,7 @@ shadow-edges: $(STAMP)
 # The cues read from the scene (the cast shadows) are calibrated on the training families' panoramas as well
 # (SCENE_DATA: the first 80 of the training recipe's seed 5000, cues only, no network), so that they are trusted
 # as they fare across scenes, not only in the park.
-TEST_SEED ?= 88000
+TEST_SEED ?= 92000
 SCENE_DATA := $(DATA)/scene-cue-pano
 FUSION_PATHS := pan,static,random
 VAL_DATA := $(DATA)/val-pano $(DATA)/val-walks $(DATA)/test-pano-82000 $(DATA)/test-walks-82000 \
