@@ -16,6 +16,7 @@ families, seeds 95000+, never on these panoramas).
 import argparse
 import json
 import sys
+import time
 
 import common  # repository on the path, single-threaded BLAS
 import numpy as np
@@ -36,7 +37,9 @@ def family_errors(data_dirs, count: int, classifier=None) -> dict:
         for path in ("pan", "static", "random"):
             ev = load_eval_sequence(s, 0, WORK_WIDTH, path)
             poses, R_f = cue_poses(ev.footage)
+            t0 = time.perf_counter()
             c = cast_shadow_cue(ev.footage.frames, poses, ev.footage.hfovs, classifier)
+            out.setdefault("_seconds", []).append(time.perf_counter() - t0)
             truth = R_f @ np.asarray(ev.truth)
             e = axial_error_deg(c.detail["axis_azimuth_deg"], truth) if c.fired else np.nan
             out.setdefault(kind, []).append((path, float(ev.elevation_deg), e))
@@ -100,7 +103,8 @@ def edges_figure(data_dir, card, out, rows: int = 4) -> str:
 
 def report_lines(out: dict) -> list[str]:
     lines = ["family        pieces  fired  axis error median  within 15 deg  (sun below 35 deg: median, n)"]
-    for kind, v in sorted(out.items()):
+    sec = out.get("_seconds")
+    for kind, v in sorted((k, v) for k, v in out.items() if k != "_seconds"):
         e = np.array([x[2] for x in v])
         el = np.array([x[1] for x in v])
         f = ~np.isnan(e)
@@ -109,6 +113,8 @@ def report_lines(out: dict) -> list[str]:
         lines.append(f"{kind:<13} {len(v):>6} {f.sum():>6} {med:>18.1f} "
                      f"{100 * np.mean(e[f] <= 15) if f.any() else 0:>13.0f} %  "
                      f"({np.median(e[low]) if low.any() else float('nan'):.1f}, {low.sum()})")
+    if sec:
+        lines.append(f"the cue's time: {1000 * np.median(sec):.0f} ms per piece of 8 frames (median)")
     return lines
 
 

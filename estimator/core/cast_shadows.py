@@ -100,12 +100,12 @@ def bilinear(img: np.ndarray, y: np.ndarray, x: np.ndarray) -> np.ndarray:
             + fy * ((1 - fx) * img[y0 + 1, x0] + fx * img[y0 + 1, x0 + 1]))
 
 
-def edge_candidates(frame_u8: np.ndarray, hfov_deg: float, R_world_from_camera) -> dict:
+def edge_candidates(frame_u8: np.ndarray, hfov_deg: float, R_world_from_camera, features: bool = True) -> dict:
     """Every strong edge pixel of one frame at least ``GROUND_BELOW_DEG`` below the horizon: its position
     (``v``, ``u``), unit gradient of log luminance (``ny``, ``nx``, toward the brighter side), orientation on the
     ground (``psi``, radians clockwise from north, modulo pi; NaN where the edge's tangent leaves the ground),
-    gradient magnitude (``g``), the rule's test (``rule``: the dark side bluer) and the classifier's features
-    (``features``, (N, len(EDGE_FEATURES)))."""
+    gradient magnitude (``g``), the rule's test (``rule``: the dark side bluer) and, with ``features``, the
+    classifier's features (``features``, (N, len(EDGE_FEATURES))); the colour rule needs none of them."""
     lin = srgb_decode_u8(frame_u8[..., :3]) + 1e-4
     log_rgb = np.log(lin)
     log_l = np.log(lin @ np.array([0.2126, 0.7152, 0.0722]))
@@ -137,6 +137,8 @@ def edge_candidates(frame_u8: np.ndarray, hfov_deg: float, R_world_from_camera) 
     step = np.where(ok[:, None], d1 / np.maximum(-d1[:, 2:3], 1e-3) - d0 / -d0[:, 2:3], np.nan)
     psi = np.arctan2(step[:, 0], step[:, 1])
     out["psi"] = psi
+    if not features:
+        return out
     # the two sides along the gradient: lit (+) and dark (-)
     ny, nx = out["ny"], out["nx"]
     lit = bilinear(log_rgb, vv + SIDE_PX * ny, uu + SIDE_PX * nx)
@@ -165,8 +167,9 @@ def edge_candidates(frame_u8: np.ndarray, hfov_deg: float, R_world_from_camera) 
     f[:, 14] = -d0[:, 2]
     f[:, 15] = np.abs(ny)
     f[:, 16] = np.where(ok, np.abs(np.cos(psi - radial)), 1.0)
-    patch = np.stack([bilinear(log_rgb, vv + a * ny + b * nx, uu + a * nx - b * ny)
-                      for a in PATCH_ACROSS for b in PATCH_ALONG], axis=1)  # (N, 27, 3)
+    a, b = (np.array([[a, b] for a in PATCH_ACROSS for b in PATCH_ALONG], dtype=np.float64).T[:, None, :])
+    patch = bilinear(log_rgb, (vv[:, None] + a * ny[:, None] + b * nx[:, None]).ravel(),
+                     (uu[:, None] + a * nx[:, None] - b * ny[:, None]).ravel()).reshape(n, -1, 3)  # (N, 27, 3)
     f[:, N_SUMMARY:] = (patch - patch.mean(axis=(1, 2), keepdims=True)).reshape(n, -1)
     return out
 
@@ -193,7 +196,7 @@ def shadow_edges(frame_u8: np.ndarray, hfov_deg: float, R_world_from_camera,
     pixel of one frame below the horizon: by the rule (the dark side bluer; weight: the gradient), or with a
     ``classifier`` card, every edge the classifier believes at least ``threshold`` (weight: the gradient
     times the probability)."""
-    c = edge_candidates(frame_u8, hfov_deg, R_world_from_camera)
+    c = edge_candidates(frame_u8, hfov_deg, R_world_from_camera, features=classifier is not None)
     ok = ~np.isnan(c["psi"])
     if classifier is None:
         keep = ok & c["rule"]

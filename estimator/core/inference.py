@@ -48,9 +48,13 @@ def shadow_edge_classifier() -> dict | None:
     card = ASSETS / "shadow_edges.json"
     if card not in _SHADOW_EDGES:
         try:
-            _SHADOW_EDGES[card] = json.loads(card.read_text()) if card.is_file() else None
+            c = json.loads(card.read_text()) if card.is_file() else None
         except json.JSONDecodeError as exc:
             raise ModelError(f"{card}: unreadable shadow-edge classifier ({exc})") from exc
+        if c is not None:  # the weights as arrays once, not from nested lists at every frame
+            c = {**c, "mean": np.asarray(c["mean"]), "scale": np.asarray(c["scale"]),
+                 "layers": [{"W": np.asarray(L["W"]), "b": np.asarray(L["b"])} for L in c["layers"]]}
+        _SHADOW_EDGES[card] = c
     return _SHADOW_EDGES[card]
 
 
