@@ -114,9 +114,10 @@ shadow-edges: $(STAMP)
 # panoramas of the held-out park scene family under Blender's multiple-scattering sky, each cut into a
 # continuous pan with its poses, a locked-off plate without poses and eight random views (--paths), plus walks
 # rendered through the park; the camera responses are the training's.
-# Validation is the pool VAL_SEEDS (panoramas at SEED, 32 or 48 of them; walks at SEED + 500 for the former test
-# splits): 71000/72000 rendered for validation, and the test splits of earlier releases (82000, 84000), each
-# scored once and spent, which then joined validation. About 10 + 8 minutes of rendering per 48 panoramas and
+# Validation is the pool VAL_DATA (panoramas at SEED, 32 or 48 of them; walks at SEED + 500 for the former test
+# splits): 71000/72000 rendered for validation, walks down the held-out village lanes (73000), and the test
+# splits of earlier releases (82000, 84000, 86000, 88000), each scored once and spent, which then joined
+# validation. The test split adds village walks at TEST_SEED + 1000. About 10 + 8 minutes of rendering per 48 panoramas and
 # 16 walks on a fast day here, then the calibration on validation (every cue's width and outlier rate and the
 # confidence's map, per camera kind; 376 pieces take about 20 minutes) and the test split reported once. Both
 # evaluations write their report (with the recipes, seeds and counts of the footage) and propose the cards beside
@@ -124,25 +125,31 @@ shadow-edges: $(STAMP)
 # method by the rule in estimator/core/inference.py. Shipping is copying the proposals over estimator/assets/
 # and committing them.
 # Test splits: seeds 80000+ and 81000+ are spent (81000+ was scored about seven times); 82000+, 84000+, 86000+ and
-# 88000+ (panoramas; walks at TEST_SEED + 500) were scored once each for issue #29; the next release takes
-# TEST_SEED 92000 (and may move 86000 and 88000 into validation).
+# 88000+ (panoramas; walks at TEST_SEED + 500) were scored once each for issue #29; 92000+ (village walks 93000+)
+# is this release's; the next release takes TEST_SEED 94000.
 # The cues read from the scene (the cast shadows) are calibrated on the training families' panoramas as well
 # (SCENE_DATA: the first 80 of the training recipe's seed 5000, cues only, no network), so that they are trusted
 # as they fare across scenes, not only in the park.
 TEST_SEED ?= 92000
 SCENE_DATA := $(DATA)/scene-cue-pano
 FUSION_PATHS := pan,static,random
-VAL_DATA := $(DATA)/val-pano $(DATA)/val-walks $(DATA)/test-pano-82000 $(DATA)/test-walks-82000 \
-	$(DATA)/test-pano-84000 $(DATA)/test-walks-84000
+VAL_DATA := $(DATA)/val-pano $(DATA)/val-walks $(DATA)/val-village $(DATA)/test-pano-82000 $(DATA)/test-walks-82000 \
+	$(DATA)/test-pano-84000 $(DATA)/test-walks-84000 $(DATA)/test-pano-86000 $(DATA)/test-walks-86000 \
+	$(DATA)/test-pano-88000 $(DATA)/test-walks-88000
+TEST_DATA = $(DATA)/test-pano-$(TEST_SEED) $(DATA)/test-walks-$(TEST_SEED) $(DATA)/test-village-$$(( $(TEST_SEED) + 1000 ))
 fusion: $(STAMP)
 	$(BIN)/sunlit render estimator/recipes/val-panoramas.yaml --out $(DATA)/val-pano --count 48 --seed 71000 --workers 2 --resume
 	$(BIN)/sunlit render estimator/recipes/val-walk-sequences.yaml --out $(DATA)/val-walks --count 16 --seed 72000 --workers 2 --resume
+	$(BIN)/sunlit render estimator/recipes/val-village-walks.yaml --out $(DATA)/val-village --count 24 --seed 73000 --workers 2 --resume
 	for s in 82000 84000; do \
 	  $(BIN)/sunlit render estimator/recipes/val-panoramas.yaml --out $(DATA)/test-pano-$$s --count 32 --seed $$s --workers 2 --resume && \
 	  $(BIN)/sunlit render estimator/recipes/val-walk-sequences.yaml --out $(DATA)/test-walks-$$s --count 12 --seed $$(( s + 500 )) --workers 2 --resume \
 	  || exit 1; done
-	$(BIN)/sunlit render estimator/recipes/val-panoramas.yaml --out $(DATA)/test-pano-$(TEST_SEED) --count 48 --seed $(TEST_SEED) --workers 2 --resume
-	$(BIN)/sunlit render estimator/recipes/val-walk-sequences.yaml --out $(DATA)/test-walks-$(TEST_SEED) --count 16 --seed $$(( $(TEST_SEED) + 500 )) --workers 2 --resume
+	for s in 86000 88000 $(TEST_SEED); do \
+	  $(BIN)/sunlit render estimator/recipes/val-panoramas.yaml --out $(DATA)/test-pano-$$s --count 48 --seed $$s --workers 2 --resume && \
+	  $(BIN)/sunlit render estimator/recipes/val-walk-sequences.yaml --out $(DATA)/test-walks-$$s --count 16 --seed $$(( s + 500 )) --workers 2 --resume \
+	  || exit 1; done
+	$(BIN)/sunlit render estimator/recipes/val-village-walks.yaml --out $(DATA)/test-village-$$(( $(TEST_SEED) + 1000 )) --count 16 --seed $$(( $(TEST_SEED) + 1000 )) --workers 2 --resume
 	$(BIN)/sunlit render estimator/recipes/train-panoramas-v2.yaml --out $(SCENE_DATA) --count 80 --seed 5000 --workers 2 --resume
 	$(BIN)/sunlit eval estimator --method fused --data $(VAL_DATA) --paths $(FUSION_PATHS) --out docs/eval/fused-validation-footage --calibrate --record-fusion-card validation --scene-cue-data $(SCENE_DATA)
-	$(BIN)/sunlit eval estimator --method fused --data $(DATA)/test-pano-$(TEST_SEED) $(DATA)/test-walks-$(TEST_SEED) --paths $(FUSION_PATHS) --out docs/eval/fused-test-$(TEST_SEED) --fusion-card docs/eval/fused-validation-footage/proposed-fusion.json --record-fusion-card test
+	$(BIN)/sunlit eval estimator --method fused --data $(TEST_DATA) --paths $(FUSION_PATHS) --out docs/eval/fused-test-$(TEST_SEED) --fusion-card docs/eval/fused-validation-footage/proposed-fusion.json --record-fusion-card test

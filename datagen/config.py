@@ -21,8 +21,10 @@ MAX_PANORAMA_WIDTH = 16384  # an equirectangular render is W x W/2
 @dataclass(frozen=True)
 class SceneConfig:
     # mixed: 30 % primitive, 70 % realistic. varied: streets, rural roads, plazas, parking lots, forest edges
-    # and primitives (scenes.VARIED_KINDS), never park, which the validation and test recipes keep for themselves.
-    kind: Literal["primitive", "realistic", "park", "rural", "plaza", "lot", "forest_edge", "mixed", "varied"] = "primitive"
+    # and primitives (scenes.VARIED_KINDS), never park or village, which the validation and test recipes keep
+    # for themselves.
+    kind: Literal["primitive", "realistic", "park", "village", "rural", "plaza", "lot", "forest_edge", "mixed",
+                  "varied"] = "primitive"
     objects: tuple[int, int] = (4, 10)  # primitives per scene (primitive kind)
     texture_probability: float = 0.6  # chance that a material is a procedural texture, not a flat colour
     albedo_value: Range = (0.05, 0.85)  # range of albedo brightness (HSV value)

@@ -1,9 +1,11 @@
 """Pure scene descriptions for datagen: geometry from trimesh, materials as small specs, no bpy.
 
-Three kinds: ``primitive`` (cubes, spheres, cylinders, cones, tori on a ground plane), ``realistic`` (a street
+Families: ``primitive`` (cubes, spheres, cylinders, cones, tori on a ground plane), ``realistic`` (a street
 with sidewalks, buildings with window grids and roofs, poles, fences, parked cars, trees and bushes on uneven
-terrain) and ``park`` (open lawn with paths, scattered trees, bushes and benches, a tree line and hills on a
-distant horizon; the project keeps it out of training as its held-out scene family). Every sampler takes an
+terrain), ``rural``, ``plaza``, ``lot`` and ``forest_edge`` (the training mix, ``varied``), and two that the
+project keeps out of training as held-out families: ``park`` (open lawn with paths, scattered trees, bushes and
+benches, a tree line and hills on a distant horizon) and ``village`` (a narrow lane between terraced houses,
+most of the sky cut off by the eaves). Every sampler takes an
 explicit ``numpy.random.Generator``.
 
 Geometry and materials are sampled separately, so a triplet's "same shading" image keeps the geometry,
@@ -595,9 +597,63 @@ def forest_edge_scene(rng: np.random.Generator, user_meshes: list[Path] = (), n_
     return Scene("forest_edge", objs, focus=(0.0, 0.0, 1.5), street_half_width=6.0)
 
 
-# scene.kind "varied" (the training mix): every family but park, which validation and test keep to themselves
+def village_scene(rng: np.random.Generator, user_meshes: list[Path] = (), n_user=(0, 2)) -> Scene:
+    """A village lane: a narrow cobbled street 4 to 7 m wide between terraced houses of two or three storeys
+    with gable roofs, garden walls with trees behind them in the gaps, a few lamp posts and bollards, now and
+    then a church tower at the lane's end or a parked car, and fields and hills beyond the roofs. Most of the
+    sky is cut off by the eaves: the strip overhead and down the lane is what a camera sees of it. The
+    project keeps it out of training, with ``park``, as a held-out family for walks."""
+    half = float(rng.uniform(2.0, 3.5))
+    length = 120.0
+    terrain, height = _open_terrain(rng, flat_radius=0.0, corridor=half + 30.0)
+    objs: list[SceneObject] = [terrain, SceneObject("lane", "sidewalk", *_box(2 * half, length, 0.03, z0=-0.01))]
+    for side in (-1, 1):
+        y = -length / 2 + float(rng.uniform(0, 4))
+        b = 0
+        while y < length / 2 - 4:
+            width = float(rng.uniform(5, 10))
+            depth = float(rng.uniform(7, 11))
+            setback = float(rng.uniform(0, 1.5))
+            cx = side * (half + setback + depth / 2)
+            if rng.random() < 0.18:  # a garden: a wall along the lane and a tree or bush behind it
+                objs.append(SceneObject(f"wall_{side}_{b}", "fence",
+                                        *_box(0.4, width, float(rng.uniform(0.9, 2.0)), cx=side * (half + 0.3),
+                                              cy=y + width / 2)))
+                if rng.random() < 0.7:
+                    objs += _tree(rng, f"garden_{side}_{b}", side * (half + float(rng.uniform(2.5, 5.0))),
+                                  y + width / 2)
+                else:
+                    objs.append(_bush(rng, f"garden_{side}_{b}", side * (half + 1.8), y + width / 2))
+            else:  # a house, gable roof mostly (below 14 m, _building gives one 60 % of the time)
+                storeys = int(rng.choice([2, 2, 3]))
+                objs += _building(rng, f"house_{side}_{b}", cx, y + width / 2, width, depth,
+                                  storeys * float(rng.uniform(2.6, 3.1)), side)
+            y += width + (float(rng.uniform(0.5, 3.0)) if rng.random() < 0.2 else 0.0)
+            b += 1
+        for k, py in enumerate(np.arange(-length / 2 + rng.uniform(0, 20), length / 2, rng.uniform(18, 35))):
+            ph = float(rng.uniform(3.5, 5.0)) if rng.random() < 0.6 else float(rng.uniform(0.8, 1.1))  # lamp or bollard
+            pv, pf = _mesh(trimesh.creation.cylinder(radius=0.07 if ph > 2 else 0.12, height=ph, sections=10))
+            pv[:, 2] += ph / 2
+            objs.append(SceneObject(f"post_{side}_{k}", "pole", pv, pf, (side * (half - 0.3), float(py), 0.0)))
+        if rng.random() < 0.4:
+            objs += _car(rng, f"car_{side}", side * (half - 1.0), float(rng.uniform(-30, 30)), float(rng.choice([0, 180])))
+    if rng.random() < 0.5:  # a church tower closing the lane's view, with a pyramid roof
+        end = float(rng.choice([-1, 1])) * float(rng.uniform(45, 70))
+        tw, th = float(rng.uniform(4, 7)), float(rng.uniform(14, 24))
+        objs.append(SceneObject("tower", "building", *_box(tw, tw, th, cy=end)))
+        rv, rf = _mesh(trimesh.creation.cone(radius=tw * 0.75, height=float(rng.uniform(4, 9)), sections=4))
+        rv[:, 2] += th
+        objs.append(SceneObject("tower_roof", "roof", rv, rf, (0.0, end, 0.0), 45.0))
+    objs += _user_objects(rng, user_meshes, n_user, extent=half)
+    heading = float(rng.uniform(0, 360))
+    _turned(objs, -heading)
+    return Scene("village", objs, focus=(0.0, 0.0, 1.6), street_heading_deg=heading, street_half_width=half)
+
+
+# scene.kind "varied" (the training mix): every family but park and village, which validation and test keep
+# to themselves
 VARIED_KINDS = {"realistic": 0.3, "rural": 0.17, "plaza": 0.15, "lot": 0.15, "forest_edge": 0.13, "primitive": 0.1}
-_BUILDERS = {"park": park_scene, "rural": rural_scene, "plaza": plaza_scene, "lot": lot_scene,
+_BUILDERS = {"park": park_scene, "village": village_scene, "rural": rural_scene, "plaza": plaza_scene, "lot": lot_scene,
              "forest_edge": forest_edge_scene}
 
 
@@ -688,7 +744,7 @@ def _sample_camera(scene: Scene, rng: np.random.Generator, cam_cfg) -> CameraSpe
     hfov = float(rng.uniform(*cam_cfg.hfov_deg))
     roll = float(rng.uniform(*cam_cfg.roll_deg))
     lo, hi = cam_cfg.pitch_deg
-    if scene.kind in ("realistic", "rural") and scene.street_heading_deg is not None:
+    if scene.kind in ("realistic", "rural", "village") and scene.street_heading_deg is not None:
         along = float(rng.uniform(-25, 25))
         across = float(rng.uniform(-0.6, 0.6) * scene.street_half_width)
         sh = math.radians(scene.street_heading_deg)
@@ -730,10 +786,16 @@ def camera_path(scene: Scene, rng: np.random.Generator, cam_cfg, frames: int, ki
         turn = float(rng.uniform(-4, 4))
         x, y, z = start.location
         yaw = start.yaw_deg
+        lane = scene.kind == "village" and scene.street_heading_deg is not None
+        if lane:  # a walker keeps to the lane, whichever way the camera turns: down it the way it looks
+            h = scene.street_heading_deg
+            heading = h if abs((yaw - h + 180) % 360 - 180) <= 90 else h + 180
+            step = min(step, 1.5)
         for _ in range(frames):
             cams.append(CameraSpec((x, y, z), yaw % 360, start.pitch_deg + float(rng.uniform(-1, 1)), start.roll_deg, start.hfov_deg))
-            x += step * math.sin(math.radians(yaw))
-            y += step * math.cos(math.radians(yaw))
+            walk = heading if lane else yaw
+            x += step * math.sin(math.radians(walk))
+            y += step * math.cos(math.radians(walk))
             yaw += turn + float(rng.uniform(-1.5, 1.5))
     elif kind in ("pan", "continuous_pan"):
         wide = (60, 300) if kind == "pan" else (40, 100)
@@ -742,7 +804,7 @@ def camera_path(scene: Scene, rng: np.random.Generator, cam_cfg, frames: int, ki
             yaw = start.yaw_deg + sweep * k / max(frames - 1, 1)
             cams.append(CameraSpec(start.location, yaw % 360, start.pitch_deg + float(rng.uniform(-2, 2)), start.roll_deg, start.hfov_deg))
     else:  # orbit around the focus (or a point ahead on the street)
-        if scene.kind in ("realistic", "rural", "plaza", "lot", "forest_edge"):
+        if scene.kind in ("realistic", "rural", "village", "plaza", "lot", "forest_edge"):
             fx, fy = start.location[0] + 8 * math.sin(math.radians(start.yaw_deg)), start.location[1] + 8 * math.cos(math.radians(start.yaw_deg))
         else:
             fx, fy = scene.focus[0], scene.focus[1]

@@ -49,6 +49,7 @@ def _one(s: Path, fs_model, e2e_model, seed: int, path: str | None = None) -> di
     cue_frames, R_f = cue_poses(fo)
     return {
         "name": s.name if path is None else f"{s.name}/{path}",
+        "folder": str(s.parent),
         "truth": truth,
         "R_f": R_f,  # R_fusion_from_world: the cues' suns are in the fusion frame
         "elevation": ev.elevation_deg,
@@ -426,6 +427,12 @@ def _report_lines(rows, split, per, summary_cues, fired, fb, errs, t) -> list[st
         for k, br in per.items():
             lines.append(f"  {k:<20} " + " ".join(
                 f"{br[g]['median']:>10.1f} ({br[g]['n']:>2d})" if br[g]["n"] else f"{'-':>16}" for g in cols))
+    folders = by_folder(rows, errs, fb)
+    if len(folders) > 1:
+        lines += ["", f"by footage folder (median / mean, degrees; the Brier score of {key}'s confidence):"]
+        for d, f in folders.items():
+            lines.append(f"  {d:<32} n {f['n']:>3d}  {key} {f['median']:5.1f} / {f['mean']:5.1f}  e2e "
+                         f"{f['e2e_median']:5.1f}  naive rule {f['naive_median']:5.1f}  Brier {f['brier']:.3f}")
     lines += ["", f"confidence of {key} (probability within 15 deg): Brier score, hit rate vs mean confidence, "
                   "answers with confidence >= 0.8 within 15 deg"]
     for g, c in fb["calibration"].items():
@@ -437,12 +444,28 @@ def _report_lines(rows, split, per, summary_cues, fired, fb, errs, t) -> list[st
     return lines
 
 
+def by_folder(rows, errs, fb) -> dict:
+    """The default's error and confidence per footage folder (a validation pool mixes scene families and
+    splits): n, median and mean error, the e2e network's and the naive rule's median, the Brier score."""
+    key = fb["key"]
+    out = {}
+    for d in dict.fromkeys(r.get("folder", "") for r in rows):
+        m = np.array([r.get("folder", "") == d for r in rows])
+        e = np.asarray(errs[key])[m]
+        out[Path(d).name or d] = {
+            "n": int(m.sum()), "median": float(np.median(e)), "mean": float(np.mean(e)),
+            "e2e_median": float(np.median(np.asarray(errs["e2e"])[m])),
+            "naive_median": float(np.median(np.asarray(errs["naive rule"])[m])),
+            "brier": calibration_figures(e, np.asarray(fb["confidence"])[m])["brier"]}
+    return out
+
+
 def _sequence_rows(rows, errs, fb) -> list[dict]:
     out = []
     for i, r in enumerate(rows):
         f = fb["results"][i]
         out.append({
-            "sequence": r["name"], "elevation_deg": r["elevation"], "static": r["static"],
+            "sequence": r["name"], "folder": r.get("folder"), "elevation_deg": r["elevation"], "static": r["static"],
             "sun_in_view": r["sun_in_view"], "path": r["path"],
             **{f"{k}_deg": float(v[i]) for k, v in errs.items() if len(v) == len(rows)},
             "confidence": float(f.confidence), "uncertain": bool(f.uncertain),
@@ -532,6 +555,7 @@ def evaluate_fused(
         "fired": {k: int(v.sum()) for k, v in fired.items()},
         "rank_correlation": fb["rank"],
         "confidence_calibration": fb["calibration"],
+        "by_folder": by_folder(rows, errs, fb),
         "uncertain": int(fb["uncertain"].sum()),
         "calibration": calibration,
         "fusion": {"network": fb["network"], "network_sigma_deg": fb["sigmas"], "sky_temperature": fb["temperature"]},

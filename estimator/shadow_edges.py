@@ -3,17 +3,17 @@
 Every strong edge of log luminance below the horizon (:func:`estimator.core.cast_shadows.edge_candidates`) is
 labelled from the render's shading and normal passes: a **shadow's boundary** where the shading steps across
 the edge as the image does (at least :data:`SHADING_SHARE` of the image's step, the same way) while the surface
-is the same on both sides (normals within :data:`SAME_SURFACE_COS`); anything else is not (an albedo edge: a
-kerb, a road's edge, a path through grass; an object's outline; a fold between faces). A small multilayer
+is the same on both sides (normals within :data:`SAME_SURFACE_COS`) and level (both normals' world up
+component at least :data:`LEVEL_UP`: the cue projects every edge onto the ground); anything else is not (an
+albedo edge: a kerb, a road's edge, a path through grass; an object's outline; a fold between faces; a
+shadow on a wall or a trunk). A small multilayer
 perceptron (scikit-learn) learns the label from the frame's pixels alone; its weights go into a JSON card that
 :func:`estimator.core.cast_shadows.shadow_probability` reads in pure numpy (the add-on ships it).
 
 The sequences are split by index: every :data:`HOLDOUT_EVERY`-th is held out, and the threshold and the
 figures of the card come from those (a validation split of the classifier's own, which chose the threshold, so
 its figures flatter it a little; the footage the fusion is validated and tested on is a scene family and a sky
-that these renders never use). Known limit of the labels: they do not require the surface to be level, so a
-few shadows' edges on walls and trunks count as positives (about 6 % of them), though the cue projects every
-edge onto the ground.
+that these renders never use).
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ from .core.morphology import box_mean3
 
 SHADING_SHARE = 0.5  # a shadow's edge: the shading's log step is at least this share of the image's
 SAME_SURFACE_COS = 0.97  # ... between two sides whose normals agree this well (one surface)
+LEVEL_UP = 0.9  # ... and point this nearly up in the world (the ground, not a wall or a trunk)
 HOLDOUT_EVERY = 6  # every 6th sequence is held out to choose the threshold and report
 HIDDEN = (32, 16)
 MAX_TRAIN = 200_000  # balanced training edges at most (half shadows), drawn at random
@@ -48,7 +49,8 @@ def _pool(a: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
 
 def frame_labels(frame_u8, hfov_deg, R, shading, normal) -> tuple[np.ndarray, np.ndarray]:
     """(features, label) of one frame's candidate edges (module docstring); ``shading`` and ``normal`` are the
-    render's passes at the frame's size."""
+    render's passes at the frame's size (the normals in camera coordinates, as datagen writes them; ``R``
+    turns them to the world)."""
     c = edge_candidates(frame_u8, hfov_deg, R)
     ok = ~np.isnan(c["psi"])
     if not ok.any():
@@ -60,10 +62,13 @@ def frame_labels(frame_u8, hfov_deg, R, shading, normal) -> tuple[np.ndarray, np
     n = normal[..., :3] / np.maximum(np.linalg.norm(normal[..., :3], axis=-1, keepdims=True), 1e-6)
     n_lit = bilinear(n, v + 2 * SIDE_PX * ny, u + 2 * SIDE_PX * nx)
     n_dark = bilinear(n, v - 2 * SIDE_PX * ny, u - 2 * SIDE_PX * nx)
-    same = np.sum(n_lit * n_dark, axis=-1) / np.maximum(
-        np.linalg.norm(n_lit, axis=-1) * np.linalg.norm(n_dark, axis=-1), 1e-6) > SAME_SURFACE_COS
+    norm = np.maximum(np.linalg.norm(n_lit, axis=-1) * np.linalg.norm(n_dark, axis=-1), 1e-6)
+    same = np.sum(n_lit * n_dark, axis=-1) / norm > SAME_SURFACE_COS
+    up = np.asarray(R, dtype=np.float64)[2]  # the world's z of a camera-frame vector
+    level = np.minimum(n_lit @ up / np.maximum(np.linalg.norm(n_lit, axis=-1), 1e-6),
+                       n_dark @ up / np.maximum(np.linalg.norm(n_dark, axis=-1), 1e-6)) > LEVEL_UP
     step_i = c["features"][ok, EDGE_FEATURES.index("step")]
-    label = same & (step_i > 0) & (step_s >= SHADING_SHARE * step_i)
+    label = same & level & (step_i > 0) & (step_s >= SHADING_SHARE * step_i)
     return c["features"][ok], label
 
 
@@ -131,7 +136,7 @@ def train_shadow_edges(data_dirs, out: Path, seed: int = 0, progress: bool = Tru
         "kind": "shadow-edge classifier", "features": list(EDGE_FEATURES), "mean": mean.tolist(),
         "scale": scale.tolist(),
         "layers": [{"W": W.tolist(), "b": b.tolist()} for W, b in zip(clf.coefs_, clf.intercepts_)],
-        "labels": {"shading_share": SHADING_SHARE, "same_surface_cos": SAME_SURFACE_COS},
+        "labels": {"shading_share": SHADING_SHARE, "same_surface_cos": SAME_SURFACE_COS, "level_up": LEVEL_UP},
     }
     p = shadow_probability(Xh, card)
     grid = [_scores(p, yh, t) for t in np.arange(0.3, 0.96, 0.05)]

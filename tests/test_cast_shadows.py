@@ -166,6 +166,18 @@ def test_the_labels_tell_a_shadow_from_a_painted_edge():
     assert rule[y].mean() > 0.5 and rule[~y].mean() > 0.5
 
 
+def test_the_labels_want_level_ground():
+    """The cue projects every edge onto the ground: the same shadow on a wall (normals level with the horizon)
+    is not labelled a shadow's edge."""
+    from estimator.shadow_edges import frame_labels
+
+    f, R, shading, normal = _ground_passes(0.0, 30.0, 120.0)
+    assert frame_labels(f, 60.0, R, shading, normal)[1].any()
+    wall = np.zeros_like(normal)
+    wall[...] = R.T @ np.array([1.0, 0.0, 0.0])
+    assert not frame_labels(f, 60.0, R, shading, wall)[1].any()
+
+
 def test_the_classifier_runs_as_scikit_learn_does():
     from sklearn.neural_network import MLPClassifier
 

@@ -125,6 +125,24 @@ def test_scene_sampling_is_deterministic_and_materials_resample_separately():
     assert sum(x.material != y.material for x, y in zip(m1.objects, m3.objects)) > len(m1.objects) * 0.9
 
 
+def test_village_walks_keep_to_the_lane():
+    """The held-out village: houses along a narrow lane, never in the training mix; a walk goes down the lane
+    whichever way the camera looks, so it never walks into a house."""
+    cfg = load_config(preset="realistic")
+    assert "village" not in scenes.VARIED_KINDS and "park" not in scenes.VARIED_KINDS
+    for seed in range(6):
+        rng = np.random.default_rng(seed)
+        s = scenes.build_scene("village", rng)
+        roles = s.summary()["roles"]
+        assert s.kind == "village" and roles["building"] >= 10 and roles["roof"] >= 5
+        _, path = scenes.camera_path(s, rng, cfg.camera, 8, kind="driving")
+        h = np.radians(s.street_heading_deg)
+        across = [abs(c.location[0] * np.cos(h) - c.location[1] * np.sin(h)) for c in path]
+        assert max(across) <= s.street_half_width  # still in the lane after 8 steps
+        moved = np.hypot(path[-1].location[0] - path[0].location[0], path[-1].location[1] - path[0].location[1])
+        assert moved > 4.0
+
+
 def test_primitive_scene_rests_on_ground():
     s = scenes.primitive_scene(np.random.default_rng(3), (6, 6))
     kinds = {o.name.split("_")[0] for o in s.objects[1:]}

@@ -107,6 +107,18 @@ def test_calibration_figures_score_a_confidence_that_lies_and_one_that_does_not(
     assert sure_and_wrong["brier"] == pytest.approx(0.9025) and sure_and_wrong["sure_within"] == 0.0
 
 
+def test_the_report_splits_a_validation_pool_by_folder():
+    from estimator.eval_fused import by_folder
+
+    rows = [{"folder": "data/val-pano"}] * 4 + [{"folder": "data/val-village"}] * 2
+    errs = {"fused (e2e)": np.array([1.0, 2.0, 3.0, 40.0, 50.0, 70.0]), "e2e": np.arange(6.0),
+            "naive rule": np.full(6, 90.0)}
+    out = by_folder(rows, errs, {"key": "fused (e2e)", "confidence": np.array([1, 1, 1, 0, 1, 0.5])})
+    assert list(out) == ["val-pano", "val-village"]
+    assert out["val-pano"]["n"] == 4 and out["val-pano"]["median"] == 2.5 and out["val-pano"]["brier"] == 0.0
+    assert out["val-village"]["e2e_median"] == 4.5 and out["val-village"]["brier"] == (1 + 0.25) / 2
+
+
 def test_camera_kinds_by_how_much_sky_the_footage_sweeps():
     from types import SimpleNamespace
 
