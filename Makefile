@@ -113,17 +113,18 @@ shadow-edges: $(STAMP)
 # The fusion's calibration and the release's test figures (docs/cues.md), on footage shaped like what users bring:
 # panoramas of the held-out park scene family under Blender's multiple-scattering sky, each cut into a
 # continuous pan with its poses, a locked-off plate without poses and eight random views (--paths), plus walks
-# rendered through the park; the camera responses are the training's.
+# rendered through the park and down the lanes of the held-out village family; the camera responses are the
+# training's.
 # Validation is the pool VAL_DATA (panoramas at SEED, 32 or 48 of them; walks at SEED + 500 for the former test
 # splits): 71000/72000 rendered for validation, walks down the held-out village lanes (73000), and the test
 # splits of earlier releases (82000, 84000, 86000, 88000), each scored once and spent, which then joined
-# validation. The test split adds village walks at TEST_SEED + 1000. About 10 + 8 minutes of rendering per 48 panoramas and
-# 16 walks on a fast day here, then the calibration on validation (every cue's width and outlier rate and the
-# confidence's map, per camera kind; 376 pieces take about 20 minutes) and the test split reported once. Both
-# evaluations write their report (with the recipes, seeds and counts of the footage) and propose the cards beside
-# it (proposed-*.json, with the difference from estimator/assets/ printed); validation also names the default
-# method by the rule in estimator/core/inference.py. Shipping is copying the proposals over estimator/assets/
-# and committing them.
+# validation. The test split adds village walks at TEST_SEED + 1000. About 10 + 8 minutes of rendering per 48
+# panoramas and 16 walks on a fast day here (a village walk takes 40-60 s), then the calibration on validation
+# (every cue's width and outlier rate and the confidence's map, per camera kind; its 720 pieces take about 25
+# minutes at 2 s each) and the test split reported once. Both evaluations write their report (with the recipes,
+# seeds and counts of the footage) and propose the cards beside it (proposed-*.json, with the difference from
+# estimator/assets/ printed); validation also names the default method by the rule in
+# estimator/core/inference.py. Shipping is copying the proposals over estimator/assets/ and committing them.
 # Test splits: seeds 80000+ and 81000+ are spent (81000+ was scored about seven times); 82000+, 84000+, 86000+ and
 # 88000+ (panoramas; walks at TEST_SEED + 500) were scored once each for issue #29; 92000+ (village walks 93000+)
 # is this release's; the next release takes TEST_SEED 94000.
@@ -140,7 +141,7 @@ TEST_DATA = $(DATA)/test-pano-$(TEST_SEED) $(DATA)/test-walks-$(TEST_SEED) $(DAT
 fusion: $(STAMP)
 	$(BIN)/sunlit render estimator/recipes/val-panoramas.yaml --out $(DATA)/val-pano --count 48 --seed 71000 --workers 2 --resume
 	$(BIN)/sunlit render estimator/recipes/val-walk-sequences.yaml --out $(DATA)/val-walks --count 16 --seed 72000 --workers 2 --resume
-	$(BIN)/sunlit render estimator/recipes/val-village-walks.yaml --out $(DATA)/val-village --count 24 --seed 73000 --workers 2 --resume
+	$(BIN)/sunlit render estimator/recipes/val-village-sequences.yaml --out $(DATA)/val-village --count 24 --seed 73000 --workers 2 --resume
 	for s in 82000 84000; do \
 	  $(BIN)/sunlit render estimator/recipes/val-panoramas.yaml --out $(DATA)/test-pano-$$s --count 32 --seed $$s --workers 2 --resume && \
 	  $(BIN)/sunlit render estimator/recipes/val-walk-sequences.yaml --out $(DATA)/test-walks-$$s --count 12 --seed $$(( s + 500 )) --workers 2 --resume \
@@ -149,7 +150,7 @@ fusion: $(STAMP)
 	  $(BIN)/sunlit render estimator/recipes/val-panoramas.yaml --out $(DATA)/test-pano-$$s --count 48 --seed $$s --workers 2 --resume && \
 	  $(BIN)/sunlit render estimator/recipes/val-walk-sequences.yaml --out $(DATA)/test-walks-$$s --count 16 --seed $$(( s + 500 )) --workers 2 --resume \
 	  || exit 1; done
-	$(BIN)/sunlit render estimator/recipes/val-village-walks.yaml --out $(DATA)/test-village-$$(( $(TEST_SEED) + 1000 )) --count 16 --seed $$(( $(TEST_SEED) + 1000 )) --workers 2 --resume
+	$(BIN)/sunlit render estimator/recipes/val-village-sequences.yaml --out $(DATA)/test-village-$$(( $(TEST_SEED) + 1000 )) --count 16 --seed $$(( $(TEST_SEED) + 1000 )) --workers 2 --resume
 	$(BIN)/sunlit render estimator/recipes/train-panoramas-v2.yaml --out $(SCENE_DATA) --count 80 --seed 5000 --workers 2 --resume
 	$(BIN)/sunlit eval estimator --method fused --data $(VAL_DATA) --paths $(FUSION_PATHS) --out docs/eval/fused-validation-footage --calibrate --record-fusion-card validation --scene-cue-data $(SCENE_DATA)
 	$(BIN)/sunlit eval estimator --method fused --data $(TEST_DATA) --paths $(FUSION_PATHS) --out docs/eval/fused-test-$(TEST_SEED) --fusion-card docs/eval/fused-validation-footage/proposed-fusion.json --record-fusion-card test
