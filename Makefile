@@ -127,17 +127,19 @@ shadow-edges: $(STAMP)
 # estimator/core/inference.py. Shipping is copying the proposals over estimator/assets/ and committing them.
 # Test splits: seeds 80000+ and 81000+ are spent (81000+ was scored about seven times); 82000+, 84000+, 86000+ and
 # 88000+ (panoramas; walks at TEST_SEED + 500) were scored once each for issue #29; 92000+ (village walks 93000+)
-# is this release's; the next release takes TEST_SEED 94000.
+# is this release's; the next release takes TEST_SEED 96000 (94000's village walks would be drawn from the seeds
+# 95000+ of the shadow-edge renders).
 # The cues read from the scene (the cast shadows) are calibrated on the training families' panoramas as well
 # (SCENE_DATA: the first 80 of the training recipe's seed 5000, cues only, no network), so that they are trusted
 # as they fare across scenes, not only in the park.
-TEST_SEED ?= 92000
+TEST_SEED ?= 96000
 SCENE_DATA := $(DATA)/scene-cue-pano
 FUSION_PATHS := pan,static,random
 VAL_DATA := $(DATA)/val-pano $(DATA)/val-walks $(DATA)/val-village $(DATA)/test-pano-82000 $(DATA)/test-walks-82000 \
 	$(DATA)/test-pano-84000 $(DATA)/test-walks-84000 $(DATA)/test-pano-86000 $(DATA)/test-walks-86000 \
 	$(DATA)/test-pano-88000 $(DATA)/test-walks-88000
-TEST_DATA = $(DATA)/test-pano-$(TEST_SEED) $(DATA)/test-walks-$(TEST_SEED) $(DATA)/test-village-$$(( $(TEST_SEED) + 1000 ))
+TEST_VILLAGE_SEED = $(shell echo $$(( $(TEST_SEED) + 1000 )))
+TEST_DATA = $(DATA)/test-pano-$(TEST_SEED) $(DATA)/test-walks-$(TEST_SEED) $(DATA)/test-village-$(TEST_VILLAGE_SEED)
 fusion: $(STAMP)
 	$(BIN)/sunlit render estimator/recipes/val-panoramas.yaml --out $(DATA)/val-pano --count 48 --seed 71000 --workers 2 --resume
 	$(BIN)/sunlit render estimator/recipes/val-walk-sequences.yaml --out $(DATA)/val-walks --count 16 --seed 72000 --workers 2 --resume
@@ -150,7 +152,7 @@ fusion: $(STAMP)
 	  $(BIN)/sunlit render estimator/recipes/val-panoramas.yaml --out $(DATA)/test-pano-$$s --count 48 --seed $$s --workers 2 --resume && \
 	  $(BIN)/sunlit render estimator/recipes/val-walk-sequences.yaml --out $(DATA)/test-walks-$$s --count 16 --seed $$(( s + 500 )) --workers 2 --resume \
 	  || exit 1; done
-	$(BIN)/sunlit render estimator/recipes/val-village-sequences.yaml --out $(DATA)/test-village-$$(( $(TEST_SEED) + 1000 )) --count 16 --seed $$(( $(TEST_SEED) + 1000 )) --workers 2 --resume
+	$(BIN)/sunlit render estimator/recipes/val-village-sequences.yaml --out $(DATA)/test-village-$(TEST_VILLAGE_SEED) --count 16 --seed $(TEST_VILLAGE_SEED) --workers 2 --resume
 	$(BIN)/sunlit render estimator/recipes/train-panoramas-v2.yaml --out $(SCENE_DATA) --count 80 --seed 5000 --workers 2 --resume
 	$(BIN)/sunlit eval estimator --method fused --data $(VAL_DATA) --paths $(FUSION_PATHS) --out docs/eval/fused-validation-footage --calibrate --record-fusion-card validation --scene-cue-data $(SCENE_DATA)
 	$(BIN)/sunlit eval estimator --method fused --data $(TEST_DATA) --paths $(FUSION_PATHS) --out docs/eval/fused-test-$(TEST_SEED) --fusion-card docs/eval/fused-validation-footage/proposed-fusion.json --record-fusion-card test

@@ -773,8 +773,10 @@ def _sample_camera(scene: Scene, rng: np.random.Generator, cam_cfg) -> CameraSpe
 
 
 def camera_path(scene: Scene, rng: np.random.Generator, cam_cfg, frames: int, kind: str = "random") -> tuple[str, list[CameraSpec]]:
-    """A camera path of ``frames`` poses: driving (forward with gentle turns), pan, orbit, or static (one
-    pose for every frame, as a locked-off camera)."""
+    """A camera path of ``frames`` poses: driving (forward with gentle turns; in a village lane the walker
+    keeps to the lane, down it the way the first frame looks), pan, orbit, or static (one pose for every frame,
+    as a locked-off camera). :func:`face_sun`, applied afterwards where a path must see the sun, turns the
+    views and not the positions: a lane walk may then look across the lane or back up it."""
     if kind == "random":
         kind = str(rng.choice(["driving", "pan", "orbit"], p=[0.45, 0.3, 0.25]))
     start = sample_camera(scene, rng, cam_cfg)
@@ -787,7 +789,7 @@ def camera_path(scene: Scene, rng: np.random.Generator, cam_cfg, frames: int, ki
         x, y, z = start.location
         yaw = start.yaw_deg
         lane = scene.kind == "village" and scene.street_heading_deg is not None
-        if lane:  # a walker keeps to the lane, whichever way the camera turns: down it the way it looks
+        if lane:  # a walker keeps to the lane, whichever way the camera turns: down it the way it first looks
             h = scene.street_heading_deg
             heading = h if abs((yaw - h + 180) % 360 - 180) <= 90 else h + 180
             step = min(step, 1.5)

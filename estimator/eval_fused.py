@@ -449,10 +449,12 @@ def by_folder(rows, errs, fb) -> dict:
     splits): n, median and mean error, the e2e network's and the naive rule's median, the Brier score."""
     key = fb["key"]
     out = {}
-    for d in dict.fromkeys(r.get("folder", "") for r in rows):
-        m = np.array([r.get("folder", "") == d for r in rows])
+    folders = list(dict.fromkeys(r.get("folder") or "(unknown)" for r in rows))
+    names = [Path(d).name or d for d in folders]
+    for d, name in zip(folders, names):
+        m = np.array([(r.get("folder") or "(unknown)") == d for r in rows])
         e = np.asarray(errs[key])[m]
-        out[Path(d).name or d] = {
+        out[name if names.count(name) == 1 else d] = {  # a folder's name, or its path where two names clash
             "n": int(m.sum()), "median": float(np.median(e)), "mean": float(np.mean(e)),
             "e2e_median": float(np.median(np.asarray(errs["e2e"])[m])),
             "naive_median": float(np.median(np.asarray(errs["naive rule"])[m])),

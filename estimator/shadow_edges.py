@@ -4,7 +4,7 @@ Every strong edge of log luminance below the horizon (:func:`estimator.core.cast
 labelled from the render's shading and normal passes: a **shadow's boundary** where the shading steps across
 the edge as the image does (at least :data:`SHADING_SHARE` of the image's step, the same way) while the surface
 is the same on both sides (normals within :data:`SAME_SURFACE_COS`) and level (both normals' world up
-component at least :data:`LEVEL_UP`: the cue projects every edge onto the ground); anything else is not (an
+component above :data:`LEVEL_UP`: the cue projects every edge onto the ground); anything else is not (an
 albedo edge: a kerb, a road's edge, a path through grass; an object's outline; a fold between faces; a
 shadow on a wall or a trunk). A small multilayer
 perceptron (scikit-learn) learns the label from the frame's pixels alone; its weights go into a JSON card that

@@ -117,6 +117,9 @@ def test_the_report_splits_a_validation_pool_by_folder():
     assert list(out) == ["val-pano", "val-village"]
     assert out["val-pano"]["n"] == 4 and out["val-pano"]["median"] == 2.5 and out["val-pano"]["brier"] == 0.0
     assert out["val-village"]["e2e_median"] == 4.5 and out["val-village"]["brier"] == (1 + 0.25) / 2
+    clash = by_folder([{"folder": "a/val-pano"}] * 4 + [{"folder": "b/val-pano"}] * 2, errs,
+                      {"key": "fused (e2e)", "confidence": np.ones(6)})
+    assert {k: v["n"] for k, v in clash.items()} == {"a/val-pano": 4, "b/val-pano": 2}
 
 
 def test_camera_kinds_by_how_much_sky_the_footage_sweeps():

@@ -1,6 +1,7 @@
 # Walks down the held-out village family (a narrow lane between terraced houses, most of the sky cut off by
 # the eaves) under Blender's physically based MULTIPLE_SCATTERING sky: eight frames forward with gentle turns,
-# the sun in frame in at most a third. Neither family of the validation (park, village) is ever trained on.
+# a third turned to have the sun inside the frame (sun_in_view: inside the field of view, where a roof may
+# still hide it; such a walk may look across the lane or back up it). Neither family of the validation (park, village) is ever trained on.
 # Validation seeds 73000+; test walks: 93000+ (scored once for the release that introduced the family).
 scene: {kind: village}
 sky: {model: multiple_scattering, turbidity: [2.0, 8.0], cloud_probability: 0.5, cloud_coverage: [0.1, 0.7]}
