@@ -595,7 +595,8 @@ def proposed_fusion_card(card: dict, split: str, report: dict, key: str) -> dict
     else:  # a test split is scored once: shipping these figures spends it
         src = (report.get("provenance") or {}).get("data") or [{}]
         card["test_split"] = {"recipe": src[0].get("recipe"), "seed": src[0].get("seed"),
-                              "count": src[0].get("count"), "status": "spent", "scored": report.get("evaluated")}
+                              "count": src[0].get("count"), "status": "spent", "scored": report.get("evaluated"),
+                              "folders": [{k: d.get(k) for k in ("path", "recipe", "seed", "count")} for d in src]}
     return card
 
 

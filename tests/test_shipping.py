@@ -102,6 +102,7 @@ def test_recording_proposes_cards_beside_the_report_and_leaves_the_shipped_ones(
     proposed_test = json.loads((out / "proposed-fusion.json").read_text())
     assert proposed_test["default_method"] == "fused"  # the test split chooses nothing
     assert proposed_test["test_split"]["seed"] == 70000 and proposed_test["test_split"]["status"] == "spent"
+    assert [f["seed"] for f in proposed_test["test_split"]["folders"]] == [70000]  # every folder scored is spent
     assert any("test_figures" in line for line in test_lines)
 
 
