@@ -60,13 +60,12 @@ def frame_labels(frame_u8, hfov_deg, R, shading, normal) -> tuple[np.ndarray, np
     log_s = box_mean3(np.log(np.maximum(shading[..., :3] @ np.array([0.2126, 0.7152, 0.0722]), 1e-4)))
     step_s = bilinear(log_s, v + SIDE_PX * ny, u + SIDE_PX * nx) - bilinear(log_s, v - SIDE_PX * ny, u - SIDE_PX * nx)
     n = normal[..., :3] / np.maximum(np.linalg.norm(normal[..., :3], axis=-1, keepdims=True), 1e-6)
-    n_lit = bilinear(n, v + 2 * SIDE_PX * ny, u + 2 * SIDE_PX * nx)
-    n_dark = bilinear(n, v - 2 * SIDE_PX * ny, u - 2 * SIDE_PX * nx)
-    norm = np.maximum(np.linalg.norm(n_lit, axis=-1) * np.linalg.norm(n_dark, axis=-1), 1e-6)
-    same = np.sum(n_lit * n_dark, axis=-1) / norm > SAME_SURFACE_COS
+    # the two sides' normals, unit again after the interpolation (a sky pixel's zero normal stays zero)
+    n_lit, n_dark = (a / np.maximum(np.linalg.norm(a, axis=-1, keepdims=True), 1e-6) for a in (
+        bilinear(n, v + 2 * SIDE_PX * ny, u + 2 * SIDE_PX * nx), bilinear(n, v - 2 * SIDE_PX * ny, u - 2 * SIDE_PX * nx)))
+    same = np.sum(n_lit * n_dark, axis=-1) > SAME_SURFACE_COS
     up = np.asarray(R, dtype=np.float64)[2]  # the world's z of a camera-frame vector
-    level = np.minimum(n_lit @ up / np.maximum(np.linalg.norm(n_lit, axis=-1), 1e-6),
-                       n_dark @ up / np.maximum(np.linalg.norm(n_dark, axis=-1), 1e-6)) > LEVEL_UP
+    level = np.minimum(n_lit @ up, n_dark @ up) > LEVEL_UP
     step_i = c["features"][ok, EDGE_FEATURES.index("step")]
     label = same & level & (step_i > 0) & (step_s >= SHADING_SHARE * step_i)
     return c["features"][ok], label

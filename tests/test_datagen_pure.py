@@ -139,8 +139,10 @@ def test_village_walks_keep_to_the_lane():
         h = np.radians(s.street_heading_deg)
         across = [abs(c.location[0] * np.cos(h) - c.location[1] * np.sin(h)) for c in path]
         assert max(across) <= s.street_half_width  # still in the lane after 8 steps
-        moved = np.hypot(path[-1].location[0] - path[0].location[0], path[-1].location[1] - path[0].location[1])
-        assert moved > 4.0
+        dx, dy = path[-1].location[0] - path[0].location[0], path[-1].location[1] - path[0].location[1]
+        assert np.hypot(dx, dy) > 4.0
+        walked = np.degrees(np.arctan2(dx, dy))  # down the lane the way the first frame looks, not back up it
+        assert abs((walked - path[0].yaw_deg + 180) % 360 - 180) < 90
 
 
 def test_primitive_scene_rests_on_ground():
