@@ -272,7 +272,7 @@ class Renderer:
 
     def _render_sequence(self, stage: Path, work: Path, seed: int, index: int) -> list:
         from .lighting import sample_lighting
-        from .scenes import camera_path, face_sun
+        from .scenes import aim_at_sun, camera_path, scene_triangles, sun_visible
 
         g_geo, g_mat1, _, g_l1, _, g_cam, g_pipe, _ = sample_rngs(seed, index)
         c = self.cfg
@@ -282,15 +282,20 @@ class Renderer:
             path = "static" if g_cam.random() < 0.35 else "random"
         path_kind, cams = camera_path(desc, g_cam, c.camera, c.output.frames, path)
         light = sample_lighting(c, g_l1)
-        sun_in_view = c.camera.sun_in_view_probability > 0 and g_cam.random() < c.camera.sun_in_view_probability
-        if sun_in_view:
-            cams = face_sun(cams, light.elevation_deg, light.azimuth_deg, g_cam)
+        aimed = c.camera.sun_in_view_probability > 0 and g_cam.random() < c.camera.sun_in_view_probability
+        if aimed:
+            cams, aimed = aim_at_sun(desc, cams, path_kind, light.elevation_deg, light.azimuth_deg, g_cam,
+                                     c.camera.clearance_m)
+        # in view: inside a frame and not hidden by the scene (a roof, a tree, a hill), on any frame
+        visible = sun_visible(cams, light.sun_world, c.image.width / c.image.height, scene_triangles(desc))
+        sun_in_view = any(visible)
         # only the camera moves between frames: Cycles keeps the synced scene (same pixels, no per-frame sync)
         scene = self._new_scene(c.image.width, c.image.height, True, c.image.denoise, persistent=True)
         self.bs.build_objects(scene, desc)
         cam_obj = self.bs.add_camera(scene, cams[0].R_world_from_camera, cams[0].location, cams[0].hfov_deg)
         light = self._apply_lighting(scene, light, work)
-        base = {**self._base_meta(seed, index, desc), "path": path_kind, "sun_in_view": bool(sun_in_view)}
+        base = {**self._base_meta(seed, index, desc), "path": path_kind, "sun_in_view": bool(sun_in_view),
+                "sun_aimed": bool(aimed)}
         frames, timings = [], []
         shot = None
         if c.pipeline.per_sequence:
@@ -303,10 +308,11 @@ class Renderer:
             timings.append(passes["__timing__"])
             fname = f"frame_{k:02d}"
             self._write_view(stage / fname, passes, cam, light, {**base, "frame": k}, g_pipe, pipeline_params=shot)
-            frames.append({"image": f"{fname}/image.png", "R_world_from_camera": cam.R_world_from_camera.tolist()})
+            frames.append({"image": f"{fname}/image.png", "R_world_from_camera": cam.R_world_from_camera.tolist(),
+                           "sun_visible": visible[k]})
         _write_json(stage / "poses.json", {"hfov_deg": cams[0].hfov_deg, "frames": frames,
                                            "sun_world": [float(x) for x in light.sun_world], "path": path_kind,
-                                           "sun_in_view": bool(sun_in_view)})
+                                           "sun_in_view": bool(sun_in_view), "sun_aimed": bool(aimed)})
         return timings
 
     def _render_panorama(self, stage: Path, work: Path, seed: int, index: int) -> list:

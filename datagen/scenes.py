@@ -703,21 +703,42 @@ class CameraSpec:
 _FLOOR_ROLES = ("ground", "terrain", "road")
 
 
+def _lane(scene: Scene) -> tuple[np.ndarray, np.ndarray] | None:
+    """A village lane's unit vectors (forward along the lane, right across it) in world xy; None elsewhere."""
+    if scene.kind != "village" or scene.street_heading_deg is None:
+        return None
+    h = math.radians(scene.street_heading_deg)
+    return np.array([math.sin(h), math.cos(h)]), np.array([math.cos(h), -math.sin(h)])
+
+
+def to_clearance_frame(scene: Scene, xy) -> np.ndarray:
+    """World xy (..., 2) in the frame :func:`obstacle_boxes` draws its boxes in: a village lane's own
+    (across, along), where its houses line up with the axes, and the world's x, y elsewhere."""
+    xy = np.asarray(xy, dtype=np.float64)[..., :2]
+    lane = _lane(scene)
+    if lane is None:
+        return xy
+    fwd, right = lane
+    return np.stack([xy @ right, xy @ fwd], axis=-1)
+
+
 def obstacle_boxes(scene: Scene) -> np.ndarray:
-    """(N, 4) xy bounds (x0, y0, x1, y1) of everything a camera must not stand in or against: objects more
-    than 0.25 m tall, not the ground, terrain or road."""
+    """(N, 4) bounds (x0, y0, x1, y1), in :func:`to_clearance_frame`'s frame, of everything a camera must not
+    stand in or against: objects more than 0.25 m tall, not the ground, terrain or road. In a village the boxes
+    are drawn in the lane's frame, so that a house beside a lane that runs diagonally does not cover the lane."""
     boxes = []
     for o in scene.objects:
         if o.role in _FLOOR_ROLES:
             continue
         v = o.world_vertices()
         if np.ptp(v[:, 2]) > 0.25:
-            boxes.append((*v[:, :2].min(axis=0), *v[:, :2].max(axis=0)))
+            f = to_clearance_frame(scene, v[:, :2])
+            boxes.append((*f.min(axis=0), *f.max(axis=0)))
     return np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
 
 
 def is_clear(xy, boxes: np.ndarray, clearance: float) -> bool:
-    """True when ``xy`` lies at least ``clearance`` metres outside every box."""
+    """True when ``xy`` (in the boxes' frame) lies at least ``clearance`` metres outside every box."""
     x, y = float(xy[0]), float(xy[1])
     inside = ((boxes[:, 0] - clearance < x) & (x < boxes[:, 2] + clearance)
               & (boxes[:, 1] - clearance < y) & (y < boxes[:, 3] + clearance))
@@ -734,7 +755,7 @@ def sample_camera(scene: Scene, rng: np.random.Generator, cam_cfg) -> CameraSpec
     boxes = obstacle_boxes(scene)
     for _ in range(100):
         cam = _sample_camera(scene, rng, cam_cfg)
-        if is_clear(cam.location, boxes, clearance):
+        if is_clear(to_clearance_frame(scene, cam.location[:2]), boxes, clearance):
             break
     return cam
 
@@ -774,9 +795,8 @@ def _sample_camera(scene: Scene, rng: np.random.Generator, cam_cfg) -> CameraSpe
 
 def camera_path(scene: Scene, rng: np.random.Generator, cam_cfg, frames: int, kind: str = "random") -> tuple[str, list[CameraSpec]]:
     """A camera path of ``frames`` poses: driving (forward with gentle turns; in a village lane the walker
-    keeps to the lane, down it the way the first frame looks), pan, orbit, or static (one pose for every frame,
-    as a locked-off camera). :func:`face_sun`, applied afterwards where a path must see the sun, turns the
-    views and not the positions: a lane walk may then look across the lane or back up it."""
+    keeps to the lane, see :func:`lay_lane_walk`), pan, orbit, or static (one pose for every frame, as a
+    locked-off camera). Where a path must see the sun, :func:`aim_at_sun` turns it afterwards."""
     if kind == "random":
         kind = str(rng.choice(["driving", "pan", "orbit"], p=[0.45, 0.3, 0.25]))
     start = sample_camera(scene, rng, cam_cfg)
@@ -788,17 +808,16 @@ def camera_path(scene: Scene, rng: np.random.Generator, cam_cfg, frames: int, ki
         turn = float(rng.uniform(-4, 4))
         x, y, z = start.location
         yaw = start.yaw_deg
-        lane = scene.kind == "village" and scene.street_heading_deg is not None
-        if lane:  # a walker keeps to the lane, whichever way the camera turns: down it the way it first looks
-            h = scene.street_heading_deg
-            heading = h if abs((yaw - h + 180) % 360 - 180) <= 90 else h + 180
+        lane = _lane(scene) is not None
+        if lane:
             step = min(step, 1.5)
         for _ in range(frames):
             cams.append(CameraSpec((x, y, z), yaw % 360, start.pitch_deg + float(rng.uniform(-1, 1)), start.roll_deg, start.hfov_deg))
-            walk = heading if lane else yaw
-            x += step * math.sin(math.radians(walk))
-            y += step * math.cos(math.radians(walk))
+            x += step * math.sin(math.radians(yaw))
+            y += step * math.cos(math.radians(yaw))
             yaw += turn + float(rng.uniform(-1.5, 1.5))
+        if lane:
+            cams = lay_lane_walk(scene, cams, step, float(getattr(cam_cfg, "clearance_m", 0.0)))
     elif kind in ("pan", "continuous_pan"):
         wide = (60, 300) if kind == "pan" else (40, 100)
         sweep = float(rng.uniform(*wide)) * float(rng.choice([-1, 1]))
@@ -819,6 +838,95 @@ def camera_path(scene: Scene, rng: np.random.Generator, cam_cfg, frames: int, ki
             yaw = math.degrees(math.atan2(fx - x, fy - y)) % 360
             cams.append(CameraSpec((x, y, start.location[2]), yaw, start.pitch_deg, start.roll_deg, start.hfov_deg))
     return kind, cams
+
+
+# a lane walk turned to the sun looks at most this far off the lane at its middle frame: a walker films down
+# the lane, not across it into a facade
+LANE_SUN_DEG = 50.0
+
+
+def lane_heading_deg(scene: Scene, yaw_deg: float) -> float:
+    """The village lane's direction (one of its two headings) nearest to a view's heading."""
+    h = float(scene.street_heading_deg)
+    return h % 360 if abs((yaw_deg - h + 180) % 360 - 180) <= 90 else (h + 180) % 360
+
+
+def lay_lane_walk(scene: Scene, cams: list[CameraSpec], step: float, clearance: float = 0.0) -> list[CameraSpec]:
+    """A village walk's positions, its views kept: from the first pose, ``step`` metres a frame down the lane
+    the way the middle frame looks. Where ``clearance`` > 0 the whole walk is moved across the lane, as little
+    as it takes (in 0.1 m steps), until every pose stands that far from everything, a parked car included; a
+    lane where cars stand on both sides, too close for that, has each pose moved on its own instead (the walker
+    weaves between them); a pose that cannot be cleared at all stays on the line."""
+    fwd, right = _lane(scene)
+    heading = math.radians(lane_heading_deg(scene, cams[len(cams) // 2].yaw_deg))
+    way = np.array([math.sin(heading), math.cos(heading)])
+    xy0 = np.asarray(cams[0].location[:2], dtype=np.float64)
+    xy = xy0[None] + step * np.arange(len(cams))[:, None] * way[None]
+    if clearance > 0:
+        boxes = obstacle_boxes(scene)
+        limit = scene.street_half_width - clearance
+        shifts = [float(s) for s in sorted(np.arange(-2 * limit, 2 * limit + 1e-9, 0.1), key=abs)]
+
+        def clear(p, s):
+            return abs(float(p @ right) + s) <= limit and is_clear(to_clearance_frame(scene, p + s * right), boxes,
+                                                                   clearance)
+
+        whole = next((s for s in shifts if all(clear(p, s) for p in xy)), None)
+        if whole is not None:
+            xy = xy + whole * right[None]
+        else:
+            xy = np.array([p + next((s for s in shifts if clear(p, s)), 0.0) * right for p in xy])
+    return [replace(c, location=(float(p[0]), float(p[1]), c.location[2])) for c, p in zip(cams, xy)]
+
+
+def aim_at_sun(scene: Scene, cams: list[CameraSpec], path_kind: str, sun_elevation_deg: float,
+               sun_azimuth_deg: float, rng: np.random.Generator, clearance: float = 0.0
+               ) -> tuple[list[CameraSpec], bool]:
+    """A path turned by :func:`face_sun` to have the sun in view, and whether it was turned. A village lane
+    walk is turned only where the sun stands within :data:`LANE_SUN_DEG` of the lane's direction (it is then
+    laid again down the lane the way it now looks, by :func:`lay_lane_walk`); otherwise it is left as drawn,
+    since no one walking down that lane films the sun. The random draws are the same either way."""
+    turned = face_sun(cams, sun_elevation_deg, sun_azimuth_deg, rng)
+    if path_kind != "driving" or _lane(scene) is None:
+        return turned, True
+    mid = turned[len(turned) // 2]
+    if abs((mid.yaw_deg - lane_heading_deg(scene, mid.yaw_deg) + 180) % 360 - 180) > LANE_SUN_DEG:
+        return cams, False
+    step = float(np.hypot(*(np.asarray(cams[1].location[:2]) - cams[0].location[:2]))) if len(cams) > 1 else 0.0
+    return lay_lane_walk(scene, turned, step, clearance), True
+
+
+def scene_triangles(scene: Scene) -> np.ndarray:
+    """(N, 3, 3) world-frame triangles of every object in the scene."""
+    return np.concatenate([o.world_vertices()[np.asarray(o.faces)] for o in scene.objects if len(o.faces)], axis=0)
+
+
+def ray_blocked(origin, direction, triangles: np.ndarray, t_min: float = 1e-3) -> bool:
+    """Whether the ray from ``origin`` along ``direction`` meets any triangle beyond ``t_min`` (Moller and
+    Trumbore's test, on every triangle at once)."""
+    o = np.asarray(origin, dtype=np.float64)
+    d = np.asarray(direction, dtype=np.float64)
+    v0, e1, e2 = triangles[:, 0], triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0]
+    p = np.cross(d, e2)
+    det = np.einsum("ij,ij->i", e1, p)
+    ok = np.abs(det) > 1e-12
+    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+    s = o - v0
+    u = np.einsum("ij,ij->i", s, p) * inv
+    q = np.cross(s, e1)
+    v = (q @ d) * inv
+    t = np.einsum("ij,ij->i", e2, q) * inv
+    return bool(np.any(ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > t_min)))
+
+
+def sun_visible(cams: list[CameraSpec], sun_world, aspect: float, triangles: np.ndarray) -> list[bool]:
+    """Per pose, whether the sun's centre falls inside the frame and nothing in the scene (a roof, a tree, a
+    hill) stands between the camera and it."""
+    from estimator.panoseq import sun_in_frame
+
+    sun = np.asarray(sun_world, dtype=np.float64)
+    return [bool(sun_in_frame(c.R_world_from_camera, sun, c.hfov_deg, aspect)
+                 and not ray_blocked(c.location, sun, triangles)) for c in cams]
 
 
 def face_sun(cams: list[CameraSpec], sun_elevation_deg: float, sun_azimuth_deg: float, rng: np.random.Generator,

@@ -127,22 +127,55 @@ def test_scene_sampling_is_deterministic_and_materials_resample_separately():
 
 def test_village_walks_keep_to_the_lane():
     """The held-out village: houses along a narrow lane, never in the training mix; a walk goes down the lane
-    whichever way the camera looks, so it never walks into a house."""
-    cfg = load_config(preset="realistic")
+    the way it looks, clear of every house, post and parked car at every pose (in the lane's own frame), and a
+    walk turned to the sun is laid again down the lane, or left as drawn where the sun stands across it."""
+    cfg = load_config(Path(__file__).resolve().parents[1] / "estimator/recipes/val-village-sequences.yaml")
+    clearance = cfg.camera.clearance_m
+    assert clearance > 0
     assert "village" not in scenes.VARIED_KINDS and "park" not in scenes.VARIED_KINDS
-    for seed in range(6):
+    turned = kept = 0
+    for seed in range(16):
         rng = np.random.default_rng(seed)
         s = scenes.build_scene("village", rng)
         roles = s.summary()["roles"]
         assert s.kind == "village" and roles["building"] >= 10 and roles["roof"] >= 5
-        _, path = scenes.camera_path(s, rng, cfg.camera, 8, kind="driving")
-        h = np.radians(s.street_heading_deg)
-        across = [abs(c.location[0] * np.cos(h) - c.location[1] * np.sin(h)) for c in path]
-        assert max(across) <= s.street_half_width  # still in the lane after 8 steps
-        dx, dy = path[-1].location[0] - path[0].location[0], path[-1].location[1] - path[0].location[1]
-        assert np.hypot(dx, dy) > 4.0
-        walked = np.degrees(np.arctan2(dx, dy))  # down the lane the way the first frame looks, not back up it
-        assert abs((walked - path[0].yaw_deg + 180) % 360 - 180) < 90
+        _, drawn = scenes.camera_path(s, rng, cfg.camera, 8, kind="driving")
+        sun_az = float(rng.uniform(0, 360))
+        path, aimed = scenes.aim_at_sun(s, drawn, "driving", 20.0, sun_az, rng, clearance)
+        boxes = scenes.obstacle_boxes(s)
+        for p in (drawn, path):
+            lane = scenes.to_clearance_frame(s, np.array([c.location[:2] for c in p]))
+            assert np.abs(lane[:, 0]).max() <= s.street_half_width  # still in the lane after 8 steps
+            assert all(scenes.is_clear(xy, boxes, clearance - 1e-6) for xy in lane)
+            dx, dy = p[-1].location[0] - p[0].location[0], p[-1].location[1] - p[0].location[1]
+            assert np.hypot(dx, dy) > 4.0
+            walked = np.degrees(np.arctan2(dx, dy))  # down the lane the way the middle frame looks
+            assert abs((walked - p[4].yaw_deg + 180) % 360 - 180) < 90
+        off = abs((path[4].yaw_deg - scenes.lane_heading_deg(s, path[4].yaw_deg) + 180) % 360 - 180)
+        if aimed:
+            turned += 1
+            assert off <= scenes.LANE_SUN_DEG
+            assert abs((path[4].yaw_deg - sun_az + 180) % 360 - 180) <= path[4].hfov_deg / 3 + 1e-6
+        else:
+            kept += 1
+            assert path == drawn
+    assert turned and kept
+
+
+def test_sun_visible_sees_roofs_and_frames():
+    """In view means inside the frame and not hidden by the scene: a wall between the camera and a low sun
+    hides it, the same sun over a lower wall or behind the camera does not count as hidden or in view."""
+    wall = scenes.SceneObject("wall", "building", *scenes._box(10.0, 0.5, 6.0, cy=5.0))
+    tris = scenes.scene_triangles(scenes.Scene("village", [wall]))
+    assert tris.shape[1:] == (3, 3)
+    sun = np.array([0.0, np.cos(np.radians(20)), np.sin(np.radians(20))])  # due north, 20 deg up
+    ahead = scenes.CameraSpec((0.0, 0.0, 1.6), 0.0, 15.0, 0.0, 70.0)
+    behind = scenes.CameraSpec((0.0, 0.0, 1.6), 180.0, 15.0, 0.0, 70.0)
+    assert scenes.ray_blocked(ahead.location, sun, tris)
+    assert scenes.sun_visible([ahead, behind], sun, 4 / 3, tris) == [False, False]
+    low = scenes.scene_triangles(scenes.Scene("village", [scenes.SceneObject("w", "fence", *scenes._box(10.0, 0.5, 1.0, cy=5.0))]))
+    assert not scenes.ray_blocked(ahead.location, sun, low)
+    assert scenes.sun_visible([ahead, behind], sun, 4 / 3, low) == [True, False]
 
 
 def test_primitive_scene_rests_on_ground():
