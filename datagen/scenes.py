@@ -883,16 +883,20 @@ def aim_at_sun(scene: Scene, cams: list[CameraSpec], path_kind: str, sun_elevati
                sun_azimuth_deg: float, rng: np.random.Generator, clearance: float = 0.0
                ) -> tuple[list[CameraSpec], bool]:
     """A path turned by :func:`face_sun` to have the sun in view, and whether it was turned. A village lane
-    walk is turned only where the sun stands within :data:`LANE_SUN_DEG` of the lane's direction (it is then
+    walk is turned only where its view of the sun stays within :data:`LANE_SUN_DEG` of the lane's direction (it is then
     laid again down the lane the way it now looks, by :func:`lay_lane_walk`); otherwise it is left as drawn,
-    since no one walking down that lane films the sun. The random draws are the same either way."""
+    since no one walking down that lane films the sun. "Within": the middle frame, turned to the sun (its
+    azimuth within a third of the field of view), looks at most that far off the lane. The random draws are
+    the same either way."""
     turned = face_sun(cams, sun_elevation_deg, sun_azimuth_deg, rng)
     if path_kind != "driving" or _lane(scene) is None:
         return turned, True
     mid = turned[len(turned) // 2]
     if abs((mid.yaw_deg - lane_heading_deg(scene, mid.yaw_deg) + 180) % 360 - 180) > LANE_SUN_DEG:
         return cams, False
-    step = float(np.hypot(*(np.asarray(cams[1].location[:2]) - cams[0].location[:2]))) if len(cams) > 1 else 0.0
+    # the step down the lane (a walk that weaved round a car has sideways offsets too)
+    fwd, _ = _lane(scene)
+    step = abs(float((np.asarray(cams[1].location[:2]) - cams[0].location[:2]) @ fwd)) if len(cams) > 1 else 0.0
     return lay_lane_walk(scene, turned, step, clearance), True
 
 

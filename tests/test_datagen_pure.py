@@ -176,6 +176,31 @@ def test_sun_visible_sees_roofs_and_frames():
     low = scenes.scene_triangles(scenes.Scene("village", [scenes.SceneObject("w", "fence", *scenes._box(10.0, 0.5, 1.0, cy=5.0))]))
     assert not scenes.ray_blocked(ahead.location, sun, low)
     assert scenes.sun_visible([ahead, behind], sun, 4 / 3, low) == [True, False]
+    # the same wall behind the camera (south): it meets a ray going south, not one going north (t > 0 only)
+    back = scenes.scene_triangles(scenes.Scene("village", [scenes.SceneObject("w", "building", *scenes._box(10.0, 0.5, 6.0, cy=-5.0))]))
+    assert scenes.ray_blocked(ahead.location, np.array([0.0, -1.0, 0.0]), back)
+    assert not scenes.ray_blocked(ahead.location, np.array([0.0, 1.0, 0.0]), back)
+    assert not scenes.ray_blocked(ahead.location, sun, back)
+
+
+def test_aiming_leaves_other_paths_as_face_sun_turns_them():
+    """Outside a village lane aim_at_sun is face_sun, and in every branch it draws the same random numbers,
+    so the renders of the other families keep their paths and pipelines."""
+    cfg = load_config(Path(__file__).resolve().parents[1] / "estimator/recipes/val-walk-sequences.yaml")
+    for seed in range(4):
+        s = scenes.build_scene("park", np.random.default_rng(seed))
+        _, path = scenes.camera_path(s, np.random.default_rng(seed), cfg.camera, 8, kind="driving")
+        a, b = np.random.default_rng(seed + 10), np.random.default_rng(seed + 10)
+        aimed, turned = scenes.aim_at_sun(s, path, "driving", 20.0, 135.0, a, cfg.camera.clearance_m)
+        assert turned and aimed == scenes.face_sun(path, 20.0, 135.0, b)
+        assert a.random() == b.random()
+    lane = scenes.build_scene("village", np.random.default_rng(0))
+    _, walk = scenes.camera_path(lane, np.random.default_rng(0), cfg.camera, 8, kind="driving")
+    for az in (lane.street_heading_deg, lane.street_heading_deg + 90.0):  # down the lane, across it
+        a, b = np.random.default_rng(1), np.random.default_rng(1)
+        scenes.aim_at_sun(lane, walk, "driving", 20.0, az, a, 0.5)
+        scenes.face_sun(walk, 20.0, az, b)
+        assert a.random() == b.random()
 
 
 def test_primitive_scene_rests_on_ground():

@@ -1,4 +1,4 @@
-# Validation (seeds 71000+) and test (82000+ and 84000+ were scored once for issue #29; next 86000+) panoramas of the held-out park
+# Validation (seeds 71000+) and test (82000+ to 96000+ were scored once each for issue #29; next 98000+) panoramas of the held-out park
 # scene family under Blender's physically based MULTIPLE_SCATTERING sky, which no training recipe draws from.
 # `sunlit eval estimator --method fused --paths pan,static,random` cuts each into the footage users bring: a
 # continuous pan of 50-100 deg, a locked-off plate and eight random views, the sun in frame in at most a third

@@ -5,7 +5,7 @@
 # vignetting, bloom) that the fine-tuning recipes also train with: held out by scene and sky, not by camera.
 # Seeds 70000+ are validation. Test splits are scored once per release: 80000+ and 81000+ are spent. Since
 # issue #29 the fusion is calibrated and tested on footage cut from panoramas (val-panoramas.yaml) and walks
-# (val-walk-sequences.yaml) instead; 82000+ is spent there, the next is 84000+ (make fusion's TEST_SEED).
+# (val-walk-sequences.yaml) instead; 82000+ to 96000+ are spent there, the next is 98000+ (make fusion's TEST_SEED).
 scene: {kind: park}
 sky: {model: multiple_scattering, turbidity: [2.0, 8.0], cloud_probability: 0.5, cloud_coverage: [0.1, 0.7]}
 sun: {elevation_deg: [3.0, 70.0], low_probability: 0.4, low_elevation_deg: [1.0, 15.0]}

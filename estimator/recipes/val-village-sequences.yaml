@@ -1,7 +1,7 @@
 # Walks down the held-out village family (a narrow lane between terraced houses, most of the sky cut off by
 # the eaves) under Blender's physically based MULTIPLE_SCATTERING sky: eight frames forward with gentle turns,
 # clear of every house, post and parked car at every pose. 70 % of the walks are aimed at the sun, which only
-# turns those where the sun stands within 50 deg of the lane's direction (datagen.scenes.aim_at_sun), and the
+# turns those whose view of the sun stays within 50 deg of the lane's direction (datagen.scenes.aim_at_sun), and the
 # eaves hide it from many of those: of 100 simulated walks, 40 were aimed and 12 see the sun (poses.json's
 # sun_in_view: inside a frame and not hidden by the scene). Neither family of the validation (park, village)
 # is ever trained on.

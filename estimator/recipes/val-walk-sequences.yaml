@@ -1,6 +1,7 @@
 # Walks through the held-out park family under Blender's physically based MULTIPLE_SCATTERING sky: eight frames
 # forward with gentle turns (datagen's driving path at walking steps), the sun in frame in at most a third.
-# Validation seeds 72000+; test walks: TEST_SEED + 500 (82500+ and 84500+ were scored once for issue #29).
+# Validation seeds 72000+; test walks: TEST_SEED + 500 (82500+ to 96500+ were scored once each for issue #29).
+# A walk's sun_in_view: a frame holds the sun and nothing of the scene hides it (poses.json, per frame sun_visible).
 scene: {kind: park}
 sky: {model: multiple_scattering, turbidity: [2.0, 8.0], cloud_probability: 0.5, cloud_coverage: [0.1, 0.7]}
 sun: {elevation_deg: [3.0, 70.0], low_probability: 0.4, low_elevation_deg: [1.0, 15.0]}
