@@ -857,7 +857,7 @@ def lay_lane_walk(scene: Scene, cams: list[CameraSpec], step: float, clearance: 
     as it takes (in 0.1 m steps), until every pose stands that far from everything, a parked car included; a
     lane where cars stand on both sides, too close for that, has each pose moved on its own instead (the walker
     weaves between them); a pose that cannot be cleared at all stays on the line."""
-    fwd, right = _lane(scene)
+    _, right = _lane(scene)
     heading = math.radians(lane_heading_deg(scene, cams[len(cams) // 2].yaw_deg))
     way = np.array([math.sin(heading), math.cos(heading)])
     xy0 = np.asarray(cams[0].location[:2], dtype=np.float64)
@@ -883,9 +883,9 @@ def aim_at_sun(scene: Scene, cams: list[CameraSpec], path_kind: str, sun_elevati
                sun_azimuth_deg: float, rng: np.random.Generator, clearance: float = 0.0
                ) -> tuple[list[CameraSpec], bool]:
     """A path turned by :func:`face_sun` to have the sun in view, and whether it was turned. A village lane
-    walk is turned only where its view of the sun stays within :data:`LANE_SUN_DEG` of the lane's direction (it is then
-    laid again down the lane the way it now looks, by :func:`lay_lane_walk`); otherwise it is left as drawn,
-    since no one walking down that lane films the sun. "Within": the middle frame, turned to the sun (its
+    walk is turned only where its view of the sun stays within :data:`LANE_SUN_DEG` of the lane's direction
+    (it is then laid again down the lane the way it now looks, by :func:`lay_lane_walk`); otherwise it is left
+    as drawn, since no one walking down that lane films the sun. "Within": the middle frame, turned to the sun (its
     azimuth within a third of the field of view), looks at most that far off the lane. The random draws are
     the same either way."""
     turned = face_sun(cams, sun_elevation_deg, sun_azimuth_deg, rng)
@@ -907,7 +907,8 @@ def scene_triangles(scene: Scene) -> np.ndarray:
 
 def ray_blocked(origin, direction, triangles: np.ndarray, t_min: float = 1e-3) -> bool:
     """Whether the ray from ``origin`` along ``direction`` meets any triangle beyond ``t_min`` (Moller and
-    Trumbore's test, on every triangle at once)."""
+    Trumbore's test, on every triangle at once; trimesh's ray queries need rtree or embree, which the project
+    does not install, and a village's 20 000 triangles take 5 ms a ray here)."""
     o = np.asarray(origin, dtype=np.float64)
     d = np.asarray(direction, dtype=np.float64)
     v0, e1, e2 = triangles[:, 0], triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0]
