@@ -97,7 +97,7 @@ def _fuse_one(r: dict, net: str, sigma: float, temperature: float = 1.0, card: d
 SIGMA_FLOORS_DEG = (2.0, 3.0, 4.0, 6.0, 8.0, 10.0, 12.0, 15.0, 20.0, 25.0, 30.0, 40.0, 50.0, 60.0, 80.0)
 OUTLIER_RATES = (0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8)
 CONFIDENCE_MAP_FEATURES = ("log_odds", "log_rms", "visible_sun", "glare", "sky", "cast_shadows",
-                           "network_gap")
+                           "network_gap", "visible_sun_gap", "glare_gap", "sky_gap", "cast_shadows_gap")
 CONFIDENCE_MAP_C = 0.1  # the logistic maps' inverse L2 strength (cross-validated on the validation footage)
 MIN_MAP_ANSWERS = 40  # a confidence map of its own for a camera kind with at least this many validation answers
 MIN_FIRED = 6  # a cue that fired on fewer validation sequences of a kind keeps the built-in width and rate

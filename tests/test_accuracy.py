@@ -22,8 +22,13 @@ FOOTAGE = Path(__file__).with_name("data") / "footage"
 # Each method's error per sequence (seq_000000 to seq_000003), degrees, measured at the commits that shipped both
 # networks trained with the decoupled sun loss and the fusion calibrated on 96 validation sequences (medians:
 # four-stage 56.8, e2e 39.3, fused 21.6). Before them: four-stage 62.9 / 75.3 (median / max), e2e 43.8 / 59.6,
-# fused 30.9 / 43.7.
-MEASURED = {"four-stage": (80.6, 22.7, 32.9, 104.1), "e2e": (24.0, 25.3, 53.3, 53.7), "fused": (23.4, 19.9, 3.6, 41.2)}
+# fused 30.9 / 43.7. Since the e2e network also reads each footage in a mirror (2026-12-19): e2e (24.0, 25.3, 53.3,
+# 53.7) -> the values below (median 39.3 -> 34.7), fused (23.4, 19.9, 3.6, 41.2) -> the values below (median
+# 21.6 -> 30.0). On seq_000000 the mirrored network's answer moved 5 deg closer to the truth and 16 deg closer to
+# the zenith (80 deg high, the truth 62), where the sky's broad vote (83 deg wide) drags the fused answer across
+# the zenith: one sequence, one draw; on the 680 validation pieces the fused default stayed 14.1 / 29.5 deg
+# cross-validated (14.5 / 29.4 before) while the network alone went from 31.5 / 40.8 to 28.9 / 38.9.
+MEASURED = {"four-stage": (80.6, 22.7, 32.9, 104.1), "e2e": (18.8, 8.0, 54.4, 50.6), "fused": (41.9, 18.1, 2.5, 43.3)}
 # What the bounds must reject on the same footage: the sun straight overhead is (27.9, 88.0, 52.7, 71.0) deg off,
 # the naive rule (the clipped pixels' centroid, else 20 deg up due north) (50.1, 19.6, 0.1, 106.3).
 # A margin per sequence: the estimators are deterministic for a seed, so a change beyond it is a change of the

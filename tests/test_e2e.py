@@ -252,6 +252,52 @@ def test_more_passes_average_the_tokens_of_fresh_crop_draws(run, tmp_path):
         estimate_sequence_e2e(fo, model, 5, passes=0)
 
 
+def test_a_mirrored_view_sees_the_reflected_world():
+    """Pixel (v, u) of a frame sees direction d; pixel (v, w - 1 - u) of its mirrored view sees M d."""
+    from estimator.core.cues import frame_directions
+    from estimator.core.e2e import MIRROR, mirrored_view
+
+    R = camera_pose(37.0, 12.0, 4.0)
+    img = np.random.default_rng(0).integers(0, 255, (12, 20, 3), dtype=np.uint8)
+    (flipped,), (R_m,) = mirrored_view([img], [R])
+    assert np.array_equal(flipped[:, ::-1], img)
+    d, d_m = frame_directions((12, 20), 60.0, R), frame_directions((12, 20), 60.0, R_m)
+    assert np.allclose(d_m[:, ::-1], d @ MIRROR.T, atol=1e-12)
+    assert np.allclose(R_m.T @ R_m, np.eye(3)) and np.linalg.det(R_m) == pytest.approx(1.0)
+
+
+def test_the_mirrored_pass_adds_the_reflected_answer_of_the_mirrored_footage(run, tmp_path):
+    """With ``mirror`` each pass also reads the mirrored footage; its tokens, reflected back to the world, are
+    the network's own world tokens on the mirrored view times M, and the answer is the mean of every token."""
+    from estimator.core.e2e import (MIRROR, estimate_sequence_e2e, frame_indices, load_e2e_model, mirrored_view,
+                                    tokens_for_frames)
+    from estimator.footage import load_footage
+
+    out, _ = run
+    folder, _ = sequence(tmp_path / "seq", frames=4)
+    model = load_e2e_model(out / "model.onnx")
+    fo = load_footage(folder, folder / "poses.json", work_width=model.work_width, warn=lambda m: None)
+    plain, both = estimate_sequence_e2e(fo, model, 5, mirror=False), estimate_sequence_e2e(fo, model, 5)
+    n = len(plain.frames[0].crops_world)
+    assert len(both.frames[0].crops_world) == 2 * n
+    assert np.allclose(both.frames[0].crops_world[:n], plain.frames[0].crops_world)  # the same first draw
+    rng = np.random.default_rng(5)  # the same draws: the plain view's crops, then the mirrored view's
+    args = (model.crops_per_frame, model.input_size, model.width, rng, model.posenc, model.alpha)
+    idx = frame_indices(len(fo.frames), model.frames)  # the frames the estimate reads
+    frames, poses, hfovs = [fo.frames[i] for i in idx], [fo.poses[i] for i in idx], [fo.hfovs[i] for i in idx]
+    tok_p = tokens_for_frames(frames, poses, hfovs, *args)
+    frames_m, poses_m = mirrored_view(frames, poses)
+    tok_m = tokens_for_frames(frames_m, poses_m, hfovs, *args)
+    out_p, out_m = model.predict(tok_p.crops, tok_p.posenc), model.predict(tok_m.crops, tok_m.posenc)
+    world_p = np.einsum("tij,tj->ti", tok_p.R_world_from_camera, out_p[:, :3])
+    world_m = np.einsum("tij,tj->ti", tok_m.R_world_from_camera, out_m[:, :3]) @ MIRROR.T  # reflected back
+    unit_m = world_m / np.linalg.norm(world_m, axis=1, keepdims=True)
+    assert np.allclose(both.frames[0].crops_world[n:], unit_m[tok_m.frame == 0], atol=1e-5)
+    mean = np.concatenate([world_p, world_m]).mean(axis=0)
+    assert np.allclose(both.sun_world, mean / np.linalg.norm(mean), atol=1e-6)
+    assert not np.allclose(both.sun_world, plain.sun_world, atol=1e-3)  # the mirrored view moved the answer
+
+
 def test_eval_e2e_reports_spread_rmse_and_sky_pictures(run, panos, tmp_path):
     from estimator.evaluate import evaluate_sequences
 

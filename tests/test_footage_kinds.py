@@ -89,6 +89,14 @@ def test_the_confidence_map_is_logistic_in_its_features():
     f = confidence_features(0.9, 10.0, sun_vector(40.0, 0.0), [net, sky])
     assert f["log_odds"] == pytest.approx(np.log(9.0)) and f["log_rms"] == pytest.approx(0.0)
     assert f["sky"] == 1.0 and f["visible_sun"] == 0.0 and f["network_gap"] == pytest.approx(1.0)
+    assert f["sky_gap"] == pytest.approx(0.0, abs=1e-6) and f["glare_gap"] == 0.0  # the sky is the answer; no glare
+    glare = Cue("glare", True, sun_vector(40.0, 60.0), 15.0, {}, vmf_loglik(sun_vector(40.0, 60.0), 15.0))
+    cast = Cue("cast_shadows", True, None, 8.0, {"axial": True, "axis_azimuth_deg": 160.0}, lambda d: 0 * d[:, 0])
+    g = confidence_features(0.9, 10.0, sun_vector(40.0, 0.0), [net, sky, glare, cast])
+    # the glare 60 deg of azimuth away at 40 deg elevation: 2 asin(cos 40 sin 30) = 45.0 deg from the answer
+    assert g["glare_gap"] == pytest.approx(2 * np.degrees(np.arcsin(np.cos(np.radians(40)) * 0.5)) / 30.0)
+    assert g["cast_shadows_gap"] == pytest.approx(20.0 / 30.0)  # an axis: 160 deg is 20 deg from 0 (via 180)
+    assert g["cast_shadows"] == 1.0 and g["sky_gap"] == pytest.approx(0.0, abs=1e-6)
     cmap = {"b": -1.0, "w": {"log_odds": 0.5, "network_gap": -2.0, "sky": 0.3}}
     z = -1.0 + 0.5 * np.log(9.0) - 2.0 + 0.3
     assert map_confidence(0.9, cmap, f) == pytest.approx(1 / (1 + np.exp(-z)))

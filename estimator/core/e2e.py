@@ -187,12 +187,26 @@ def load_e2e_model(path: str | Path | None = None, threads: int = 0):
 # ------------------------------------------------------------------------------------------ the estimator
 
 
+MIRROR = np.diag([-1.0, 1.0, 1.0])  # a reflection across the x = 0 plane (camera: left-right; world: east-west)
+
+
+def mirrored_view(frames, poses) -> tuple[list, list]:
+    """The same footage seen in a mirror: every frame flipped left to right and every pose reflected (``M R M``
+    with ``M`` = :data:`MIRROR`), so the mirrored world is one the camera could have filmed, with its sun at
+    ``M @ sun``. A network's answer on it, reflected back, is a second opinion on the footage."""
+    return ([np.ascontiguousarray(np.asarray(f)[:, ::-1]) for f in frames],
+            [MIRROR @ np.asarray(R, dtype=np.float64) @ MIRROR for R in poses])
+
+
 def estimate_sequence_e2e(footage, model, seed: int = 0, max_frames: int | None = None,
-                          passes: int = 1) -> SequenceResult:
+                          passes: int = 1, mirror: bool = True) -> SequenceResult:
     """``passes`` forward passes over up to ``max_frames`` (default: the model's trained frame count, at most
     16) frames spread over the footage, ``model.crops_per_frame`` fresh random crops of each per pass; the
     answer averages every pass's tokens (one pass is Sec. 4.2.2's estimate; more passes average out which
-    crops were drawn)."""
+    crops were drawn). With ``mirror``, every pass also runs on the footage's :func:`mirrored_view` and its
+    tokens, reflected back, join the average: the network's left-right bias cancels (on the 504 pieces of
+    validation footage the e2e network alone went from 31.4 / 40.3 to 30.3 / 39.0 deg median / mean; more
+    passes did not help, docs/results.md)."""
     if passes < 1:
         raise InputError(f"--passes: must be >= 1, got {passes}")
     k = min(max_frames or model.frames, MAX_FRAMES)
@@ -200,17 +214,26 @@ def estimate_sequence_e2e(footage, model, seed: int = 0, max_frames: int | None 
     rng = np.random.default_rng(seed)
     t_crops = t_net = 0.0
     outs, Rs, frame_of = [], [], []
+    shown, poses = [footage.frames[i] for i in idx], [footage.poses[i] for i in idx]
+    hfovs, names = [footage.hfovs[i] for i in idx], [footage.names[i] for i in idx]
+    views = [(shown, poses, False)]
+    if mirror:
+        views.append((*mirrored_view(shown, poses), True))
     for _ in range(passes):
-        t0 = time.perf_counter()
-        tok = tokens_for_frames([footage.frames[i] for i in idx], [footage.poses[i] for i in idx],
-                                [footage.hfovs[i] for i in idx], model.crops_per_frame, model.input_size,
-                                model.width, rng, model.posenc, model.alpha, names=[footage.names[i] for i in idx])
-        t1 = time.perf_counter()
-        outs.append(model.predict(tok.crops, tok.posenc))
-        t_net += time.perf_counter() - t1
-        t_crops += t1 - t0
-        Rs.append(tok.R_world_from_camera)
-        frame_of.append(tok.frame)
+        for fr, po, mirrored in views:
+            t0 = time.perf_counter()
+            tok = tokens_for_frames(fr, po, hfovs, model.crops_per_frame, model.input_size, model.width, rng,
+                                    model.posenc, model.alpha, names=names)
+            t1 = time.perf_counter()
+            out = model.predict(tok.crops, tok.posenc)
+            t_net += time.perf_counter() - t1
+            t_crops += t1 - t0
+            if mirrored:  # a mirrored camera's sun, reflected back to this camera: R' M v = M R v (world M)
+                out = out.copy()
+                out[:, 0] = -out[:, 0]
+            outs.append(out)
+            Rs.append(np.stack([np.asarray(poses[j], dtype=np.float64) for j in tok.frame]))
+            frame_of.append(tok.frame)
     t2 = time.perf_counter()
     sun, z, unit_tok = aggregate_tokens(np.concatenate(outs), np.concatenate(Rs))
     token_frame = np.concatenate(frame_of)

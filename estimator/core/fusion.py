@@ -97,14 +97,28 @@ def calibrate_cue(cue: Cue, calibration: dict | None) -> Cue:
 
 def confidence_features(raw_conf: float, rms_deg: float, sun, active: list[Cue]) -> dict:
     """What the confidence's map reads (:func:`map_confidence`): the posterior's own log-odds of the sun within
-    ``CONFIDENCE_RADIUS_DEG``, its root mean square width (log, per 10 deg), which physical cues fired, and how
-    far the network's vote lies from the answer (per 30 deg: a fusion that overrules its network is a bet)."""
+    ``CONFIDENCE_RADIUS_DEG``, its root mean square width (log, per 10 deg), which physical cues fired, how
+    far the network's vote lies from the answer (per 30 deg: a fusion that overrules its network is a bet), and
+    as far each fired physical cue's (``<cue>_gap``, per 30 deg; for the cast shadows' axis, the answer's
+    azimuth from it; 0 where the cue did not fire). On validation footage a glare 30 deg or more from the sky fit's
+    sun was within 15 deg of the truth once in 107 times, one within 10 deg of it 44 times in 48."""
+    from .cast_shadows import axial_error_deg
+
     p = float(np.clip(raw_conf, 1e-4, 1 - 1e-4))
-    net = next((c for c in active if c.name == "network"), None)
-    fired = {c.name for c in active}
+    by = {c.name: c for c in active}
+    net = by.get("network")
+    gaps = {}
+    for n in PHYSICAL_CUES:
+        c = by.get(n)
+        if c is None:
+            gaps[f"{n}_gap"] = 0.0
+        elif c.sun_world is None:  # an axis of azimuths (the cast shadows)
+            gaps[f"{n}_gap"] = axial_error_deg(c.detail["axis_azimuth_deg"], sun) / 30.0
+        else:
+            gaps[f"{n}_gap"] = _angle_deg(c.sun_world, sun) / 30.0
     return {"log_odds": float(np.log(p / (1 - p))), "log_rms": float(np.log(max(rms_deg, 0.5) / 10.0)),
-            **{n: float(n in fired) for n in PHYSICAL_CUES},
-            "network_gap": _angle_deg(net.sun_world, sun) / 30.0 if net is not None else 0.0}
+            **{n: float(n in by) for n in PHYSICAL_CUES},
+            "network_gap": _angle_deg(net.sun_world, sun) / 30.0 if net is not None else 0.0, **gaps}
 
 
 def map_confidence(raw_conf: float, cmap: dict | None, features: dict | None = None) -> float:
