@@ -117,8 +117,8 @@ shadow-edges: $(STAMP)
 # training's.
 # Validation is the pool VAL_DATA (panoramas at SEED, 48 of them; walks at SEED + 500 for the former test
 # splits): 71000/72000 rendered for validation, walks down the held-out village lanes (73000), and the test
-# splits of earlier releases 86000, 88000 and 96000 (with its village walks, 97000), each scored once and
-# spent, which then joined validation (680 pieces). The test split adds village walks at TEST_SEED + 1000. About 8 + 8 minutes of rendering per 48
+# splits of earlier releases 86000, 88000 and 96000 (village walks 97000), each scored once and spent,
+# which then joined validation (680 pieces). The test split adds village walks at TEST_SEED + 1000. About 8 + 8 minutes of rendering per 48
 # panoramas and 16 walks here (a village walk takes 40-60 s), then the calibration on validation (every
 # cue's width and outlier rate and the confidence's map, per camera kind; its pieces take about 2 s each) and
 # the test split reported once. Both evaluations write their report (with the recipes, seeds and counts of the
@@ -131,12 +131,12 @@ shadow-edges: $(STAMP)
 # rendered again by the mended generator and the pool with them, to leave the session time for its test split;
 # 92000+ did not join it for the same reason (and its village walks came from the flawed generator). 96000+
 # (village walks 97000+) was scored once on 2026-12-18 and joined the pool on 2026-12-19; 98000+ (village walks
-# 99000+) is this release's; the next release takes TEST_SEED 100000 (94000's village walks would be drawn
-# from the seeds 95000+ of the shadow-edge renders).
+# 99000+) is this release's (`make fusion TEST_SEED=98000` reproduces it); the default is the next release's
+# fresh split, 100000 (94000's village walks would be drawn from the seeds 95000+ of the shadow-edge renders).
 # The cues read from the scene (the cast shadows) are calibrated on the training families' panoramas as well
 # (SCENE_DATA: the first 80 of the training recipe's seed 5000, cues only, no network), so that they are trusted
 # as they fare across scenes, not only in the park.
-TEST_SEED ?= 98000
+TEST_SEED ?= 100000
 SCENE_DATA := $(DATA)/scene-cue-pano
 FUSION_PATHS := pan,static,random
 VAL_DATA := $(DATA)/val-pano $(DATA)/val-walks $(DATA)/val-village $(DATA)/test-pano-86000 \

@@ -41,7 +41,8 @@ def main():
     jobs = eval_jobs(seqs, a.paths.split(",")) if a.paths else [(s, None) for s in seqs]
     footage = [load_eval_sequence(s, a.seed, model.work_width, p)[:2] for s, p in jobs]
     mirrors = {"both": (False, True), "on": (True,), "off": (False,)}[a.mirror]
-    report = {"model": model.name, "n": len(footage), "split": "validation", "passes": {}}
+    report = {"model": model.name, "n": len(footage), "split": "validation", "data": list(a.data),
+              "paths": a.paths, "eval_seed": a.seed, "passes": {}}
     for k, mirror in ((k, m) for k in a.passes for m in mirrors):
         t0 = time.perf_counter()
         err = np.array([float(angular_error_deg(

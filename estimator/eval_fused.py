@@ -567,7 +567,7 @@ def evaluate_fused(
     }
     (out / "report.json").write_text(json.dumps(report, indent=2))
     if record:
-        lines += ["", *propose_cards(card, record, report, fb["key"], out)]
+        lines += ["", *propose_cards(card, record, report, fb["key"], out, card_path)]
     report["text"] = "\n".join(lines)
     (out / "report.txt").write_text(report["text"] + "\n")
     return report
@@ -607,11 +607,13 @@ def proposed_network_card(card: dict, report: dict, split: str, method: str) -> 
                             "evaluated": report["evaluated"], "by_group": report["by_group"][method]}}
 
 
-def propose_cards(card: dict, split: str, report: dict, key: str, out: Path) -> list[str]:
+def propose_cards(card: dict, split: str, report: dict, key: str, out: Path, card_path=None) -> list[str]:
     """``--record-fusion-card``: write the fusion card and each shipped network's card as this split would
     make them beside the report (``proposed-<name>.json``) and return the lines that show the difference from
     the shipped ones and how to ship them. The shipped cards are left alone: what ``--method auto`` runs
-    changes only when a person copies a proposal over ``estimator/assets/`` and commits it."""
+    changes only when a person copies a proposal over ``estimator/assets/`` and commits it. A network's card
+    starts from the proposal beside ``card_path`` (the validation run's, which a test run is given) where there
+    is one, so that a test proposal keeps the validation figures of the same release."""
     import difflib
 
     from .core.inference import model_card, shipped_model
@@ -620,7 +622,10 @@ def propose_cards(card: dict, split: str, report: dict, key: str, out: Path) -> 
     for method in ("four-stage", "e2e"):
         path = shipped_model(method)
         if path is not None and method in report["by_group"]:
-            proposals.append((path.with_suffix(".json"), proposed_network_card(model_card(path), report, split, method)))
+            shipped = path.with_suffix(".json")
+            beside = Path(card_path).with_name(f"proposed-{shipped.name}") if card_path else None
+            base = json.loads(beside.read_text()) if beside is not None and beside.is_file() else model_card(path)
+            proposals.append((shipped, proposed_network_card(base, report, split, method)))
     lines = [f"proposed cards ({split} split); the shipped ones are unchanged:"]
     for shipped, new in proposals:
         target = Path(out) / f"proposed-{shipped.name}"

@@ -27,11 +27,12 @@ DEFAULT_ERROR_DEG, MARGIN_DEG = 41.9, 3.0
 # FOOTAGE's first frame alone, unposed: 40.5 deg off at that commit, 48.2 since the fusion is calibrated per
 # camera kind (which lowered the median of 48 validation plates from 30.4 to 21.4 deg and of the test plates to
 # 19.5: one plate is one draw), 53.1 since the calibration of the 376-piece pool with the cast shadows (its
-# cues fire the same; the sky's calibrated width moved), 48.2 since the 720-piece pool's and the 504-piece one's. Worse than posed
+# cues fire the same; the sky's calibrated width moved), 48.2 since the 720-piece pool's and the 504-piece
+# one's, 40.1 since the 680-piece pool's and the e2e network's mirrored pass (2026-12-19). Worse than posed
 # footage (and than "straight up in the camera", 27.9 deg off):
 # one view of a sky with no sun in it says little. A frame error (the answer left in the level frame the cues
 # use) would put it about 90 deg off.
-STATIC_BOUND_DEG = 48.2 + 5.0
+STATIC_BOUND_DEG = 40.1 + 5.0
 # `sunlit demo` (seed 7): the truth 44.6 deg high, the default 20.4 deg off when the sun range was set; the sun
 # overhead would be 45.4 deg off. A fresh render differs within Cycles' noise, hence the wider margin.
 DEMO_ERROR_DEG, DEMO_MARGIN_DEG = 20.4, 10.0

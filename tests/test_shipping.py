@@ -97,6 +97,16 @@ def test_recording_proposes_cards_beside_the_report_and_leaves_the_shipped_ones(
     text = "\n".join(lines)
     assert '-  "default_method": "four-stage",' in text and '+  "default_method": "fused",' in text
     assert f"cp {out / 'proposed-fusion.json'} {assets / 'fusion.json'}" in text
+    # a test run given the validation run's fusion card keeps that run's network figures in its proposals;
+    # without it, a network's proposal starts from the shipped card (here without validation figures)
+    test_out = tmp_path / "test-report"
+    test_out.mkdir()
+    eval_fused.propose_cards(proposed, "test", {**report, "by_group": {"four-stage": g, "e2e": g}}, "fused (e2e)",
+                             test_out, out / "proposed-fusion.json")
+    e2e_test = json.loads((test_out / "proposed-e2e.json").read_text())
+    assert e2e_test["validation"]["by_group"] == report["by_group"]["e2e"] and e2e_test["test"]["by_group"] == g
+    eval_fused.propose_cards(proposed, "test", {**report, "by_group": {"e2e": g}}, "fused (e2e)", test_out)
+    assert "validation" not in json.loads((test_out / "proposed-e2e.json").read_text())
     test_lines = eval_fused.propose_cards(proposed, "test", {**report, "by_group": {"four-stage": g}}, "fused (e2e)",
                                           tmp_path / "report")
     proposed_test = json.loads((out / "proposed-fusion.json").read_text())

@@ -203,10 +203,11 @@ def estimate_sequence_e2e(footage, model, seed: int = 0, max_frames: int | None 
     """``passes`` forward passes over up to ``max_frames`` (default: the model's trained frame count, at most
     16) frames spread over the footage, ``model.crops_per_frame`` fresh random crops of each per pass; the
     answer averages every pass's tokens (one pass is Sec. 4.2.2's estimate; more passes average out which
-    crops were drawn). With ``mirror``, every pass also runs on the footage's :func:`mirrored_view` and its
-    tokens, reflected back, join the average: the network's left-right bias cancels (on the 504 pieces of
-    validation footage the e2e network alone went from 31.4 / 40.3 to 30.3 / 39.0 deg median / mean; more
-    passes did not help, docs/results.md)."""
+    crops were drawn). With ``mirror``, every pass also runs on the footage's :func:`mirrored_view` (fresh
+    crops of the flipped frames) and its tokens, reflected back, join the average: a second opinion from the
+    same footage (on the 680 pieces of validation footage the e2e network alone went from 31.5 / 40.8 to
+    28.9 / 38.9 deg median / mean; four passes, with or without it, did not do better:
+    docs/eval/e2e-mirror-validation/report.json)."""
     if passes < 1:
         raise InputError(f"--passes: must be >= 1, got {passes}")
     k = min(max_frames or model.frames, MAX_FRAMES)

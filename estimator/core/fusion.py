@@ -99,9 +99,10 @@ def confidence_features(raw_conf: float, rms_deg: float, sun, active: list[Cue])
     """What the confidence's map reads (:func:`map_confidence`): the posterior's own log-odds of the sun within
     ``CONFIDENCE_RADIUS_DEG``, its root mean square width (log, per 10 deg), which physical cues fired, how
     far the network's vote lies from the answer (per 30 deg: a fusion that overrules its network is a bet), and
-    as far each fired physical cue's (``<cue>_gap``, per 30 deg; for the cast shadows' axis, the answer's
-    azimuth from it; 0 where the cue did not fire). On validation footage a glare 30 deg or more from the sky fit's
-    sun was within 15 deg of the truth once in 107 times, one within 10 deg of it 44 times in 48."""
+    how far each fired physical cue lies from it (``<cue>_gap``, per 30 deg; for the cast shadows' axis, the
+    answer's azimuth from the axis; 0 where the cue did not fire). On the 504-piece validation pool of
+    2026-12-18 a glare 30 deg or more from the sky fit's sun was within 15 deg of the truth once in 107 times,
+    one within 10 deg of it 44 times in 48."""
     from .cast_shadows import axial_error_deg
 
     p = float(np.clip(raw_conf, 1e-4, 1 - 1e-4))
