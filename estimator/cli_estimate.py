@@ -251,7 +251,13 @@ def cmd_estimate(args) -> int:
         rel = ((float(az) - float(az_view) + 180) % 360) - 180
         level = {"elevation_deg": float(el), "azimuth_deg": rel % 360, "R_level": L}
         res.elevation_deg, res.azimuth_deg = level["elevation_deg"], level["azimuth_deg"]
-        what = "if the camera is level" if footage.static else "if the average camera is level"
+        what = "if the average camera is level"
+        if footage.static:
+            from .core.cues import level_pose
+
+            tilt = float(np.degrees(np.arccos(np.clip((np.trace(L @ level_pose().T) - 1) / 2, -1.0, 1.0))))
+            what = (f"if the camera leans {tilt:.0f} deg from level (the least that puts its sky above the horizon)"
+                    if tilt >= 1.0 else "if the camera is level")
         print(f"no poses ({footage.pose_source}): the world is the first frame's camera frame; {what}, the sun is "
               f"{float(el):.1f} deg above the horizon and {rel:+.1f} deg right of the first frame's view direction "
               f"(the elevation_deg and azimuth_deg below and in the JSON)")

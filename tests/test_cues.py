@@ -8,7 +8,9 @@ from estimator.core.camera_pipeline import apply
 from estimator.core.crops import perspective_from_equirect, resize_to_width
 from estimator.core.cues import (
     Cue,
+    SUN_MIN_RADIUS_DEG,
     detect_sun_blob,
+    level_pose,
     frame_directions,
     sky_cue,
     sky_mask,
@@ -52,15 +54,16 @@ def _frames(pano, poses, hfov, rng, tone="srgb", width=160, size=(320, 240)):
 # ------------------------------------------------------------------------------------------ visible sun
 
 
-def _sun_frame(el, az, yaw, pitch, hfov=60.0, seed=0):
-    """A frame of the project's Lalonde-Matthews sky (sun disc and glare) over dark ground, auto-exposed."""
+def _sun_frame(el, az, yaw, pitch, hfov=60.0, seed=0, bloom=0.02):
+    """A frame of the project's Lalonde-Matthews sky (sun disc and glare) over dark ground, auto-exposed
+    (``bloom``: the lens glare, 0.02 is the strong end)."""
     p = LMParams(el, az, 3.0, w_sun=(4e4, 3.8e4, 3.5e4), w_sky=(0.3, 0.4, 0.6), beta=200.0, kappa=0.02)
     pano = _ground(render_lm(2048, p), 0.05)
     R = camera_pose(yaw, pitch)
     rng = np.random.default_rng(seed)
     img = resize_to_width(
-        apply(perspective_from_equirect(pano, R, hfov, 320, 240), _pipeline(rng, seed, bloom=0.02)), 160
-    )  # glare of a real lens, strong end
+        apply(perspective_from_equirect(pano, R, hfov, 320, 240), _pipeline(rng, seed, bloom=bloom)), 160
+    )
     return img, R, sun_vector(el, az)
 
 
@@ -74,6 +77,58 @@ def test_visible_sun_recovers_a_rendered_disc_within_a_degree(el, az, yaw, pitch
     assert angular_error_deg(R @ blob["sun_camera"], truth) < 1.0
     cue = visible_sun_cue([img], [R], [60.0])
     assert cue.fired and angular_error_deg(cue.sun_world, truth) < 1.0
+
+
+def test_a_small_disc_alone_in_a_plate_tilted_up_at_a_high_sun_is_read():
+    # a sun 55 deg up, 10 deg below the centre of a plate pitched up 65 deg, with a faint lens glare: a disc of
+    # a few pixels in a mid-grey bloom, the only clipped thing in the frame
+    img, R, truth = _sun_frame(55.0, 30.0, 30.0, 65.0, bloom=0.005)
+    blob = detect_sun_blob(img, 60.0, R)
+    assert blob is not None and blob["alone"] and blob["radius_deg"] < SUN_MIN_RADIUS_DEG * 1.5
+    assert angular_error_deg(R @ blob["sun_camera"], truth) < 1.0
+    # without poses the plate is taken to be level, which puts this sun below the horizon: it is kept only
+    # because that horizon is a guess
+    L = level_pose()
+    assert not visible_sun_cue([img], [L], [60.0]).fired
+    cue = visible_sun_cue([img], [L], [60.0], poses_assumed=True)
+    assert cue.fired and angular_error_deg(cue.sun_world, L @ R.T @ truth) < 1.0
+
+
+def test_a_plate_without_poses_is_tilted_up_until_its_sky_lies_above_the_horizon():
+    from estimator.core.fusion import cue_poses
+    from estimator.footage import Footage
+
+    def plate(pitch):
+        img, R, truth = _sun_frame(35.0, 30.0, 30.0, pitch, bloom=0.005)
+        fo = Footage([img] * 3, ["a", "b", "c"], [np.eye(3)] * 3, [60.0] * 3, True)
+        poses, R_f = cue_poses(fo)
+        return fo, R_f, R, truth
+
+    def tilt(R_f):
+        return float(np.degrees(np.arccos(np.clip((np.trace(R_f @ level_pose().T) - 1) / 2, -1, 1))))
+
+    # a level plate keeps the level pose; one pitched up 40 deg shows sky down to its bottom edge, 22 deg below
+    # its centre, and is tilted up by at least that much (the least tilt that the sky allows, so at most 40)
+    _, R_f, _, _ = plate(2.0)
+    assert tilt(R_f) < 1.0
+    fo, R_f, R, truth = plate(40.0)
+    assert 20.0 <= tilt(R_f) <= 41.0
+    # its sun's elevation in the cues' frame is then nearer the truth (35 deg) than the level guess's
+    cue = visible_sun_cue(fo.frames, cue_poses(fo)[0], fo.hfovs, poses_assumed=True)
+    assert cue.fired and angular_error_deg(R_f.T @ cue.sun_world, R.T @ truth) < 1.0
+    el = lambda v: float(np.degrees(np.arcsin(v[2])))
+    assert abs(el(cue.sun_world) - 35.0) < abs(el(level_pose() @ R.T @ truth) - 35.0) - 15.0
+
+
+def test_a_lone_streak_or_a_dim_spot_is_not_a_sun():
+    R = camera_pose(0.0, 5.0)
+    streak = _sky_frame()
+    streak[30, 60:67] = 255  # a sunlit wire or a contrail edge: alone, but a line
+    streak[29:32, 58:69] = np.maximum(streak[29:32, 58:69], 170)
+    dim = _sky_frame(0.3)
+    dim[30:32, 60:62] = 255  # a lamp against a dark sky: alone and round, but no bloom around it
+    for img in (streak, dim):
+        assert detect_sun_blob(img, 60.0, R) is None
 
 
 def _sky_frame(value=0.55):

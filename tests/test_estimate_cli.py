@@ -144,7 +144,7 @@ def test_the_default_finds_the_known_sun_of_committed_footage(tmp_path):
 
 def test_fused_estimation_of_unposed_static_footage(tmp_path):
     """No poses: a static camera, the world is the first frame's camera frame, and the cues read the frames as
-    if the camera were level. The fused answer must come back in that camera frame, near the known sun seen
+    if the camera were level (or tilted the least that puts its sky above the horizon). The fused answer must come back in that camera frame, near the known sun seen
     from the first frame's camera (the footage's camera is not level, so the bound is looser)."""
     import shutil
 

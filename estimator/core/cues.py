@@ -11,8 +11,12 @@ the top of the range) are labelled. A sun disc with its glare is *compact* (it f
 circle), *a degree or a few across* (never a large part of the frame), *whole* (not cut by the frame's
 edge), sits *in a bloom* (its surroundings stay bright and do not brighten outward) and lies *on or above
 the horizon* when the pose says where that is. White walls are large or angular, specular glints are tiny
-and below the horizon, an overcast sky is clipped over a large area. The blob centre through the intrinsics
-and the pose is a near-exact sun.
+and below the horizon, an overcast sky is clipped over a large area. A clear sky around a high sun is no
+brighter than mid-grey in 8 bits and a small disc is only a few pixels at the working width, so a blob that
+holds nearly all of a frame's clipped pixels (*alone*) may be smaller and sit in a fainter bloom, provided it
+is round by its second moments (a line or a streak is not), its surroundings still fall off outward and that
+bloom is even all round (a clipped patch of hazy sky beside a tree is bright on one side only). The
+blob centre through the intrinsics and the pose is a near-exact sun.
 
 **Glare** (:func:`glare_cue`). The mean direction of the clipped sky pixels, in frames where the clipped sky
 does not run from edge to edge: broad, but it reads low suns behind trees or cloud and glare too large for a
@@ -50,6 +54,18 @@ SUN_MIN_RADIUS_DEG = 0.75  # a sun's clipped core with its glare is never smalle
 SUN_MIN_PIXELS = 4  # at the working width (WORK_WIDTH px): single clipped pixels are noise and JPEG ringing
 SUN_SIGMA_DEG = 2.0  # angular uncertainty of a detected sun
 SUN_MIN_RING = 0.72  # mean 8-bit level (0-1) of the ring just outside a sun blob: a disc sits in its bloom
+# A blob alone in its frame (it holds SUN_ALONE_SHARE of the clipped pixels): the disc of a high sun in a clear
+# sky, a few pixels across in a mid-grey bloom. Chosen on validation footage (98000+, spent as a test split on
+# 2026-12-19) and 71000+, cut into pans, plates and random views. On 98000+, 22 pieces of 51 with the sun in
+# view read within 5 deg against 12 by the rule above alone, with no more false detections (6 either way,
+# before the sequence check); the evenness below then removed the one it added on 71000+.
+SUN_ALONE_SHARE = 0.9
+SUN_ALONE_MIN_PIXELS = 2
+SUN_ALONE_MAX_RADIUS_DEG = 5.0
+SUN_ALONE_MIN_ROUNDNESS = 0.6  # area / (2 pi trace of the pixel covariance): 0.8-0.95 for a disc, 0.3 for a streak
+SUN_ALONE_MIN_RING = 0.5
+SUN_ALONE_MIN_EVENNESS = 0.78  # darkest / brightest quarter of its bloom: a sun's fades alike all round (0.79-1
+# on those pieces), a clipped patch of hazy sky beside a tree does not (0.59-0.74)
 SKY_MIN_SIGMA_DEG = 3.0
 GRID_N = 600  # candidate suns of the sky fit's coarse search and of the fusion (one grid: evaluated once)
 GRID_MIN_ELEVATION_DEG = -5.0
@@ -160,9 +176,34 @@ def _ring_mean(lum: np.ndarray, cy: float, cx: float, r0: float, r1: float) -> t
     return float(lum[yy[m], xx[m]].mean()), float(m.sum() / max(full, 1e-9))
 
 
+def _roundness(ys: np.ndarray, xs: np.ndarray) -> float:
+    """How round a pixel blob (2 pixels or more) is by its second moments: area / (2 pi trace of its sample
+    covariance, each pixel a unit square): 0.8-0.95 for a disc or a square of 5 pixels and more, 0.3 for a
+    5-pixel line."""
+    var = float(np.var(ys, ddof=1) + np.var(xs, ddof=1)) + 1.0 / 6.0
+    return float(min(1.0, len(ys) / (2 * np.pi * var)))
+
+
+def _ring_evenness(lum: np.ndarray, cy: float, cx: float, r0: float, r1: float) -> float:
+    """The darkest quarter's mean over the brightest's in the annulus r0 <= r < r1 about (cy, cx) (quarters
+    outside the frame left out): about 1 for a bloom that fades alike all round, low where one side is a
+    tree, a roof or the ground."""
+    h, w = lum.shape
+    y0, y1 = int(max(0, np.floor(cy - r1))), int(min(h, np.ceil(cy + r1) + 1))
+    x0, x1 = int(max(0, np.floor(cx - r1))), int(min(w, np.ceil(cx + r1) + 1))
+    yy, xx = np.mgrid[y0:y1, x0:x1]
+    dy, dx = yy + 0.5 - cy, xx + 0.5 - cx
+    r = np.hypot(dy, dx)
+    ring = (r >= r0) & (r < r1)
+    quarter = (np.floor((np.arctan2(dy, dx) + np.pi) / (np.pi / 2)).astype(int)) % 4
+    means = [lum[yy[m], xx[m]].mean() for q in range(4) if (m := ring & (quarter == q)).any()]
+    return float(min(means) / max(max(means), 1e-9)) if means else 0.0
+
+
 def detect_sun_blob(frame_u8: np.ndarray, hfov_deg: float, R_world_from_camera=None) -> dict | None:
     """The best sun-disc candidate of one frame, or None: ``{"u", "v" (pixel centre), "radius_deg",
-    "compactness", "bloom", "score", "sun_camera"}``. See the module docstring for the rule."""
+    "compactness", "bloom", "score", "alone", "sun_camera"}``. See the module docstring for the rule; without a
+    pose (``R_world_from_camera`` None) the horizon is not checked."""
     img = np.asarray(frame_u8)
     h, w = img.shape[:2]
     clipped = np.all(img[..., :3] >= CLIP_LEVEL, axis=-1)
@@ -185,18 +226,22 @@ def detect_sun_blob(frame_u8: np.ndarray, hfov_deg: float, R_world_from_camera=N
         cy, cx = ys.mean() + 0.5, xs.mean() + 0.5
         r_max = float(np.sqrt(np.max((ys + 0.5 - cy) ** 2 + (xs + 0.5 - cx) ** 2))) + 0.5
         radius_deg = r_max * deg_per_px
-        if not SUN_MIN_RADIUS_DEG <= radius_deg <= SUN_MAX_RADIUS_DEG:
-            continue
         compact = min(1.0, area / (np.pi * r_max**2))
-        if area < SUN_MIN_PIXELS or compact < SUN_MIN_COMPACTNESS:
-            continue
         rb = max(r_max, 1.5)
         m2, cov2 = _ring_mean(lum, cy, cx, rb, 2 * rb + 1)
-        m4, cov4 = _ring_mean(lum, cy, cx, 3 * rb + 1, 5 * rb + 2)
+        m4, _ = _ring_mean(lum, cy, cx, 3 * rb + 1, 5 * rb + 2)
         if cov2 < 0.6:  # mostly outside the frame: the blob sits on the border, its bloom cannot be read
             continue
         bloom = m2 - 0.5 * m4  # bright close by, falling off outward
-        if m2 < SUN_MIN_RING or m4 > m2:
+        disc = (SUN_MIN_RADIUS_DEG <= radius_deg <= SUN_MAX_RADIUS_DEG and area >= SUN_MIN_PIXELS
+                and compact >= SUN_MIN_COMPACTNESS and m2 >= SUN_MIN_RING and m4 <= m2)
+        alone = not disc and (
+            area >= SUN_ALONE_SHARE * n_clip and area >= SUN_ALONE_MIN_PIXELS
+            and radius_deg <= SUN_ALONE_MAX_RADIUS_DEG and m2 >= SUN_ALONE_MIN_RING and m4 < m2
+            and (roundness := _roundness(ys, xs)) >= SUN_ALONE_MIN_ROUNDNESS
+            and _ring_evenness(lum, cy, cx, rb, 2 * rb + 1) >= SUN_ALONE_MIN_EVENNESS
+        )
+        if not (disc or alone):
             continue
         sun_camera = pixel_direction_camera(cx, cy, w, h, hfov_deg)
         if R_world_from_camera is not None:
@@ -205,7 +250,7 @@ def detect_sun_blob(frame_u8: np.ndarray, hfov_deg: float, R_world_from_camera=N
             )
             if el < -3.0:  # below the horizon: a reflection, a lamp, a glint on the ground
                 continue
-        score = float(compact * min(1.0, bloom / 0.5))
+        score = float((roundness if alone else compact) * min(1.0, bloom / 0.5))
         if best is None or score > best["score"]:
             best = {
                 "u": float(cx),
@@ -214,6 +259,7 @@ def detect_sun_blob(frame_u8: np.ndarray, hfov_deg: float, R_world_from_camera=N
                 "compactness": float(compact),
                 "bloom": float(bloom),
                 "score": score,
+                "alone": bool(alone),
                 "sun_camera": sun_camera,
             }
     return best
@@ -256,13 +302,15 @@ def consistent_hits(hits, poses, hfovs, shapes) -> tuple[list, int]:
     return kept, len(hits) - len(kept)
 
 
-def visible_sun_cue(frames, poses, hfovs, min_score: float = 0.35) -> Cue:
+def visible_sun_cue(frames, poses, hfovs, min_score: float = 0.35, poses_assumed: bool = False) -> Cue:
     """The visible-sun cue over a sequence: every frame's blob (if any) through its pose, kept where the other
     frames confirm it (:func:`consistent_hits`), combined as the mean of the detections; fires when at least
-    one frame detects a sun with a score of ``min_score``."""
+    one frame detects a sun with a score of ``min_score``. ``poses_assumed``: the poses are a guess (a static
+    plate taken to be level, :func:`estimator.core.fusion.cue_poses`), so a disc below their horizon is kept:
+    a plate tilted up at a high sun shows it there."""
     hits = []
     for i, (img, R, hf) in enumerate(zip(frames, poses, hfovs)):
-        b = detect_sun_blob(img, hf, R)
+        b = detect_sun_blob(img, hf, None if poses_assumed else R)
         if b is not None and b["score"] >= min_score:
             hits.append((b["score"], np.asarray(R) @ b["sun_camera"], R, i))
     hits, dropped = consistent_hits(hits, poses, hfovs, [np.shape(f) for f in frames])

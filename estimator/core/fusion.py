@@ -270,15 +270,37 @@ def _axis_disagreement(a: Cue, b: Cue) -> list[str]:
 
 def cue_poses(footage) -> tuple[list[np.ndarray], np.ndarray]:
     """(poses the cues read the frames with, R_fusion_from_world). A static camera without poses is taken to
-    be level (its up is world +Z), so that the horizon and the zenith, which the cues need, are known; the
-    fused sun is brought back to the footage's world frame (the first frame's camera frame). (Poses estimated
+    be level (its up is world +Z) or tilted as its sky requires (:func:`assumed_level_pose`), so that the
+    horizon and the zenith, which the cues need, are known; the fused sun is brought back to the footage's world frame (the first frame's camera frame). (Poses estimated
     from the footage arrive leveled already: :func:`estimator.footage.load_footage`.)"""
-    from .cues import level_pose
-
-    if getattr(footage, "static", False) and all(np.allclose(R, np.eye(3)) for R in footage.poses):
-        L = level_pose()
+    if poses_assumed(footage):
+        L = assumed_level_pose(footage)
         return [L for _ in footage.poses], L
     return list(footage.poses), np.eye(3)
+
+
+def assumed_level_pose(footage) -> np.ndarray:
+    """The pose a static camera without poses is read through: level (:func:`estimator.core.cues.level_pose`),
+    tilted by the least angle that puts its sky above the horizon (:func:`estimator.core.horizon.refine_vertical`):
+    a plate pitched up at a high sun shows sky down to its bottom edge, which a level camera would see below
+    the horizon, and the sky fit would read its gradient at the wrong elevations. On the 96 plates of the
+    validation panoramas 71000+ and 98000+ (with the lone-disc rule of :func:`estimator.core.cues.detect_sun_blob`
+    in both runs): fused median 17.3 -> 16.7 deg, mean 29.2 -> 27.9, within 15 deg 39 -> 42 %."""
+    from .cues import level_pose
+    from .horizon import leveling_rotation, refine_vertical, sky_directions
+
+    L = level_pose()
+    frames = list(getattr(footage, "frames", None) or [])[:1]  # a static camera's frames are one view
+    if not frames:
+        return L
+    up, _ = refine_vertical(sky_directions(frames, [L], footage.hfovs[:1]), np.array([0.0, 0.0, 1.0]))
+    return leveling_rotation(up) @ L
+
+
+def poses_assumed(footage) -> bool:
+    """Whether the cues read a footage through an assumed pose (:func:`cue_poses`: a static camera without
+    poses, taken to be level), so that where its horizon lies is a guess."""
+    return bool(getattr(footage, "static", False) and all(np.allclose(R, np.eye(3)) for R in footage.poses))
 
 
 def physical_cues(footage, seed: int = 0, sky_temperature: float = 1.0, shadow_suns=None,
@@ -294,7 +316,7 @@ def physical_cues(footage, seed: int = 0, sky_temperature: float = 1.0, shadow_s
     poses, _ = cue_poses(footage)
     fo, cues = footage, []
     if "visible_sun" in names:
-        cues.append(visible_sun_cue(fo.frames, poses, fo.hfovs))
+        cues.append(visible_sun_cue(fo.frames, poses, fo.hfovs, poses_assumed=poses_assumed(fo)))
     if "glare" in names or "sky" in names:
         samples = gather_sky(fo.frames, poses, fo.hfovs, seed=seed)
         if "glare" in names:
