@@ -126,7 +126,8 @@ def test_a_lone_streak_or_a_dim_spot_is_not_a_sun():
     streak[30, 60:67] = 255  # a sunlit wire or a contrail edge: alone, but a line
     streak[29:32, 58:69] = np.maximum(streak[29:32, 58:69], 170)
     dim = _sky_frame(0.3)
-    dim[30:32, 60:62] = 255  # a lamp against a dark sky: alone and round, but no bloom around it
+    dim[27:35, 57:65] = np.maximum(dim[27:35, 57:65], 110)
+    dim[30:32, 60:62] = 255  # a lamp against a dusk sky: alone, round, in a glow, but a dim one (0.43)
     for img in (streak, dim):
         assert detect_sun_blob(img, 60.0, R) is None
 

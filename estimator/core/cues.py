@@ -162,18 +162,35 @@ def _linear_luminance(frame_u8: np.ndarray) -> np.ndarray:
 # ------------------------------------------------------------------------------------------- visible sun
 
 
-def _ring_mean(lum: np.ndarray, cy: float, cx: float, r0: float, r1: float) -> tuple[float, float]:
-    """(mean, fraction of the ring inside the frame) of ``lum`` in the annulus r0 <= r < r1 about (cy, cx)."""
-    h, w = lum.shape
+def _annulus(shape, cy: float, cx: float, r0: float, r1: float):
+    """(rows, columns, offsets dy, dx) of the pixels whose centres lie in the annulus r0 <= r < r1 about
+    (cy, cx), inside a frame of ``shape``."""
+    h, w = shape
     y0, y1 = int(max(0, np.floor(cy - r1))), int(min(h, np.ceil(cy + r1) + 1))
     x0, x1 = int(max(0, np.floor(cx - r1))), int(min(w, np.ceil(cx + r1) + 1))
     yy, xx = np.mgrid[y0:y1, x0:x1]
-    r = np.hypot(yy + 0.5 - cy, xx + 0.5 - cx)
+    dy, dx = yy + 0.5 - cy, xx + 0.5 - cx
+    r = np.hypot(dy, dx)
     m = (r >= r0) & (r < r1)
-    full = np.pi * (r1**2 - r0**2)
-    if m.sum() == 0:
+    return yy[m], xx[m], dy[m], dx[m]
+
+
+def _ring_mean(lum: np.ndarray, cy: float, cx: float, r0: float, r1: float) -> tuple[float, float]:
+    """(mean, fraction of the ring inside the frame) of ``lum`` in the annulus r0 <= r < r1 about (cy, cx)."""
+    yy, xx, _, _ = _annulus(lum.shape, cy, cx, r0, r1)
+    if len(yy) == 0:
         return 0.0, 0.0
-    return float(lum[yy[m], xx[m]].mean()), float(m.sum() / max(full, 1e-9))
+    return float(lum[yy, xx].mean()), float(len(yy) / max(np.pi * (r1**2 - r0**2), 1e-9))
+
+
+def _ring_evenness(lum: np.ndarray, cy: float, cx: float, r0: float, r1: float) -> float:
+    """The darkest quarter's mean over the brightest's in the annulus r0 <= r < r1 about (cy, cx) (quarters
+    outside the frame left out): about 1 for a bloom that fades alike all round, low where one side is a
+    tree, a roof or the ground."""
+    yy, xx, dy, dx = _annulus(lum.shape, cy, cx, r0, r1)
+    quarter = np.floor((np.arctan2(dy, dx) + np.pi) / (np.pi / 2)).astype(int) % 4
+    means = [lum[yy[q], xx[q]].mean() for k in range(4) if (q := quarter == k).any()]
+    return float(min(means) / max(max(means), 1e-9)) if means else 0.0
 
 
 def _roundness(ys: np.ndarray, xs: np.ndarray) -> float:
@@ -182,22 +199,6 @@ def _roundness(ys: np.ndarray, xs: np.ndarray) -> float:
     5-pixel line."""
     var = float(np.var(ys, ddof=1) + np.var(xs, ddof=1)) + 1.0 / 6.0
     return float(min(1.0, len(ys) / (2 * np.pi * var)))
-
-
-def _ring_evenness(lum: np.ndarray, cy: float, cx: float, r0: float, r1: float) -> float:
-    """The darkest quarter's mean over the brightest's in the annulus r0 <= r < r1 about (cy, cx) (quarters
-    outside the frame left out): about 1 for a bloom that fades alike all round, low where one side is a
-    tree, a roof or the ground."""
-    h, w = lum.shape
-    y0, y1 = int(max(0, np.floor(cy - r1))), int(min(h, np.ceil(cy + r1) + 1))
-    x0, x1 = int(max(0, np.floor(cx - r1))), int(min(w, np.ceil(cx + r1) + 1))
-    yy, xx = np.mgrid[y0:y1, x0:x1]
-    dy, dx = yy + 0.5 - cy, xx + 0.5 - cx
-    r = np.hypot(dy, dx)
-    ring = (r >= r0) & (r < r1)
-    quarter = (np.floor((np.arctan2(dy, dx) + np.pi) / (np.pi / 2)).astype(int)) % 4
-    means = [lum[yy[m], xx[m]].mean() for q in range(4) if (m := ring & (quarter == q)).any()]
-    return float(min(means) / max(max(means), 1e-9)) if means else 0.0
 
 
 def detect_sun_blob(frame_u8: np.ndarray, hfov_deg: float, R_world_from_camera=None) -> dict | None:
