@@ -226,7 +226,7 @@ def cmd_estimate(args) -> int:
                            warn=eprint, allow_unposed=args.allow_unposed, register=not args.assume_static)
     t_decode = time.perf_counter()
     if shadows and footage.pose_source != "given":
-        what = ("the camera is taken as level (no roll, no tilt)" if footage.static else
+        what = ("the camera is taken as level, or tilted as little as its sky requires" if footage.static else
                 "the average camera is taken as level (its rotations come from the frames)")
         eprint(f"warning: --shadow without --poses: {what}; the shadow's elevation and azimuth are only as good as "
                f"that assumption")
@@ -249,15 +249,16 @@ def cmd_estimate(args) -> int:
         el, az = elevation_azimuth(L @ np.asarray(res.sun_world))
         _, az_view = elevation_azimuth(L @ np.array([0.0, 0.0, -1.0]))  # the first frame's view direction
         rel = ((float(az) - float(az_view) + 180) % 360) - 180
-        level = {"elevation_deg": float(el), "azimuth_deg": rel % 360, "R_level": L}
+        level = {"elevation_deg": float(el), "azimuth_deg": rel % 360, "R_level": L, "tilt_deg": 0.0}
         res.elevation_deg, res.azimuth_deg = level["elevation_deg"], level["azimuth_deg"]
         what = "if the average camera is level"
         if footage.static:
             from .core.cues import level_pose
 
             tilt = float(np.degrees(np.arccos(np.clip((np.trace(L @ level_pose().T) - 1) / 2, -1.0, 1.0))))
-            what = (f"if the camera leans {tilt:.0f} deg from level (the least that puts its sky above the horizon)"
+            what = (f"if the camera leans {tilt:.0f} deg from level (as little as its sky requires)"
                     if tilt >= 1.0 else "if the camera is level")
+            level["tilt_deg"] = tilt
         print(f"no poses ({footage.pose_source}): the world is the first frame's camera frame; {what}, the sun is "
               f"{float(el):.1f} deg above the horizon and {rel:+.1f} deg right of the first frame's view direction "
               f"(the elevation_deg and azimuth_deg below and in the JSON)")
@@ -281,8 +282,11 @@ def cmd_estimate(args) -> int:
     out = res.as_json()
     out["pose_source"] = footage.pose_source
     if level is not None:
-        out["elevation_reference"] = ("above the horizon of a level camera (assumed)" if footage.static else
+        out["elevation_reference"] = ("above the horizon of a level camera (assumed), tilted by assumed_tilt_deg "
+                                      "as its sky requires" if footage.static else
                                       "above the horizon of the average camera, taken to be level")
+        if footage.static:
+            out["assumed_tilt_deg"] = round(float(level["tilt_deg"]), 2)
         out["azimuth_reference"] = "clockwise from the first frame's view direction (no north without poses)"
     if footage.registration:
         out["registration"] = footage.registration

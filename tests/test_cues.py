@@ -10,8 +10,8 @@ from estimator.core.cues import (
     Cue,
     SUN_MIN_RADIUS_DEG,
     detect_sun_blob,
-    level_pose,
     frame_directions,
+    level_pose,
     sky_cue,
     sky_mask,
     visible_sun_cue,
@@ -101,8 +101,7 @@ def test_a_plate_without_poses_is_tilted_up_until_its_sky_lies_above_the_horizon
     def plate(pitch):
         img, R, truth = _sun_frame(35.0, 30.0, 30.0, pitch, bloom=0.005)
         fo = Footage([img] * 3, ["a", "b", "c"], [np.eye(3)] * 3, [60.0] * 3, True)
-        poses, R_f = cue_poses(fo)
-        return fo, R_f, R, truth
+        return fo, cue_poses(fo)[1], R, truth
 
     def tilt(R_f):
         return float(np.degrees(np.arccos(np.clip((np.trace(R_f @ level_pose().T) - 1) / 2, -1, 1))))
@@ -130,6 +129,38 @@ def test_a_lone_streak_or_a_dim_spot_is_not_a_sun():
     dim[30:32, 60:62] = 255  # a lamp against a dusk sky: alone, round, in a glow, but a dim one (0.43)
     for img in (streak, dim):
         assert detect_sun_blob(img, 60.0, R) is None
+
+
+def _lone_disc(img, cy, cx, glow=200):
+    """A 2x2 clipped disc in a round glow of ``glow`` (8-bit) at (cy, cx) of ``img``, in place."""
+    yy, xx = np.mgrid[: img.shape[0], : img.shape[1]]
+    r = np.hypot(yy + 0.5 - cy, xx + 0.5 - cx)
+    img[r < 4.5] = np.maximum(img[r < 4.5], glow)
+    img[int(cy) - 1 : int(cy) + 1, int(cx) - 1 : int(cx) + 1] = 255
+    return img
+
+
+def test_a_small_disc_alone_needs_an_even_bloom_and_the_frames_clipped_pixels_to_itself():
+    R = camera_pose(0.0, 5.0)
+    assert detect_sun_blob(_lone_disc(_sky_frame(), 30, 80), 60.0, R) is not None  # the control: a small sun
+    beside = _lone_disc(_sky_frame(), 30, 80)
+    beside[20:40, 80:95] = (40, 60, 30)  # a tree's dark edge beside it: its glow is bright on one side only
+    beside[30:32, 79:81] = 255
+    crowded = _lone_disc(_sky_frame(), 30, 80)
+    crowded[5:7, 10:13] = crowded[50:52, 140:143] = 255  # other clipped specks: it is not alone in its frame
+    for img in (beside, crowded):
+        assert detect_sun_blob(img, 60.0, R) is None
+
+
+def test_a_glint_far_below_a_guessed_horizon_is_not_a_sun():
+    # a lone round glint in a glow on the ground of a plate without poses, 18 deg below its level horizon: a
+    # guessed pose keeps a disc down to -15 deg (a plate pitched up a little more than its sky shows), not this
+    L = level_pose()
+    img = _sky_frame()
+    img[60:] = (110, 110, 100)
+    img = _lone_disc(img, 103, 80)
+    assert detect_sun_blob(img, 60.0, None) is not None  # what it would be without a horizon at all
+    assert not visible_sun_cue([img], [L], [60.0], poses_assumed=True).fired
 
 
 def _sky_frame(value=0.55):

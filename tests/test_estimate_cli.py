@@ -167,6 +167,27 @@ def test_fused_estimation_of_unposed_static_footage(tmp_path):
         assert angular_error_deg(f["sun_camera"], f["sun_world"]) < 1e-6
 
 
+
+def test_a_plate_pitched_up_at_a_high_sun_is_read_leaning_and_its_disc_found(tmp_path):
+    """A locked-off plate without poses pitched 40 deg up at a sun 35 deg high (sky down to its bottom edge):
+    the command reads it leaning as little as its sky requires, says by how much, and the sun's small disc
+    gives the answer in the first frame's camera frame."""
+    import imageio.v3 as iio
+    from test_cues import _sun_frame
+
+    img, R, truth = _sun_frame(35.0, 30.0, 30.0, 40.0, bloom=0.005)
+    plate = tmp_path / "plate"
+    plate.mkdir()
+    for k in range(3):
+        iio.imwrite(plate / f"frame_{k:02d}.png", img)
+    r = run([plate, "--hfov", "60", "--method", "fused", "--json", tmp_path / "p.json"])
+    assert r.returncode == 0, r.stderr
+    js = json.loads((tmp_path / "p.json").read_text())
+    assert 20.0 <= js["assumed_tilt_deg"] <= 41.0 and "assumed_tilt_deg" in js["elevation_reference"]
+    assert f"leans {js['assumed_tilt_deg']:.0f} deg from level" in r.stdout
+    assert js["cues"]["visible_sun"]["fired"]
+    assert angular_error_deg(js["sun_world"], R.T @ truth) < 2.0
+
 @pytest.mark.slow
 def test_demo_runs_on_defaults(tmp_path):
     """The README's main job: render a sequence, estimate, print estimate/truth/error, write the picture."""

@@ -33,13 +33,17 @@ def within_probability(sigma_deg: float, radius_deg: float = CONFIDENCE_RADIUS_D
 def shadow_estimate(context, props, clip, frame: int, base, top, tip, click_px: float = DEFAULT_CLICK_PX):
     """(ShadowSun, pose source, static) for clicks on scene frame ``frame`` of ``clip``. The ground plane must
     be known: an unoriented solve is refused (estimator.core.horizon.world_is_unoriented, judged on this
-    frame's camera and sky); a static clip without a scene camera is taken to be level, and says so."""
-    from .estimator.core.cues import level_pose
+    frame's camera and sky); a static clip without a scene camera is taken to be level, or tilted as little as
+    its sky requires (estimator.core.fusion.assumed_level_pose, as the estimate reads it), and says so."""
+    from .estimator.core.fusion import assumed_level_pose
     from .estimator.core.horizon import world_is_unoriented
 
     poses, static, source = frames.frame_poses(context, clip, [frame])
     if static and context.scene.camera is None:
-        poses, source = [level_pose()], "no scene camera: the camera is taken as level"
+        hfov = frames.clip_hfov_deg(clip, context.scene)
+        plate = SimpleNamespace(frames=[frames.read_frame(clip, frame, 160)], hfovs=[hfov])
+        poses = [assumed_level_pose(plate)]
+        source = "no scene camera: the camera is taken as level, or tilted as little as its sky requires"
     elif not static:
         verdict, why = world_is_unoriented(poses)
         if verdict is None:  # a camera leaning far: its sky decides

@@ -60,7 +60,7 @@ SUN_MIN_RING = 0.72  # mean 8-bit level (0-1) of the ring just outside a sun blo
 # view read within 5 deg against 12 by the rule above alone, with no more false detections (6 either way,
 # before the sequence check); the evenness below then removed the one it added on 71000+.
 SUN_ALONE_SHARE = 0.9
-SUN_ALONE_MIN_PIXELS = 2
+SUN_ALONE_MIN_PIXELS = 4  # the roundness below refuses every 2- and 3-pixel blob anyway
 SUN_ALONE_MAX_RADIUS_DEG = 5.0
 SUN_ALONE_MIN_ROUNDNESS = 0.6  # area / (2 pi trace of the pixel covariance): 0.8-0.95 for a disc, 0.3 for a streak
 SUN_ALONE_MIN_RING = 0.5
@@ -201,10 +201,12 @@ def _roundness(ys: np.ndarray, xs: np.ndarray) -> float:
     return float(min(1.0, len(ys) / (2 * np.pi * var)))
 
 
-def detect_sun_blob(frame_u8: np.ndarray, hfov_deg: float, R_world_from_camera=None) -> dict | None:
+def detect_sun_blob(frame_u8: np.ndarray, hfov_deg: float, R_world_from_camera=None,
+                    min_elevation_deg: float = -3.0) -> dict | None:
     """The best sun-disc candidate of one frame, or None: ``{"u", "v" (pixel centre), "radius_deg",
-    "compactness", "bloom", "score", "alone", "sun_camera"}``. See the module docstring for the rule; without a
-    pose (``R_world_from_camera`` None) the horizon is not checked."""
+    "compactness", "bloom", "score", "alone", "sun_camera"}``. See the module docstring for the rule; a blob
+    lower than ``min_elevation_deg`` through the pose is a reflection or a glint (without a pose the horizon is
+    not checked)."""
     img = np.asarray(frame_u8)
     h, w = img.shape[:2]
     clipped = np.all(img[..., :3] >= CLIP_LEVEL, axis=-1)
@@ -249,7 +251,7 @@ def detect_sun_blob(frame_u8: np.ndarray, hfov_deg: float, R_world_from_camera=N
             el = float(
                 np.degrees(np.arcsin(np.clip((np.asarray(R_world_from_camera) @ sun_camera)[2], -1, 1)))
             )
-            if el < -3.0:  # below the horizon: a reflection, a lamp, a glint on the ground
+            if el < min_elevation_deg:  # below the horizon: a reflection, a lamp, a glint on the ground
                 continue
         score = float((roundness if alone else compact) * min(1.0, bloom / 0.5))
         if best is None or score > best["score"]:
@@ -266,6 +268,9 @@ def detect_sun_blob(frame_u8: np.ndarray, hfov_deg: float, R_world_from_camera=N
     return best
 
 
+# Through a guessed pose a disc may lie this far below its horizon (the true discs of the validation plates:
+# down to -6.3 deg); a glint on the ground of a level plate lies lower.
+SUN_ASSUMED_MIN_ELEVATION_DEG = -15.0
 SUN_AGREE_DEG = 4.0  # detections of one sun in several frames of a posed sequence agree within this
 SUN_MIN_SUPPORT = 0.5  # share of the frames that see a detection's direction and detect it there too
 
@@ -307,11 +312,12 @@ def visible_sun_cue(frames, poses, hfovs, min_score: float = 0.35, poses_assumed
     """The visible-sun cue over a sequence: every frame's blob (if any) through its pose, kept where the other
     frames confirm it (:func:`consistent_hits`), combined as the mean of the detections; fires when at least
     one frame detects a sun with a score of ``min_score``. ``poses_assumed``: the poses are a guess (a static
-    plate taken to be level, :func:`estimator.core.fusion.cue_poses`), so a disc below their horizon is kept:
-    a plate tilted up at a high sun shows it there."""
+    plate taken to be level, :func:`estimator.core.fusion.cue_poses`), so a disc down to
+    :data:`SUN_ASSUMED_MIN_ELEVATION_DEG` below their horizon is kept: a plate pitched up at a low sun shows it
+    there when too little of its sky falls below that horizon to tilt it."""
     hits = []
     for i, (img, R, hf) in enumerate(zip(frames, poses, hfovs)):
-        b = detect_sun_blob(img, hf, None if poses_assumed else R)
+        b = detect_sun_blob(img, hf, R, SUN_ASSUMED_MIN_ELEVATION_DEG if poses_assumed else -3.0)
         if b is not None and b["score"] >= min_score:
             hits.append((b["score"], np.asarray(R) @ b["sun_camera"], R, i))
     hits, dropped = consistent_hits(hits, poses, hfovs, [np.shape(f) for f in frames])

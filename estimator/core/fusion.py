@@ -289,12 +289,19 @@ def assumed_level_pose(footage) -> np.ndarray:
     from .cues import level_pose
     from .horizon import leveling_rotation, refine_vertical, sky_directions
 
+    cached = getattr(footage, "_assumed_level_pose", None)
+    if cached is not None:
+        return cached
     L = level_pose()
     frames = list(getattr(footage, "frames", None) or [])[:1]  # a static camera's frames are one view
-    if not frames:
-        return L
-    up, _ = refine_vertical(sky_directions(frames, [L], footage.hfovs[:1]), np.array([0.0, 0.0, 1.0]))
-    return leveling_rotation(up) @ L
+    if frames:
+        up, _ = refine_vertical(sky_directions(frames, [L], footage.hfovs[:1]), np.array([0.0, 0.0, 1.0]))
+        L = leveling_rotation(up) @ L
+    try:  # read once per footage: the cues, the fusion, the shadows and the command all ask
+        footage._assumed_level_pose = L
+    except AttributeError:
+        pass
+    return L
 
 
 def poses_assumed(footage) -> bool:
