@@ -13,9 +13,7 @@ from pathlib import Path
 import common  # noqa: F401  (repository root on the path, single-threaded BLAS)
 import numpy as np
 
-
-def _rot_deg(R) -> float:
-    return float(np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1.0, 1.0))))
+from estimator.core.geometry import rotation_angle_deg
 
 
 def main() -> None:
@@ -56,8 +54,9 @@ def main() -> None:
             print(f"{seq.name}: taken as static")
             continue
         est = [un.R_level_from_world.T @ R for R in un.poses]  # back to the first camera's frame
-        steps = [_rot_deg((Rs[i - 1].T @ Rs[i]).T @ (est[i - 1].T @ est[i])) for i in range(1, len(Rs))]
-        ends = _rot_deg((Rs[0].T @ Rs[-1]).T @ (est[0].T @ est[-1]))
+        steps = [rotation_angle_deg((Rs[i - 1].T @ Rs[i]).T @ (est[i - 1].T @ est[i]))
+                 for i in range(1, len(Rs))]
+        ends = rotation_angle_deg((Rs[0].T @ Rs[-1]).T @ (est[0].T @ est[-1]))
         up_true = Rs[0].T @ np.array([0.0, 0.0, 1.0])  # the true vertical in the first camera's frame
         up_est = un.R_level_from_world.T @ np.array([0.0, 0.0, 1.0])
         res = in_world_frame(run_estimate(un, network, model, fused), Rs[0] @ un.R_level_from_world.T)

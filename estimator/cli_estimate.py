@@ -254,8 +254,9 @@ def cmd_estimate(args) -> int:
         what = "if the average camera is level"
         if footage.static:
             from .core.cues import level_pose
+            from .core.geometry import rotation_angle_deg
 
-            tilt = float(np.degrees(np.arccos(np.clip((np.trace(L @ level_pose().T) - 1) / 2, -1.0, 1.0))))
+            tilt = rotation_angle_deg(L @ level_pose().T)
             what = (f"if the camera leans {tilt:.0f} deg from level (as little as its sky requires)"
                     if tilt >= 1.0 else "if the camera is level")
             level["tilt_deg"] = tilt

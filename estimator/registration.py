@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .core.errors import InputError
+from .core.geometry import rotation_angle_deg
 
 REGISTRATION_WIDTH = 640  # frames are matched at this width (the networks see far fewer pixels)
 MIN_INLIERS = 10  # a rotation has 3 degrees of freedom; RANSAC's share of inliers guards against chance fits
@@ -99,19 +100,15 @@ def _pair_rotation(kp1, des1, kp2, des2, size, hfov_deg, names) -> tuple[np.ndar
                 F = np.diag([1.0, -1.0, -1.0])
                 R = F @ R_cv @ F
                 return R, {"model": "essential", "inliers": int(n), "matches": len(good),
-                           "rotation_deg": _angle(R), "median_shift_px": disp}
+                           "rotation_deg": rotation_angle_deg(R), "median_shift_px": disp}
         raise InputError(f"frames {names[0]} and {names[1]} cannot be registered: only {n_h} of {len(good)} "
                          f"matches fit one camera motion (a cut, or moving objects fill the frame); pass --poses "
                          f"or --assume-static")
     a = _bearings(p1[inl].astype(np.float64), w, h, hfov_deg)
     b = _bearings(p2[inl].astype(np.float64), w, h, hfov_deg)
     R = kabsch(a, b)  # b ~ R a: R_cam2_from_cam1
-    return R, {"model": model, "inliers": int(inl.sum()), "matches": len(good), "rotation_deg": _angle(R),
-               "median_shift_px": disp}
-
-
-def _angle(R: np.ndarray) -> float:
-    return float(np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1.0, 1.0))))
+    return R, {"model": model, "inliers": int(inl.sum()), "matches": len(good),
+               "rotation_deg": rotation_angle_deg(R), "median_shift_px": disp}
 
 
 def register_frames(frames: list[np.ndarray], hfovs: list[float], names: list[str], progress=None) -> Registration:

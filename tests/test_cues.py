@@ -18,7 +18,13 @@ from estimator.core.cues import (
     vmf_loglik,
 )
 from estimator.core.fusion import fuse, network_cue
-from estimator.core.geometry import angular_error_deg, camera_pose, pixel_direction_camera, sun_vector
+from estimator.core.geometry import (
+    angular_error_deg,
+    camera_pose,
+    pixel_direction_camera,
+    rotation_angle_deg,
+    sun_vector,
+)
 from estimator.core.sky import LMParams, equirect_directions, render_lm, render_preetham
 
 
@@ -103,15 +109,12 @@ def test_a_plate_without_poses_is_tilted_up_until_its_sky_lies_above_the_horizon
         fo = Footage([img] * 3, ["a", "b", "c"], [np.eye(3)] * 3, [60.0] * 3, True)
         return fo, cue_poses(fo)[1], R, truth
 
-    def tilt(R_f):
-        return float(np.degrees(np.arccos(np.clip((np.trace(R_f @ level_pose().T) - 1) / 2, -1, 1))))
-
     # a level plate keeps the level pose; one pitched up 40 deg shows sky down to its bottom edge, 22 deg below
     # its centre, and is tilted up by at least that much (the least tilt that the sky allows, so at most 40)
     _, R_f, _, _ = plate(2.0)
-    assert tilt(R_f) < 1.0
+    assert rotation_angle_deg(R_f @ level_pose().T) < 1.0
     fo, R_f, R, truth = plate(40.0)
-    assert 20.0 <= tilt(R_f) <= 41.0
+    assert 20.0 <= rotation_angle_deg(R_f @ level_pose().T) <= 41.0
     # its sun's elevation in the cues' frame is then nearer the truth (35 deg) than the level guess's
     cue = visible_sun_cue(fo.frames, cue_poses(fo)[0], fo.hfovs, poses_assumed=True)
     assert cue.fired and angular_error_deg(R_f.T @ cue.sun_world, R.T @ truth) < 1.0

@@ -80,3 +80,11 @@ def test_pixel_direction():
     assert d[0] > 0
     # top row is +Y
     assert g.pixel_direction_camera(50, 0, 100, 50, 90)[1] > 0
+
+
+def test_rotation_angle_is_the_angle_turned_about_any_axis():
+    assert g.rotation_angle_deg(np.eye(3)) == pytest.approx(0.0, abs=1e-6)
+    for R, deg in ((g.rotation_z(37.0), 37.0), (g.rotation_x(-120.0), 120.0), (g.rotation_y(180.0), 180.0)):
+        assert g.rotation_angle_deg(R) == pytest.approx(deg, abs=1e-4)
+    A, B = g.camera_pose(10.0, 5.0), g.camera_pose(10.0, 25.0)
+    assert g.rotation_angle_deg(A.T @ B) == pytest.approx(20.0, abs=1e-4)  # how far B is from A

@@ -44,7 +44,7 @@ import numpy as np
 
 from .crops import srgb_decode, srgb_decode_u8
 from .defaults import CLIP_LEVEL, WORK_WIDTH  # noqa: F401  (CLIP_LEVEL: an 8-bit value at or above it is clipped)
-from .geometry import camera_pose, pixel_direction_camera
+from .geometry import camera_pose, pixel_direction_camera, rotation_angle_deg
 from .morphology import box_mean3, connected_to_top, erode4, label4
 from .sky import XYZ_TO_SRGB, ZENITH_x, ZENITH_y, luminance, perez_coefficients
 
@@ -53,6 +53,7 @@ SUN_MIN_COMPACTNESS = 0.6  # blob area / area of its enclosing circle
 SUN_MIN_RADIUS_DEG = 0.75  # a sun's clipped core with its glare is never smaller at ordinary exposures
 SUN_MIN_PIXELS = 4  # at the working width (WORK_WIDTH px): single clipped pixels are noise and JPEG ringing
 SUN_SIGMA_DEG = 2.0  # angular uncertainty of a detected sun
+SUN_MIN_ELEVATION_DEG = -3.0  # through a known pose: lower is a reflection, a lamp, a glint on the ground
 SUN_MIN_RING = 0.72  # mean 8-bit level (0-1) of the ring just outside a sun blob: a disc sits in its bloom
 # A blob alone in its frame (it holds SUN_ALONE_SHARE of the clipped pixels): the disc of a high sun in a clear
 # sky, a few pixels across in a mid-grey bloom. Chosen on validation footage (98000+, spent as a test split on
@@ -202,7 +203,7 @@ def _roundness(ys: np.ndarray, xs: np.ndarray) -> float:
 
 
 def detect_sun_blob(frame_u8: np.ndarray, hfov_deg: float, R_world_from_camera=None,
-                    min_elevation_deg: float = -3.0) -> dict | None:
+                    min_elevation_deg: float = SUN_MIN_ELEVATION_DEG) -> dict | None:
     """The best sun-disc candidate of one frame, or None: ``{"u", "v" (pixel centre), "radius_deg",
     "compactness", "bloom", "score", "alone", "sun_camera"}``. See the module docstring for the rule; a blob
     lower than ``min_elevation_deg`` through the pose is a reflection or a glint (without a pose the horizon is
@@ -317,7 +318,7 @@ def visible_sun_cue(frames, poses, hfovs, min_score: float = 0.35, poses_assumed
     there when too little of its sky falls below that horizon to tilt it."""
     hits = []
     for i, (img, R, hf) in enumerate(zip(frames, poses, hfovs)):
-        b = detect_sun_blob(img, hf, R, SUN_ASSUMED_MIN_ELEVATION_DEG if poses_assumed else -3.0)
+        b = detect_sun_blob(img, hf, R, SUN_ASSUMED_MIN_ELEVATION_DEG if poses_assumed else SUN_MIN_ELEVATION_DEG)
         if b is not None and b["score"] >= min_score:
             hits.append((b["score"], np.asarray(R) @ b["sun_camera"], R, i))
     hits, dropped = consistent_hits(hits, poses, hfovs, [np.shape(f) for f in frames])
@@ -665,9 +666,7 @@ def distinct_views(poses, min_angle_deg: float = 3.0) -> int:
     kept: list[np.ndarray] = []
     for R in poses:
         R = np.asarray(R)
-        if all(
-            np.degrees(np.arccos(np.clip((np.trace(K.T @ R) - 1) / 2, -1, 1))) >= min_angle_deg for K in kept
-        ):
+        if all(rotation_angle_deg(K.T @ R) >= min_angle_deg for K in kept):
             kept.append(R)
     return max(len(kept), 1)
 

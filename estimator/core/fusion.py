@@ -271,8 +271,9 @@ def _axis_disagreement(a: Cue, b: Cue) -> list[str]:
 def cue_poses(footage) -> tuple[list[np.ndarray], np.ndarray]:
     """(poses the cues read the frames with, R_fusion_from_world). A static camera without poses is taken to
     be level (its up is world +Z) or tilted as its sky requires (:func:`assumed_level_pose`), so that the
-    horizon and the zenith, which the cues need, are known; the fused sun is brought back to the footage's world frame (the first frame's camera frame). (Poses estimated
-    from the footage arrive leveled already: :func:`estimator.footage.load_footage`.)"""
+    horizon and the zenith, which the cues need, are known; the fused sun is brought back to the footage's
+    world frame (the first frame's camera frame). (Poses estimated from the footage arrive leveled already:
+    :func:`estimator.footage.load_footage`.)"""
     if poses_assumed(footage):
         L = assumed_level_pose(footage)
         return [L for _ in footage.poses], L

@@ -164,6 +164,11 @@ def rotation_between(a, b) -> np.ndarray:
     return np.eye(3) + K + K @ K / (1 + c)
 
 
+def rotation_angle_deg(R) -> float:
+    """The angle of rotation matrix ``R`` in degrees (0 for the identity); of ``A.T @ B``, how far B is from A."""
+    return float(np.degrees(np.arccos(np.clip((np.trace(np.asarray(R)) - 1) / 2, -1.0, 1.0))))
+
+
 MAX_MEAN_TILT_DEG = 30.0  # a moving outdoor camera's mean up axis is rarely further than this from the vertical
 
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from .cues import frame_directions, sky_mask
-from .geometry import rotation_between
+from .geometry import rotation_angle_deg, rotation_between
 
 BELOW_DEG = 1.0  # a sky pixel this far below the horizon counts against a vertical
 MAX_BELOW_SHARE = 0.02  # a vertical is plausible when at most this share of the sky lies below the horizon
@@ -96,7 +96,7 @@ def world_is_unoriented(poses, frames=None, hfovs=None, max_tilt_deg: float = 30
     from .geometry import cameras_up
 
     for R in poses:
-        if np.degrees(np.arccos(np.clip((np.trace(np.asarray(R)) - 1) / 2, -1.0, 1.0))) < IDENTITY_DEG:
+        if rotation_angle_deg(R) < IDENTITY_DEG:
             return True, "a camera sits at the identity: the world is the solve's own frame"
     tilt = float(np.degrees(np.arccos(np.clip(cameras_up(poses)[2], -1.0, 1.0))))
     if tilt <= max_tilt_deg:
