@@ -17,6 +17,9 @@ if _SCRIPT:
     import signal
 
     def _interrupted_while_starting(signum, frame):  # before main() takes over (and after it hands back)
+        out = sys.modules.get("estimator.outputs")
+        if out is not None and out.outputs_landed():  # too late to undo the command: let it end as it would
+            return
         try:
             sys.stdout.flush()
         finally:
@@ -202,9 +205,13 @@ class _Parser(argparse.ArgumentParser):
 
 def _on_sigint(signum, frame):
     """Ctrl-C: recorded (so that one swallowed on its way up, e.g. in a finaliser, still ends the command with
-    130 and no outputs moved into place), then raised as KeyboardInterrupt for :func:`main` to report."""
-    from .outputs import note_interrupt
+    130 and no outputs moved into place), then raised as KeyboardInterrupt for :func:`main` to report. Exit 130
+    means nothing landed: once the command's outputs are in place (:func:`estimator.outputs.outputs_landed`)
+    a Ctrl-C cannot undo them, and the command ends as it would have."""
+    from .outputs import note_interrupt, outputs_landed
 
+    if outputs_landed():
+        return
     note_interrupt()
     raise KeyboardInterrupt
 
@@ -265,11 +272,11 @@ def _reader_gone() -> int:
 def _exit_now(code: int) -> None:
     import atexit
 
-    from .outputs import interrupted
+    from .outputs import interrupted, outputs_landed
 
     try:
         atexit._run_exitfuncs()  # what the interpreter would run first at exit (e.g. Ray's shutdown)
-        if interrupted() and code == 0:  # a Ctrl-C after the command's own end (its outputs are in place)
+        if interrupted() and code == 0 and not outputs_landed():  # a Ctrl-C after the command's own end
             print("sunlit: interrupted", file=sys.stderr)
             code = 130
     finally:

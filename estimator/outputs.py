@@ -107,7 +107,10 @@ def check_distinct(outputs, inputs=()) -> None:
                                  f"input, so pick another file name")
 
 
-_INTERRUPT = {"seen": False}
+# What exit 130 promises: the command was interrupted before its outputs landed, and every destination is as
+# it was. Once a command's outputs have landed (PendingOutputs.commit), a Ctrl-C can no longer undo them, so the
+# command line lets it finish (its last "wrote ..." lines) and end as it would have, with 0.
+_INTERRUPT = {"seen": False, "landed": False}
 
 
 def note_interrupt() -> None:
@@ -119,8 +122,14 @@ def interrupted() -> bool:
     return _INTERRUPT["seen"]
 
 
+def outputs_landed() -> bool:
+    """Whether a :class:`PendingOutputs` of this command has moved its files into place."""
+    return _INTERRUPT["landed"]
+
+
 def clear_interrupt() -> None:
     _INTERRUPT["seen"] = False
+    _INTERRUPT["landed"] = False
 
 
 def _umask_mode() -> int:
@@ -155,7 +164,14 @@ class PendingOutputs:
         return Path(tmp)
 
     def commit(self) -> None:
+        """Move every staged file into place, all or none: a Ctrl-C before the commit (one some library
+        swallowed included) leaves every destination as it was; from the moment the files start to move, a Ctrl-C
+        is too late to undo them (:func:`outputs_landed`), and the command line lets them all land.
+        (Python runs its signal handlers in the main thread between bytecodes, so the flag set first is seen by
+        any Ctrl-C that comes after it.)"""
+        _INTERRUPT["landed"] = True  # first: from here the command line's SIGINT handler lets the files land
         if interrupted():  # a Ctrl-C that some library swallowed: leave every destination as it was
+            _INTERRUPT["landed"] = False
             raise KeyboardInterrupt
         for tmp, real in self._staged:
             os.chmod(tmp, final_mode(real))

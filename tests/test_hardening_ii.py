@@ -470,11 +470,45 @@ def test_ctrl_c_at_random_moments_of_an_estimate(shot, tmp_path):
         p.send_signal(signal.SIGINT)
         _, err = p.communicate()
         lines = [ln for ln in err.splitlines() if ln.strip() and not ln.startswith("warning")]
-        results.append((delay, p.returncode, lines))
-        assert not (tmp_path / "o.json").exists() or p.returncode == 0
-    assert results
-    for delay, rc, lines in results:
-        assert rc == 130 and len(lines) == 1 and lines[0].endswith("interrupted"), (delay, rc, lines)
+        landed = (tmp_path / "o.json").exists()
+        if landed:  # the Ctrl-C came after the answer was in place: too late to undo, so the estimate's own end
+            assert p.returncode == 0 and "sun_world" in json.loads((tmp_path / "o.json").read_text()), (delay, err)
+            (tmp_path / "o.json").unlink()
+        results.append((delay, p.returncode, lines, landed))
+    assert results and not list(tmp_path.glob(".o.json.*"))  # nothing half-written left behind
+    for delay, rc, lines, landed in results:
+        assert landed or (rc == 130 and len(lines) == 1 and lines[0].endswith("interrupted")), (delay, rc, lines)
+    assert any(not landed for *_, landed in results)  # the early moments are before the answer
+
+
+# a Ctrl-C between the two files' moves (os.replace is where it would have cut them apart)
+INTERRUPT_IN_COMMIT = """import os, signal, sys
+sys.argv[0] = 'sunlit'
+from estimator import outputs
+moves = []
+def replace(src, dst, _replace=os.replace):
+    _replace(src, dst)
+    moves.append(dst)
+    if len(moves) == {after}:
+        os.kill(os.getpid(), signal.SIGINT)
+outputs.os.replace = replace
+from estimator.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+@pytest.mark.parametrize("after", [1, 2])
+def test_a_ctrl_c_while_the_outputs_land_lands_them_all_and_ends_0(shot, tmp_path, after):
+    """Exit 130 promises that nothing landed; once the first output is in place the others follow, and the
+    command ends as it would have (before: the JSON in place, no plot, exit 130)."""
+    j, plot = tmp_path / "o.json", tmp_path / "o.png"
+    r = subprocess.run([sys.executable, "-c", INTERRUPT_IN_COMMIT.format(after=after), "estimate", shot,
+                        "--poses", shot / "poses.json", "--json", j, "--plot", plot],
+                       check=False, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "sun_world" in json.loads(j.read_text()) and plot.stat().st_size > 1000
+    assert f"wrote {j}" in r.stdout and "interrupted" not in r.stderr
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["o.json", "o.png"]
 
 
 # ------------------------------------------------------------------ skies, file modes
