@@ -18,15 +18,16 @@ if _SCRIPT:
 
     def _interrupted_while_starting(signum, frame):  # before main() takes over (and after it hands back)
         out = sys.modules.get("estimator.outputs")
-        if out is not None and out.outputs_landed():  # too late to undo the command: let it end as it would
-            return
+        landed = out is not None and out.outputs_landed()  # too late to undo the command: end as it would have
         try:
             sys.stdout.flush()
         finally:
-            os.write(2, b"sunlit: interrupted\n")
-            os._exit(130)
+            if not landed:
+                os.write(2, b"sunlit: interrupted\n")
+            os._exit(_EXIT_CODE[0] if landed else 130)
 
     signal.signal(signal.SIGINT, _interrupted_while_starting)
+_EXIT_CODE = [0]  # the finished command's status, for a Ctrl-C in the process's last moments (_exit_now)
 
 # Numpy work here is many small matrix products (crop resampling); OpenBLAS threads spinning against torch's
 # and Cycles' threads made them up to 100x slower on 2 cores. Torch keeps its own thread pool.
@@ -272,11 +273,12 @@ def _reader_gone() -> int:
 def _exit_now(code: int) -> None:
     import atexit
 
-    from .outputs import interrupted, outputs_landed
+    from .outputs import interrupted
 
+    _EXIT_CODE[0] = code
     try:
         atexit._run_exitfuncs()  # what the interpreter would run first at exit (e.g. Ray's shutdown)
-        if interrupted() and code == 0 and not outputs_landed():  # a Ctrl-C after the command's own end
+        if interrupted() and code == 0:  # a Ctrl-C after the command's own end (none once its outputs landed)
             print("sunlit: interrupted", file=sys.stderr)
             code = 130
     finally:

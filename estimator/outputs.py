@@ -168,13 +168,17 @@ class PendingOutputs:
         swallowed included) leaves every destination as it was; from the moment the files start to move, a Ctrl-C
         is too late to undo them (:func:`outputs_landed`), and the command line lets them all land.
         (Python runs its signal handlers in the main thread between bytecodes, so the flag set first is seen by
-        any Ctrl-C that comes after it.)"""
-        _INTERRUPT["landed"] = True  # first: from here the command line's SIGINT handler lets the files land
+        any Ctrl-C that comes after it.) Commit once, at the command's end: after it, the command line lets the
+        command finish its last words rather than stop."""
+        if not self._staged:
+            return
+        for tmp, real in self._staged:  # every mode first: a failure here leaves every destination as it was
+            os.chmod(tmp, final_mode(real))
+        _INTERRUPT["landed"] = True  # then: from here the command line's SIGINT handler lets the files land
         if interrupted():  # a Ctrl-C that some library swallowed: leave every destination as it was
             _INTERRUPT["landed"] = False
             raise KeyboardInterrupt
         for tmp, real in self._staged:
-            os.chmod(tmp, final_mode(real))
             os.replace(tmp, real)
         self._staged = []
 

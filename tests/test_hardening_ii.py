@@ -462,7 +462,8 @@ def test_ctrl_c_at_random_moments_of_an_estimate(shot, tmp_path):
     results = []
     for delay in (0.3, 0.6, 0.9, 1.2, 1.6, 2.0, 2.5, 3.0):
         p = subprocess.Popen([sys.executable, "-m", "estimator.cli", "estimate", shot, "--poses", shot / "poses.json",
-                              "--json", tmp_path / "o.json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                              "--json", tmp_path / "o.json", "--plot", tmp_path / "o.png"],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         time.sleep(delay)
         if p.poll() is not None:
             p.communicate()
@@ -471,11 +472,13 @@ def test_ctrl_c_at_random_moments_of_an_estimate(shot, tmp_path):
         _, err = p.communicate()
         lines = [ln for ln in err.splitlines() if ln.strip() and not ln.startswith("warning")]
         landed = (tmp_path / "o.json").exists()
+        assert (tmp_path / "o.png").exists() == landed, (delay, err)  # both files, or neither
         if landed:  # the Ctrl-C came after the answer was in place: too late to undo, so the estimate's own end
             assert p.returncode == 0 and "sun_world" in json.loads((tmp_path / "o.json").read_text()), (delay, err)
             (tmp_path / "o.json").unlink()
+            (tmp_path / "o.png").unlink()
         results.append((delay, p.returncode, lines, landed))
-    assert results and not list(tmp_path.glob(".o.json.*"))  # nothing half-written left behind
+    assert results and not list(tmp_path.glob(".o.*"))  # no staged file left behind
     for delay, rc, lines, landed in results:
         assert landed or (rc == 130 and len(lines) == 1 and lines[0].endswith("interrupted")), (delay, rc, lines)
     assert any(not landed for *_, landed in results)  # the early moments are before the answer
@@ -488,13 +491,37 @@ from estimator import outputs
 moves = []
 def replace(src, dst, _replace=os.replace):
     _replace(src, dst)
-    moves.append(dst)
-    if len(moves) == {after}:
-        os.kill(os.getpid(), signal.SIGINT)
+    if os.path.basename(dst) in ("o.json", "o.png"):  # the command's own outputs, not a library's files
+        moves.append(dst)
+        if len(moves) == {after}:
+            os.kill(os.getpid(), signal.SIGINT)
 outputs.os.replace = replace
 from estimator.cli import main
 sys.exit(main(sys.argv[1:]))
 """
+
+
+# a Ctrl-C just before the commit: nothing may land
+INTERRUPT_BEFORE_COMMIT = """import os, signal, sys
+sys.argv[0] = 'sunlit'
+from estimator import outputs
+commit = outputs.PendingOutputs.commit
+def interrupted_commit(self):
+    os.kill(os.getpid(), signal.SIGINT)
+    commit(self)
+outputs.PendingOutputs.commit = interrupted_commit
+from estimator.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_a_ctrl_c_just_before_the_outputs_land_is_130_with_none_of_them(shot, tmp_path):
+    j, plot = tmp_path / "o.json", tmp_path / "o.png"
+    j.write_text("the previous answer")
+    r = subprocess.run([sys.executable, "-c", INTERRUPT_BEFORE_COMMIT, "estimate", shot, "--poses", shot / "poses.json",
+                        "--json", j, "--plot", plot], check=False, capture_output=True, text=True)
+    one_line(r, "interrupted", code=130)
+    assert j.read_text() == "the previous answer" and sorted(x.name for x in tmp_path.iterdir()) == ["o.json"]
 
 
 @pytest.mark.parametrize("after", [1, 2])
