@@ -103,8 +103,12 @@ def _cmd_sky(args) -> int:
               f"negative linear sRGB radiance (down to {float(img.min()):.3g}, colours outside the sRGB gamut) to 0",
               file=sys.stderr)
         img = np.maximum(img, 0)
-    path = write_exr(args.out, img)
-    print(f"wrote {path} ({img.shape[1]}x{img.shape[0]}, {args.model})")
+    from .outputs import PendingOutputs
+
+    with PendingOutputs() as pending:  # a Ctrl-C before the sky lands leaves --out as it was
+        write_exr(pending.stage(args.out, "--out"), img)
+        pending.commit()
+    print(f"wrote {args.out} ({img.shape[1]}x{img.shape[0]}, {args.model})")
     return 0
 
 

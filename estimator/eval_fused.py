@@ -21,6 +21,7 @@ from .core.errors import InputError
 from .core.fusion import FUSED_CUES, PHYSICAL_CUES, card_cues, cue_poses
 from .core.geometry import angular_error_deg
 from .core.inference import choose_default_method, fusion_card, fusion_card_path
+from .outputs import PendingOutputs
 
 BANDS = ((0.0, 15.0, "el < 15"), (15.0, 35.0, "15 <= el < 35"), (35.0, 91.0, "el >= 35"))
 # the report's camera kinds: datagen's rendered paths by what they are to a user
@@ -541,10 +542,6 @@ def evaluate_fused(
             e = [cue_error_deg(c, r) for r in scene_rows for c in r["cues"] if c.name == name and c.fired]
             lines.append(f"  {name:<12} fired on {len(e)} of {len(scene_rows)}" + (
                 f": median {np.median(e):.1f}, {100 * np.mean(np.asarray(e) <= 15):.0f} % within 15" if e else ""))
-    plot_cumulative({k: v for k, v in errs.items() if len(v) == len(rows)}, out / "cumulative_error.png",
-                    f"Cues and fusion on {split} footage: cumulative angular error")
-    _plot_confidence(errs[fb["key"]], fb["confidence"], fb["uncertain"], out / "confidence.png", fb["key"], save_figure)
-    _plot_reliability(fb["calibration"], out / "calibration.png", f"{fb['key']} on {split} footage", save_figure)
     lines.append(f"plots: {out / 'cumulative_error.png'}, {out / 'confidence.png'}, {out / 'calibration.png'}; "
                  f"report: {out / 'report.json'}")
     report = {
@@ -565,11 +562,19 @@ def evaluate_fused(
         "sequences": _sequence_rows(rows, errs, fb),
         "evaluated": time.strftime("%Y-%m-%d %H:%M"),
     }
-    (out / "report.json").write_text(json.dumps(report, indent=2))
-    if record:
-        lines += ["", *propose_cards(card, record, report, fb["key"], out, card_path)]
-    report["text"] = "\n".join(lines)
-    (out / "report.txt").write_text(report["text"] + "\n")
+    with PendingOutputs() as pending:  # the report's files (and proposed cards) land together, or none does
+        put = pending.in_folder(out)
+        plot_cumulative({k: v for k, v in errs.items() if len(v) == len(rows)}, put("cumulative_error.png"),
+                        f"Cues and fusion on {split} footage: cumulative angular error")
+        _plot_confidence(errs[fb["key"]], fb["confidence"], fb["uncertain"], put("confidence.png"), fb["key"],
+                         save_figure)
+        _plot_reliability(fb["calibration"], put("calibration.png"), f"{fb['key']} on {split} footage", save_figure)
+        put("report.json").write_text(json.dumps(report, indent=2))
+        if record:
+            lines += ["", *propose_cards(card, record, report, fb["key"], out, card_path, put)]
+        report["text"] = "\n".join(lines)
+        put("report.txt").write_text(report["text"] + "\n")
+        pending.commit()
     return report
 
 
@@ -607,13 +612,15 @@ def proposed_network_card(card: dict, report: dict, split: str, method: str) -> 
                             "evaluated": report["evaluated"], "by_group": report["by_group"][method]}}
 
 
-def propose_cards(card: dict, split: str, report: dict, key: str, out: Path, card_path=None) -> list[str]:
+def propose_cards(card: dict, split: str, report: dict, key: str, out: Path, card_path=None,
+                  put=None) -> list[str]:
     """``--record-fusion-card``: write the fusion card and each shipped network's card as this split would
     make them beside the report (``proposed-<name>.json``) and return the lines that show the difference from
     the shipped ones and how to ship them. The shipped cards are left alone: what ``--method auto`` runs
     changes only when a person copies a proposal over ``estimator/assets/`` and commits it. A network's card
     starts from the proposal beside ``card_path`` (the validation run's, which a test run is given) where there
-    is one, so that a test proposal keeps the validation figures of the same release."""
+    is one, so that a test proposal keeps the validation figures of the same release. ``put``: where each
+    proposal's file is staged (:meth:`estimator.outputs.PendingOutputs.in_folder`), else written in place."""
     import difflib
 
     from .core.inference import model_card, shipped_model
@@ -629,7 +636,7 @@ def propose_cards(card: dict, split: str, report: dict, key: str, out: Path, car
     lines = [f"proposed cards ({split} split); the shipped ones are unchanged:"]
     for shipped, new in proposals:
         target = Path(out) / f"proposed-{shipped.name}"
-        _write_json(target, new)
+        _write_json(put(target.name) if put is not None else target, new)
         old = shipped.read_text().splitlines() if shipped.is_file() else []
         diff = list(difflib.unified_diff(old, json.dumps(new, indent=2).splitlines(), str(shipped), str(target),
                                          lineterm="", n=1))

@@ -24,6 +24,7 @@ from .core.four_stage import estimate_sequence
 from .core.geometry import angular_error_deg, camera_to_world, pixel_direction_camera, sun_vector
 from .core.inference import card_work_width
 from .footage import load_footage
+from .outputs import PendingOutputs
 from .stats import error_stats, plot_cumulative
 
 NAIVE_GUESS = (20.0, 0.0)  # the naive rule's guess without clipped pixels: (elevation, azimuth) in degrees
@@ -228,18 +229,21 @@ def evaluate_sequences(data_dirs, model_path=None, out_dir="eval-estimator", cro
     lines += ["", f"naive baseline per sequence: median {nb:.2f} deg; estimator / naive = {st / max(nb, 1e-9):.2f}",
               f"time: network {1000 * t_net / len(seqs):.0f} ms and aggregation {1000 * t_agg / len(seqs):.0f} ms "
               f"per sequence"]
-    plot_cumulative({k: np.asarray(err[k]) for k in ("single", "spatial", "spatio-temporal", "naive (sequence)")},
-                    out / "cumulative_error.png", "Four-stage estimator: cumulative angular error")
-    plot_cumulative({k: np.asarray(err[k]) for k in ("single", "mean all", "mean inliers", "mean shift")},
-                    out / "ablation.png", "Spatial aggregation ablation (Fig. 4.11)")
     lines.append(f"plots: {out / 'cumulative_error.png'}, {out / 'ablation.png'}; report: {out / 'report.json'}")
     report = {"stats": stats, "sequences": per_seq, "crops_per_frame": crops, "seed": seed,
               "timing": {"network_ms_per_sequence": 1000 * t_net / len(seqs),
                          "aggregation_ms_per_sequence": 1000 * t_agg / len(seqs)},
               "model": str(model_path or getattr(model, "path", "")), "evaluated": time.strftime("%Y-%m-%d %H:%M")}
-    (out / "report.json").write_text(json.dumps(report, indent=2))
     report["text"] = "\n".join(lines)
-    (out / "report.txt").write_text(report["text"] + "\n")
+    with PendingOutputs() as pending:  # the report's files land together, or none does
+        put = pending.in_folder(out)
+        plot_cumulative({k: np.asarray(err[k]) for k in ("single", "spatial", "spatio-temporal", "naive (sequence)")},
+                        put("cumulative_error.png"), "Four-stage estimator: cumulative angular error")
+        plot_cumulative({k: np.asarray(err[k]) for k in ("single", "mean all", "mean inliers", "mean shift")},
+                        put("ablation.png"), "Spatial aggregation ablation (Fig. 4.11)")
+        put("report.json").write_text(json.dumps({k: v for k, v in report.items() if k != "text"}, indent=2))
+        put("report.txt").write_text(report["text"] + "\n")
+        pending.commit()
     return report
 
 
@@ -351,9 +355,6 @@ def evaluate_sequences_e2e(data_dirs, model_path=None, out_dir="eval-estimator",
                   "  (training-mean guess):    " + "  ".join(f"{g} {v:.3f}" for g, v in
                                                             rmse["normalised_mean_predictor"].items()),
                   "  RMSE, natural units:      " + "  ".join(f"{g} {v:.4g}" for g, v in rmse["natural"].items())]
-        plot_sky_pairs(pairs, out / "sky_hemispheres.png")
-    plot_cumulative({k: np.asarray(v) for k, v in err.items()}, out / "cumulative_error.png",
-                    "End-to-end against four-stage: cumulative angular error")
     lines.append(f"time: network {1000 * t_net / len(seqs):.0f} ms per sequence")
     lines.append(f"plots: {out / 'cumulative_error.png'}" + (f", {out / 'sky_hemispheres.png'}" if z_err else "")
                  + f"; report: {out / 'report.json'}")
@@ -361,7 +362,14 @@ def evaluate_sequences_e2e(data_dirs, model_path=None, out_dir="eval-estimator",
               "sky_rmse": rmse, "sequences": per_seq, "seed": seed, "model": str(model_path or model.path),
               "timing": {"network_ms_per_sequence": 1000 * t_net / len(seqs)},
               "evaluated": time.strftime("%Y-%m-%d %H:%M")}
-    (out / "report.json").write_text(json.dumps(report, indent=2))
     report["text"] = "\n".join(lines)
-    (out / "report.txt").write_text(report["text"] + "\n")
+    with PendingOutputs() as pending:  # the report's files land together, or none does
+        put = pending.in_folder(out)
+        if z_err:
+            plot_sky_pairs(pairs, put("sky_hemispheres.png"))
+        plot_cumulative({k: np.asarray(v) for k, v in err.items()}, put("cumulative_error.png"),
+                        "End-to-end against four-stage: cumulative angular error")
+        put("report.json").write_text(json.dumps({k: v for k, v in report.items() if k != "text"}, indent=2))
+        put("report.txt").write_text(report["text"] + "\n")
+        pending.commit()
     return report

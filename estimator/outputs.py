@@ -163,6 +163,10 @@ class PendingOutputs:
         self._staged.append((Path(tmp), real))
         return Path(tmp)
 
+    def in_folder(self, folder, flag: str = "--out"):
+        """``name -> stage(folder / name, flag)``: the files of a report folder, staged to land together."""
+        return lambda name: self.stage(Path(folder) / name, flag)
+
     def commit(self) -> None:
         """Move every staged file into place, all or none: a Ctrl-C before the commit (one some library
         swallowed included) leaves every destination as it was; from the moment the files start to move, a Ctrl-C

@@ -18,6 +18,7 @@ from estimator import dataset
 from estimator.core.crops import srgb_encode
 from estimator.core.errors import InputError
 from estimator.core.geometry import angular_error_deg
+from estimator.outputs import PendingOutputs
 from estimator.plots import plot_training_log, save_palette_png
 from estimator.stats import error_stats, plot_cumulative
 
@@ -60,65 +61,70 @@ def evaluate(checkpoint, data_dirs, out_dir="eval-intrinsic", grid_samples: int 
     train_suns = [_ref_sun(f) for d in data_dirs for f in splits[d]["train"]]
     mean_sun = np.mean(train_suns, axis=0) if train_suns else np.array([0.0, 1.0, 0.0])
     mean_sun /= max(float(np.linalg.norm(mean_sun)), 1e-9)
-    errs_by_key, base_held_back = {}, []
-    for d in data_dirs:
-        for split, fs in splits[d].items():
-            if not fs:
-                continue
-            errs, truths, elevations = [], [], []
-            m = {"albedo_si_mse": [], "shading_si_mse": [], "albedo_lmse": [], "shading_lmse": []}
-            grid = []
-            for f in fs:
-                t = load_triplet(f, size, input_kind, ck["train_config"].get("clip", 0.0))
-                with torch.no_grad():
-                    x = torch.from_numpy(t["x"][0])[None]
-                    A, S, v = model(x)
-                mask = torch.from_numpy(t["mask"])[None].float()
-                gA, gS = torch.from_numpy(t["A"][0])[None], torch.from_numpy(t["S"][0])[None]
-                m["albedo_si_mse"].append(float(si_mse(A, gA, mask)))
-                m["shading_si_mse"].append(float(si_mse(S, gS, mask)))
-                m["albedo_lmse"].append(float(local_mse(A, gA, max(size // 14, 4), mask)))
-                m["shading_lmse"].append(float(local_mse(S, gS, max(size // 14, 4), mask)))
-                errs.append(float(angular_error_deg(v[0].numpy(), t["sun"][0])))
-                truths.append(t["sun"][0])
-                sw = np.asarray(dataset.read_meta(f / dataset.TRIPLET_VIEWS[0])["sun_world"], dtype=np.float64)
-                elevations.append(float(np.degrees(np.arcsin(np.clip(sw[2] / np.linalg.norm(sw), -1, 1)))))
-                if len(grid) < grid_samples:
-                    row = [_to_u8(t["I"][0]), _to_u8(A[0].numpy()), _to_u8(S[0].numpy(), 0.5), _to_u8(gA[0].numpy()),
-                           _to_u8(gS[0].numpy(), 0.5)]
-                    grid.append(np.concatenate(row, axis=1))
-            key = f"{Path(d).name}/{split}"
-            st = error_stats(errs)
-            errs_by_key[key] = errs
-            base_errs = angular_error_deg(np.array(truths), mean_sun)
-            base = error_stats(base_errs)
-            if split == reported:
-                base_held_back.append(base_errs)
-            el = np.asarray(elevations)
-            bands = {name: np.asarray(errs)[(el >= lo) & (el < hi)] for name, (lo, hi) in ELEVATION_BANDS.items()}
-            report[key] = {"sun": st.as_dict(), "sun_mean_baseline": base.as_dict(),
-                           "sun_by_elevation": {b: {"n": int(len(e)), "median": float(np.median(e)) if len(e) else None}
-                                                for b, e in bands.items()},
-                           **{k: float(np.mean(v)) for k, v in m.items()}, "triplets": len(fs)}
-            lines.append(st.row(key) + f"  (mean-sun baseline median {base.median:.2f})   "
-                         + "  ".join(f"{k} {np.mean(v):.4f}" for k, v in m.items()))
-            lines.append("    sun by elevation (median, n): " + ", ".join(
-                f"{b} {v['median']:.1f} ({v['n']})" if v["n"] else f"{b} - (0)"
-                for b, v in report[key]["sun_by_elevation"].items()))
-            if grid:
-                png = out / f"grid_{Path(d).name}_{split}.png"
-                save_palette_png(np.concatenate(grid, axis=0), png)
-                lines.append(f"  grid (image | albedo | shading | GT albedo | GT shading): {png}")
-    curves = {key: np.asarray(e) for key, e in errs_by_key.items() if key.endswith("/" + reported)}
-    if base_held_back:
-        curves[f"mean-sun baseline, {reported}"] = np.concatenate(base_held_back)
-    lines.append(f"  cumulative error: {plot_cumulative(curves, out / 'cumulative_error.png', f'Sun direction, {reported} triplets', 180.0)}")
-    log_csv = Path(checkpoint).parent / "log.csv"
-    if log_csv.is_file():
-        png = plot_training_log(log_csv, out / "training_curves.png",
-                                {"losses": ["loss", "val_loss", "recon", "lighting"], "sun, validation split": ["val_median_deg"]})
-        lines.append(f"  training curves: {png}")
-    (out / "report.json").write_text(json.dumps(report, indent=2))
+    with PendingOutputs() as pending:  # the report's files land together, or none does
+        put = pending.in_folder(out)
+        errs_by_key, base_held_back = {}, []
+        for d in data_dirs:
+            for split, fs in splits[d].items():
+                if not fs:
+                    continue
+                errs, truths, elevations = [], [], []
+                m = {"albedo_si_mse": [], "shading_si_mse": [], "albedo_lmse": [], "shading_lmse": []}
+                grid = []
+                for f in fs:
+                    t = load_triplet(f, size, input_kind, ck["train_config"].get("clip", 0.0))
+                    with torch.no_grad():
+                        x = torch.from_numpy(t["x"][0])[None]
+                        A, S, v = model(x)
+                    mask = torch.from_numpy(t["mask"])[None].float()
+                    gA, gS = torch.from_numpy(t["A"][0])[None], torch.from_numpy(t["S"][0])[None]
+                    m["albedo_si_mse"].append(float(si_mse(A, gA, mask)))
+                    m["shading_si_mse"].append(float(si_mse(S, gS, mask)))
+                    m["albedo_lmse"].append(float(local_mse(A, gA, max(size // 14, 4), mask)))
+                    m["shading_lmse"].append(float(local_mse(S, gS, max(size // 14, 4), mask)))
+                    errs.append(float(angular_error_deg(v[0].numpy(), t["sun"][0])))
+                    truths.append(t["sun"][0])
+                    sw = np.asarray(dataset.read_meta(f / dataset.TRIPLET_VIEWS[0])["sun_world"], dtype=np.float64)
+                    elevations.append(float(np.degrees(np.arcsin(np.clip(sw[2] / np.linalg.norm(sw), -1, 1)))))
+                    if len(grid) < grid_samples:
+                        row = [_to_u8(t["I"][0]), _to_u8(A[0].numpy()), _to_u8(S[0].numpy(), 0.5), _to_u8(gA[0].numpy()),
+                               _to_u8(gS[0].numpy(), 0.5)]
+                        grid.append(np.concatenate(row, axis=1))
+                key = f"{Path(d).name}/{split}"
+                st = error_stats(errs)
+                errs_by_key[key] = errs
+                base_errs = angular_error_deg(np.array(truths), mean_sun)
+                base = error_stats(base_errs)
+                if split == reported:
+                    base_held_back.append(base_errs)
+                el = np.asarray(elevations)
+                bands = {name: np.asarray(errs)[(el >= lo) & (el < hi)] for name, (lo, hi) in ELEVATION_BANDS.items()}
+                report[key] = {"sun": st.as_dict(), "sun_mean_baseline": base.as_dict(),
+                               "sun_by_elevation": {b: {"n": int(len(e)), "median": float(np.median(e)) if len(e) else None}
+                                                    for b, e in bands.items()},
+                               **{k: float(np.mean(v)) for k, v in m.items()}, "triplets": len(fs)}
+                lines.append(st.row(key) + f"  (mean-sun baseline median {base.median:.2f})   "
+                             + "  ".join(f"{k} {np.mean(v):.4f}" for k, v in m.items()))
+                lines.append("    sun by elevation (median, n): " + ", ".join(
+                    f"{b} {v['median']:.1f} ({v['n']})" if v["n"] else f"{b} - (0)"
+                    for b, v in report[key]["sun_by_elevation"].items()))
+                if grid:
+                    png = out / f"grid_{Path(d).name}_{split}.png"
+                    save_palette_png(np.concatenate(grid, axis=0), put(png.name))
+                    lines.append(f"  grid (image | albedo | shading | GT albedo | GT shading): {png}")
+        curves = {key: np.asarray(e) for key, e in errs_by_key.items() if key.endswith("/" + reported)}
+        if base_held_back:
+            curves[f"mean-sun baseline, {reported}"] = np.concatenate(base_held_back)
+        plot_cumulative(curves, put("cumulative_error.png"), f"Sun direction, {reported} triplets", 180.0)
+        lines.append(f"  cumulative error: {out / 'cumulative_error.png'}")
+        log_csv = Path(checkpoint).parent / "log.csv"
+        if log_csv.is_file():
+            plot_training_log(log_csv, put("training_curves.png"),
+                              {"losses": ["loss", "val_loss", "recon", "lighting"],
+                               "sun, validation split": ["val_median_deg"]})
+            lines.append(f"  training curves: {out / 'training_curves.png'}")
+        put("report.json").write_text(json.dumps(report, indent=2))
+        pending.commit()
     report["text"] = "\n".join(lines)
     return report
 
@@ -185,7 +191,7 @@ def decompose(images, checkpoint, out_dir) -> list[dict]:
     from PIL import Image
 
     from estimator.exr import write_exr
-    from estimator.outputs import PendingOutputs, check_distinct
+    from estimator.outputs import check_distinct
 
     from .infer import load
 

@@ -315,6 +315,28 @@ def test_eval_e2e_reports_spread_rmse_and_sky_pictures(run, panos, tmp_path):
     assert "e2e sequence" in rep["stats"] and "four-stage sequence" in rep["stats"]
     for f in ("report.json", "report.txt", "cumulative_error.png", "sky_hemispheres.png"):
         assert (tmp_path / "ev" / f).is_file(), f
+    assert not list((tmp_path / "ev").glob(".*")) and str(tmp_path / "ev" / "report.json") in rep["text"]
+
+
+def test_an_eval_that_fails_while_writing_leaves_the_previous_report_whole(run, panos, tmp_path, monkeypatch):
+    """The report's files land together: a failure in its last plot leaves the earlier report and plots as they
+    were (before: a new cumulative_error.png beside the old report), and no staged file behind."""
+    from estimator import evaluate
+
+    out, _ = run
+    ev = tmp_path / "ev"
+    evaluate.evaluate_sequences([panos], out / "model.onnx", ev, seed=0, progress=False, panorama_every=4,
+                                method="e2e")
+    before = {f.name: f.read_bytes() for f in ev.iterdir()}
+
+    def broken(*a, **k):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(evaluate, "plot_cumulative", broken)
+    with pytest.raises(RuntimeError, match="disk full"):
+        evaluate.evaluate_sequences([panos], out / "model.onnx", ev, seed=1, progress=False, panorama_every=4,
+                                    method="e2e")
+    assert {f.name: f.read_bytes() for f in ev.iterdir()} == before
 
 
 def test_hemisphere_render_puts_the_sun_where_it_is():

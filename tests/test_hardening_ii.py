@@ -524,6 +524,16 @@ def test_a_ctrl_c_just_before_the_outputs_land_is_130_with_none_of_them(shot, tm
     assert j.read_text() == "the previous answer" and sorted(x.name for x in tmp_path.iterdir()) == ["o.json"]
 
 
+def test_a_ctrl_c_just_before_a_sky_lands_is_130_with_the_previous_file(tmp_path):
+    out = tmp_path / "s.exr"
+    out.write_bytes(b"the previous sky")
+    r = subprocess.run([sys.executable, "-c", INTERRUPT_BEFORE_COMMIT, "sky", "--model", "preetham",
+                        "--sun-elevation", "30", "--sun-azimuth", "0", "--turbidity", "3", "--width", "32", "--out", out],
+                       check=False, capture_output=True, text=True)
+    one_line(r, "interrupted", code=130)
+    assert out.read_bytes() == b"the previous sky" and [x.name for x in tmp_path.iterdir()] == ["s.exr"]
+
+
 @pytest.mark.parametrize("after", [1, 2])
 def test_a_ctrl_c_while_the_outputs_land_lands_them_all_and_ends_0(shot, tmp_path, after):
     """Exit 130 promises that nothing landed; once the first output is in place the others follow, and the
