@@ -636,7 +636,10 @@ def propose_cards(card: dict, split: str, report: dict, key: str, out: Path, car
     lines = [f"proposed cards ({split} split); the shipped ones are unchanged:"]
     for shipped, new in proposals:
         target = Path(out) / f"proposed-{shipped.name}"
-        _write_json(put(target.name) if put is not None else target, new)
+        if put is not None:  # staged: it lands with the report
+            put(target.name).write_text(json.dumps(new, indent=2))
+        else:
+            _write_json(target, new)
         old = shipped.read_text().splitlines() if shipped.is_file() else []
         diff = list(difflib.unified_diff(old, json.dumps(new, indent=2).splitlines(), str(shipped), str(target),
                                          lineterm="", n=1))

@@ -320,14 +320,18 @@ def test_eval_e2e_reports_spread_rmse_and_sky_pictures(run, panos, tmp_path):
 
 def test_an_eval_that_fails_while_writing_leaves_the_previous_report_whole(run, panos, tmp_path, monkeypatch):
     """The report's files land together: a failure in its last plot leaves the earlier report and plots as they
-    were (before: a new cumulative_error.png beside the old report), and no staged file behind."""
+    were, untouched (before: a new sky_hemispheres.png, written first, beside the old report), and no staged
+    file behind."""
     from estimator import evaluate
 
     out, _ = run
     ev = tmp_path / "ev"
     evaluate.evaluate_sequences([panos], out / "model.onnx", ev, seed=0, progress=False, panorama_every=4,
                                 method="e2e")
-    before = {f.name: f.read_bytes() for f in ev.iterdir()}
+    def state():
+        return {f.name: (f.read_bytes(), f.stat().st_ino, f.stat().st_mtime_ns) for f in ev.iterdir()}
+
+    before = state()
 
     def broken(*a, **k):
         raise RuntimeError("disk full")
@@ -336,7 +340,7 @@ def test_an_eval_that_fails_while_writing_leaves_the_previous_report_whole(run, 
     with pytest.raises(RuntimeError, match="disk full"):
         evaluate.evaluate_sequences([panos], out / "model.onnx", ev, seed=1, progress=False, panorama_every=4,
                                     method="e2e")
-    assert {f.name: f.read_bytes() for f in ev.iterdir()} == before
+    assert state() == before
 
 
 def test_hemisphere_render_puts_the_sun_where_it_is():
