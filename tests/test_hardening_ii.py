@@ -447,12 +447,14 @@ def test_a_swallowed_interrupt_still_ends_with_130_and_commits_nothing(tmp_path)
             note_interrupt()
             return 0
 
-    with pytest.raises(KeyboardInterrupt):
-        cli._run(Args())
-    with pytest.raises(KeyboardInterrupt), PendingOutputs() as p:
-        p.stage(tmp_path / "o.json", "--json").write_text("{}")
-        p.commit()
-    clear_interrupt()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            cli._run(Args())
+        with pytest.raises(KeyboardInterrupt), PendingOutputs() as p:
+            p.stage(tmp_path / "o.json", "--json").write_text("{}")
+            p.commit()
+    finally:  # the flag is the process's: a later test's commit must not see this one's interrupt
+        clear_interrupt()
     assert not (tmp_path / "o.json").exists() and not list(tmp_path.iterdir())
 
 
