@@ -91,6 +91,7 @@ def panorama_sequence(pano_dir: Path, seed: int, frames: int = 8, size=(320, 240
     meta = {**meta, "sun_in_view": seen}
     if path == "static":  # no poses: the world is the camera's own frame
         truth = poses[0].T @ truth
+        meta["true_pose"] = poses[0]  # for measuring what the guessed pose costs, never for the estimate
         poses = [np.eye(3)] * frames
     return Footage(imgs, names, poses, [hfov] * frames, path == "static"), truth, meta
 
@@ -102,6 +103,7 @@ class EvalSequence(NamedTuple):
     kind: str  # the camera path: random views of a panorama ("panorama"), pan, static, or a sequence's path
     sun_in_view: bool  # whether a frame sees the sun
     elevation_deg: float  # the true sun's elevation above the real horizon (a plate's truth is in its camera frame)
+    true_pose: np.ndarray | None = None  # a plate's R_world_from_camera, which its footage does not carry
 
 
 def load_eval_sequence(s: Path, seed: int, work_width: int, path: str | None = None) -> EvalSequence:
@@ -124,7 +126,7 @@ def load_eval_sequence(s: Path, seed: int, work_width: int, path: str | None = N
     lm = (meta.get("sky") or {}).get("lalonde_matthews")
     elevation = float(np.degrees(np.arcsin(np.clip(np.asarray(meta.get("sun_world", truth))[2], -1, 1))))
     return EvalSequence(fo, truth, lm_vector(lm) if lm else None, kind, bool(meta.get("sun_in_view", False)),
-                        elevation)
+                        elevation, meta.get("true_pose"))
 
 
 _MODELS: dict = {}  # loaded models per (method, path), reused by the tasks a Ray worker process runs
