@@ -51,12 +51,14 @@ def cmd_eval(args) -> int:
     out = check_output_dir(args.out, "--out")
     if any(os.path.realpath(d) == str(out) for d in args.data):
         raise InputError(f"--out: {args.out} is also a --data folder; write the report into a folder of its own")
+    card = Path(args.checkpoint).parent / "model.json"
+    if args.record_card and not card.is_file():  # before the evaluation, not after it
+        raise InputError(f"--record-card: no card {card} (train the run to its end first)")
     from .evaluate import evaluate, record_card
 
     report = evaluate(args.checkpoint, args.data, args.out)
     print(report["text"])
     if args.record_card:
-        card = Path(args.checkpoint).parent / "model.json"
         record_card(report, card)
         print(f"recorded the validation and test figures in {card}")
     return 0

@@ -1,6 +1,7 @@
 """Chapter 3: losses, a few training steps, checkpoint reload, ONNX export, eval and decompose."""
 
 import json
+import shutil
 import subprocess
 import sys
 
@@ -169,6 +170,13 @@ def test_train_resume_eval_decompose(triplets, tmp_path):
     r = subprocess.run(base + ["eval", "intrinsic", "--checkpoint", str(run / "best.pt"), "--data", str(triplets),
                                "--out", str(tmp_path / "ev"), "--record-card"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
+    bare = tmp_path / "bare"  # a checkpoint without its run's card: refused before the evaluation, not after it
+    bare.mkdir()
+    shutil.copy(run / "best.pt", bare / "best.pt")
+    r2 = subprocess.run(base + ["eval", "intrinsic", "--checkpoint", str(bare / "best.pt"), "--data", str(triplets),
+                                "--out", str(tmp_path / "ev2"), "--record-card"], capture_output=True, text=True)
+    assert r2.returncode == 2 and "--record-card: no card" in r2.stderr and "Traceback" not in r2.stderr, r2.stderr
+    assert not (tmp_path / "ev2").exists() and "intrinsic model" not in r2.stdout
     rep = json.loads((tmp_path / "ev/report.json").read_text())
     # three disjoint splits: indices 0 and 10 validate (they pick best.pt), 5 tests, the rest train
     assert rep["ds/validation"]["triplets"] == 2 and rep["ds/test"]["triplets"] == 1
