@@ -10,6 +10,8 @@ import argparse
 
 MAX_CROPS = 1024  # four-stage crops per frame: 32 by default; 1024 x 64 frames is already minutes of work
 MAX_SKY_WIDTH = 8192  # sunlit sky: about 120 bytes a pixel while rendering (310 MB at 2048), so 4 GB at 8192
+MAX_LM_BETA = 1e6  # sunlit sky: the Lalonde-Matthews sun lobe exp(-beta exp(-kappa / gamma)); the shipped default
+MAX_LM_KAPPA = 10.0  # is beta 100, kappa 0.025; at kappa 10 the lobe already spreads over the whole sky
 
 
 def int_arg(lo: int | None = None, hi: int | None = None, what: str = "an integer"):

@@ -40,7 +40,7 @@ import argparse  # noqa: E402
 import json  # noqa: E402
 
 from . import package_version  # noqa: E402
-from .bounds import MAX_SKY_WIDTH, int_arg  # noqa: E402
+from .bounds import MAX_LM_BETA, MAX_LM_KAPPA, MAX_SKY_WIDTH, int_arg  # noqa: E402
 from .core.errors import SunlitError  # noqa: E402
 
 # what a missing module means: the install profile (extra) that brings it
@@ -87,13 +87,17 @@ def _cmd_sky(args) -> int:
                               f"only --turbidity)")
         img = render_preetham(args.width, sun_vector(args.sun_elevation, args.sun_azimuth), args.turbidity)
     else:
+        for flag, value, hi in (("--beta", args.beta, MAX_LM_BETA), ("--kappa", args.kappa, MAX_LM_KAPPA)):
+            if value is not None and np.isfinite(value) and value > hi:  # NaN and inf are LMParams' to name
+                raise SunlitError(f"{flag}: {value:g} is above {hi:g}, outside any sky the model describes")
         defaults = LMParams()
         params = LMParams(args.sun_elevation, args.sun_azimuth, args.turbidity,
                           tuple(args.w_sun) if args.w_sun else defaults.w_sun,
                           tuple(args.w_sky) if args.w_sky else defaults.w_sky,
                           args.beta if args.beta is not None else defaults.beta,
                           args.kappa if args.kappa is not None else defaults.kappa)
-        img = render_lm(args.width, params)
+        with np.errstate(over="ignore", invalid="ignore"):  # an overflow is the line below, not numpy's warning
+            img = render_lm(args.width, params)
     if not np.isfinite(img).all():
         raise SunlitError(f"the {args.model} sky at elevation {args.sun_elevation:g} deg, turbidity "
                           f"{args.turbidity:g} has non-finite radiance; nothing written")
@@ -156,8 +160,8 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     sk.add_argument("--turbidity", type=float, required=True, help="Preetham turbidity, 1.7 to 10")
     sk.add_argument("--w-sun", type=float, nargs=3, metavar=("R", "G", "B"), help="LM sun colour weight")
     sk.add_argument("--w-sky", type=float, nargs=3, metavar=("R", "G", "B"), help="LM sky colour weight")
-    sk.add_argument("--beta", type=float, help="LM sun-shape beta (> 0)")
-    sk.add_argument("--kappa", type=float, help="LM sun-shape kappa (> 0)")
+    sk.add_argument("--beta", type=float, help=f"LM sun-shape beta (> 0, at most {MAX_LM_BETA:g})")
+    sk.add_argument("--kappa", type=float, help=f"LM sun-shape kappa (> 0, at most {MAX_LM_KAPPA:g})")
     sk.add_argument("--width", type=int_arg(4, MAX_SKY_WIDTH), required=True,
                     help=f"image width in pixels (even, 4 to {MAX_SKY_WIDTH}); height is W/2")
     sk.add_argument("--out", required=True, help="output .exr file")
@@ -351,14 +355,14 @@ def _run(args) -> int:
     try:
         return _call(args)
     except SunlitError as exc:
-        if debug:
-            raise
+        _traceback(debug)
         print(f"sunlit {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except ModuleNotFoundError as exc:
         top = (exc.name or "").split(".")[0]
-        if top not in EXTRAS or debug:
+        if top not in EXTRAS:
             raise
+        _traceback(debug)
         print(f"sunlit {args.command}: error: this needs {top}, which comes with the sunlit[{EXTRAS[top]}] extra: "
               f"pip install 'sunlit[{EXTRAS[top]}]'", file=sys.stderr)
         return 2
@@ -369,18 +373,25 @@ def _run(args) -> int:
             raise
         return _reader_gone()
     except OSError as exc:  # a file system refused something the checks could not foresee
-        if debug:
-            raise
+        _traceback(debug)
         where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
         print(f"sunlit {args.command}: error: {exc.strerror or exc}{where}", file=sys.stderr)
         return 1
     except Exception as exc:
-        if debug:
-            raise
+        _traceback(debug)
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
-        print(f"sunlit {args.command}: error: unexpected {type(exc).__name__}: {msg} (run with --debug for the "
-              f"traceback)", file=sys.stderr)
+        hint = "" if debug else " (run with --debug for the traceback)"
+        print(f"sunlit {args.command}: error: unexpected {type(exc).__name__}: {msg}{hint}", file=sys.stderr)
         return 1
+
+
+def _traceback(debug: bool) -> None:
+    """With --debug (or SUNLIT_DEBUG), the traceback of the error being handled, above its one line: the exit
+    status stays what it is without (2 for a refusal), so a script behaves the same while it is debugged."""
+    if debug:
+        import traceback
+
+        traceback.print_exc()
 
 
 if __name__ == "__main__":

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from .bounds import MAX_CROPS, int_arg, seed_arg
 from .cli_args import add_train_arguments
-from .core.defaults import CROPS_PER_FRAME
+from .core.defaults import CROPS_PER_FRAME, DEFAULT_CLICK_PX, MAX_CLICK_PX
 from .core.errors import InputError
 
 # Registering these commands imports nothing heavy (numpy, the models, the training loop): each command's
@@ -54,9 +54,9 @@ def register(sub, groups: dict) -> None:
                         "that frame's pixels (origin top-left, x right, y down); FRAME is the image name as in "
                         "poses.json, or its index. Repeatable; each becomes the 'shadow' cue of the fused "
                         "estimate (docs/shadow.md). Without --poses the camera is taken as level")
-    e.add_argument("--click-px", type=float, default=2.0,
-                   help="with --shadow: the precision of each clicked coordinate in pixels, one standard "
-                        "deviation (default 2)")
+    e.add_argument("--click-px", type=float,
+                   help=f"with --shadow: the precision of each clicked coordinate in pixels, one standard "
+                        f"deviation, 0 to {MAX_CLICK_PX:g} (default {DEFAULT_CLICK_PX:g})")
     e.add_argument("--location", metavar="LAT,LON",
                    help="where the footage was shot (degrees, north and east positive): with --time, the solar "
                         "position fixes the sun's elevation and the footage gives its azimuth, hence north")
@@ -189,13 +189,16 @@ def cmd_estimate(args) -> int:
     from .plots import PLOT_SUFFIXES
 
     for path, flag in ((args.json_out, "--json"), (args.plot, "--plot")):  # before any work
-        if path:
+        if path is not None:
             check_output_file(path, flag, PLOT_SUFFIXES if flag == "--plot" else None)
     check_distinct([(args.json_out, "--json"), (args.plot, "--plot")],  # no output onto an input, or onto another
                    footage_inputs(args.path, args.poses) + model_inputs(args.model, "--model"))
     shadows = [parse_shadow_spec(t) for t in args.shadow or []]
-    if not (args.click_px >= 0 and np.isfinite(args.click_px)):
-        raise InputError(f"--click-px: must be a number >= 0, got {args.click_px}")
+    if args.click_px is not None and not shadows:
+        raise InputError("--click-px: the precision of clicked shadows; give --shadow too")
+    click_px = DEFAULT_CLICK_PX if args.click_px is None else args.click_px
+    if not (0 <= click_px <= MAX_CLICK_PX):  # NaN fails too
+        raise InputError(f"--click-px: must be a number of pixels from 0 to {MAX_CLICK_PX:g}, got {args.click_px}")
     place = _place_time_args(args)
     hfov = args.hfov
     if hfov is None and not args.poses:  # the focal length a photo records (movies record none)
@@ -231,7 +234,7 @@ def cmd_estimate(args) -> int:
         eprint(f"warning: --shadow without --poses: {what}; the shadow's elevation and azimuth are only as good as "
                f"that assumption")
     res = run_estimate(footage, network, model, fused, args.seed, args.crops, shadows=shadows,
-                       click_px=args.click_px)
+                       click_px=click_px)
     res.model = str(args.model) if args.model else res.model
     res.timings = {"load_model_s": t_model - t_start, "decode_s": t_decode - t_model, **res.timings,
                    "total_s": time.perf_counter() - t_start}
@@ -260,9 +263,10 @@ def cmd_estimate(args) -> int:
             what = (f"if the camera leans {tilt:.0f} deg from level (as little as its sky requires)"
                     if tilt >= 1.0 else "if the camera is level")
             level["tilt_deg"] = tilt
+        side = f"{abs(rel):.1f} deg {'right' if rel >= 0 else 'left'} of" if round(abs(rel), 1) else "straight along"
         print(f"no poses ({footage.pose_source}): the world is the first frame's camera frame; {what}, the sun is "
-              f"{float(el):.1f} deg above the horizon and {rel:+.1f} deg right of the first frame's view direction "
-              f"(the elevation_deg and azimuth_deg below and in the JSON)")
+              f"{float(el):.1f} deg above the horizon and {side} the first frame's view direction (the "
+              f"elevation_deg and azimuth_deg below and in the JSON, the azimuth clockwise from that direction)")
     placement = None
     if place:
         placement = _place(res, footage, level, *place)
@@ -270,7 +274,8 @@ def cmd_estimate(args) -> int:
               f"{placement['footage_elevation_deg']:.1f}); its azimuth from the footage puts true north "
               f"{placement['north_deg']:.1f} deg clockwise from {placement['north_reference']}")
     print(f"sun: elevation {res.elevation_deg:.1f} deg, azimuth {res.azimuth_deg:.1f} deg, spread "
-          f"{res.spread_deg:.1f} deg over {len(res.frames)} frames (poses: {footage.pose_source})")
+          f"{res.spread_deg:.1f} deg over {len(res.frames)} frame{'s' if len(res.frames) != 1 else ''} (poses: "
+          f"{footage.pose_source})")
     print(f"sun_world: [{', '.join(f'{x:.4f}' for x in res.sun_world)}] ({res.method}"
           f"{' with ' + res.network_method if fused else ''}, {res.model})")
     if fused:
@@ -379,7 +384,7 @@ def _place(res, footage, level, lat, lon, when, pos) -> dict:
 
 def _honour_or_refuse(args, network: str) -> None:
     """Options that would do nothing here are refused, not ignored; ``--crops`` gets its default."""
-    from .core.defaults import CROPS_PER_FRAME
+    from .core.defaults import CROPS_PER_FRAME, DEFAULT_CLICK_PX, MAX_CLICK_PX
 
     if args.crops is not None and network == "e2e":
         raise InputError(f"--crops: the network here is the end-to-end model (--method {args.method}), which cuts its "

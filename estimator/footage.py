@@ -51,10 +51,19 @@ PROGRESS_FRAMES = 16  # a video read shows a progress bar from this many sampled
 
 
 def max_megapixels() -> float:
-    try:
-        return float(os.environ.get("SUNLIT_MAX_MEGAPIXELS", MAX_MEGAPIXELS))
-    except ValueError:
+    """The ceiling, from ``SUNLIT_MAX_MEGAPIXELS`` where it is set; InputError for a value that is not a positive
+    number (once read as no setting at all, or as a ceiling that refuses every frame)."""
+    text = os.environ.get("SUNLIT_MAX_MEGAPIXELS")
+    if text is None:
         return MAX_MEGAPIXELS
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (0 < value < float("inf")):
+        raise InputError(f"SUNLIT_MAX_MEGAPIXELS: must be a positive number of megapixels, got {text!r} "
+                         f"(unset it for the default {MAX_MEGAPIXELS:g})")
+    return value
 
 
 def read_image(path: Path, work_width: int) -> tuple[np.ndarray, tuple[int, int]]:
@@ -176,6 +185,11 @@ def load_footage(path: str | Path, poses: str | Path | None = None, hfov_deg: fl
     if poses:
         entries, hfovs, poses_dir = _read_poses(Path(poses), hfov_deg)
         files = [poses_dir / e["image"] for e in entries]
+        videos = [f.name for f in files if Path(f.name.rsplit("#", 1)[0]).suffix.lower() in VIDEO_EXTS]  # v.mp4#3 too
+        if videos:  # a pose is one frame's: a movie's frames have no file of their own to name
+            raise InputError(f"--poses: {Path(poses).name} names a video ({videos[0]}); poses.json lists one image "
+                             f"file per frame, so give the movie's frames as a folder of images (for example "
+                             f"ffmpeg -i clip.mp4 frames/%04d.png), or the movie without --poses")
         Rs = [e["R"] for e in entries]
         missing = [f"{f} (a broken or looping symbolic link)" if f.is_symlink() else str(f)
                    for f in files if not f.exists()]

@@ -59,7 +59,9 @@ def exif_metadata(path: str | Path) -> dict:
     try:
         if f35 and float(f35) > 0:  # the 35 mm equivalent is defined on the diagonal (43.27 mm)
             width_mm = FULL_FRAME_DIAGONAL_MM * w / math.hypot(w, h)
-            out["hfov_deg"] = math.degrees(2 * math.atan(width_mm / (2 * float(f35))))
+            hfov = math.degrees(2 * math.atan(width_mm / (2 * float(f35))))
+            if 1.0 < hfov < 179.0:  # 65535 and the like say "unknown": then the command asks for --hfov
+                out["hfov_deg"] = hfov
     except (TypeError, ValueError, ZeroDivisionError):
         pass
     return out

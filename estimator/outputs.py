@@ -40,9 +40,16 @@ def _check_creatable(p: Path, real: Path, start: Path, flag: str) -> None:
         raise InputError(f"{flag}: cannot write {p}: {anc} is not writable")
 
 
+def _check_named(path, flag: str, what: str) -> None:
+    """An empty path names no output (``Path("")`` is the current folder): refused, not read as "here"."""
+    if not str(path).strip():
+        raise InputError(f"{flag}: the path is empty; give a {what} name")
+
+
 def check_output_file(path, flag: str, suffixes=None) -> Path:
     """``path`` as it will be written (symbolic links followed); InputError naming ``flag`` when it can't.
     ``suffixes`` (lower case, with the dot), when given, are the file types the command can write."""
+    _check_named(path, flag, "file")
     p = Path(path)
     real = Path(os.path.realpath(p))
     if real.is_dir():
@@ -58,6 +65,7 @@ def check_output_file(path, flag: str, suffixes=None) -> Path:
 
 def check_output_dir(path, flag: str) -> Path:
     """A folder that a command will create or fill; InputError naming ``flag`` if it cannot be."""
+    _check_named(path, flag, "folder")
     p = Path(path)
     real = Path(os.path.realpath(p))
     if real.exists() and not real.is_dir():

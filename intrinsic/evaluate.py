@@ -177,7 +177,10 @@ def _read_input(path: Path, model):
         raise InputError(f"{path}: {w}x{h} pixels is too small to decompose (at least {MIN_SIDE} on the short side)")
     if not np.isfinite(img).all():
         raise InputError(f"{path}: holds NaN or infinite pixels")
-    if float(np.ptp(img.reshape(-1, 3), axis=0).max()) <= (1e-6 if linear else 1.0 / 255):
+    if linear and float(img.max()) <= 0.0:
+        raise InputError(f"{path}: no pixel is brighter than black (radiance is not negative); it has no shading "
+                         "to read a sun from")
+    if float(np.ptp(np.maximum(img, 0.0).reshape(-1, 3), axis=0).max()) <= (1e-6 if linear else 1.0 / 255):
         raise InputError(f"{path}: the image is one flat colour; it has no shading to read a sun from")
     return model.prepare(img, linear=linear)
 

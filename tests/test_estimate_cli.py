@@ -157,6 +157,10 @@ def test_fused_estimation_of_unposed_static_footage(tmp_path):
     assert r.returncode == 0, r.stderr
     assert "static" in r.stderr and "first frame's camera frame" in r.stdout
     js = json.loads((tmp_path / "s.json").read_text())
+    # the side in words agrees with the azimuth (once "-179.7 deg right" beside "azimuth 180.3")
+    side = "right of" if js["azimuth_deg"] < 180 else "left of"
+    gap = min(js["azimuth_deg"], 360 - js["azimuth_deg"])
+    assert f"{gap:.1f} deg {side} the first frame's view direction" in r.stdout, r.stdout
     assert js["method"] == "fused" and set(js["cues"]) == {"network", "visible_sun", "glare", "sky", "cast_shadows"}
     R0 = np.asarray(first["frames"][0]["R_world_from_camera"])
     truth_camera = R0.T @ _truth(FOOTAGE / "poses.json")

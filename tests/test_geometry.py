@@ -69,6 +69,10 @@ def test_check_rotation_rejects():
         g.check_rotation(np.full((3, 3), np.nan))
     with pytest.raises(InputError, match="orthonormal"):
         g.check_rotation(np.diag([1, 1, -1]))
+    huge = np.eye(3)
+    huge[0, 0] = 1e308  # R R^T once overflowed, with numpy's warning on stderr before the refusal
+    with np.errstate(over="raise"), pytest.raises(InputError, match="orthonormal.*1e\\+308"):
+        g.check_rotation(huge)
 
 
 def test_pixel_direction():

@@ -115,6 +115,9 @@ def test_an_oversized_frame_gets_a_clear_message(tmp_path):
     Image.fromarray(np.full((1100, 1200, 3), 90, np.uint8)).save(big)
     r = run([big, "--hfov", "60"], env={"SUNLIT_MAX_MEGAPIXELS": "1"})
     _one_line_error(r, "1.3 MP", "ceiling")
+    for bad in ("abc", "nan", "", "0", "-1"):  # once ignored, or a ceiling that refused every frame
+        _one_line_error(run([big, "--hfov", "60"], env={"SUNLIT_MAX_MEGAPIXELS": bad}), "SUNLIT_MAX_MEGAPIXELS",
+                        "positive")
 
 
 def test_a_large_frame_is_reduced_while_decoding(tmp_path):

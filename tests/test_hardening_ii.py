@@ -211,6 +211,32 @@ def test_plot_type_is_refused_before_the_work(shot, tmp_path):
     assert time.perf_counter() - t0 < 60
 
 
+def test_an_empty_output_path_is_refused_before_the_work(shot, tmp_path):
+    """``--json ""`` once wrote nothing and exited 0, and ``decompose --out ""`` wrote into the current folder."""
+    base = [shot, "--poses", shot / "poses.json"]
+    one_line(sunlit("estimate", *base, "--json", ""), "--json", "empty")
+    one_line(sunlit("estimate", *base, "--plot", " "), "--plot", "empty")
+    one_line(sunlit("decompose", next(shot.rglob("*.png")), "--out", ""), "--out", "empty")
+
+
+def test_debug_shows_the_traceback_and_keeps_the_exit_status(tmp_path):
+    """With --debug a refusal once left as an uncaught exception (exit 1); now the traceback, the line, exit 2."""
+    for args, env in ((["--debug"], None), ([], {"SUNLIT_DEBUG": "1"})):
+        r = sunlit(*args, "estimate", tmp_path / "nothing-here", "--hfov", "60", env=env)
+        assert r.returncode == 2 and "Traceback" in r.stderr, (r.returncode, r.stderr[-800:])
+        assert r.stderr.strip().splitlines()[-1].startswith("sunlit estimate: error:"), r.stderr[-300:]
+
+
+def test_click_precision_is_bounded_and_needs_a_shadow(shot):
+    """A huge --click-px once overflowed (exit 1, "unexpected OverflowError"); without --shadow it did nothing."""
+    base = [shot, "--poses", shot / "poses.json"]
+    frame = _poses(shot)["frames"][0]["image"]
+    spec = f"{frame}:40,100:40,60:70,104"
+    for bad in ("1e300", "-1", "nan", "101"):
+        one_line(sunlit("estimate", *base, "--shadow", spec, f"--click-px={bad}"), "--click-px", "100")
+    one_line(sunlit("estimate", *base, "--click-px", "3"), "--click-px", "--shadow")
+
+
 def test_a_file_without_a_video_stream_says_so(tmp_path):
     import imageio_ffmpeg
 
@@ -229,6 +255,16 @@ def test_the_suggested_time_is_accepted():
 
 
 # ------------------------------------------------------------------ pose files as data
+
+
+def test_poses_that_name_a_video_say_what_to_give(copy):
+    """A poses.json naming a movie (or its frames as v.mp4#3) once read as an unreadable image or missing frames."""
+    for name in ("clip.mp4", "clip.mp4#0"):
+        (copy / "clip.mp4").write_bytes(b"\0" * 64)
+        data = _poses(copy)
+        data["frames"][0]["image"] = name
+        _write_poses(copy, data)
+        one_line(sunlit("estimate", copy, "--poses", copy / "poses.json"), "names a video", "folder of images")
 
 
 def test_a_frame_listed_twice_is_refused(copy):
@@ -315,6 +351,19 @@ def test_options_that_would_do_nothing_are_refused(shot, tmp_path):
     assert not (tmp_path / "s.exr").exists()
 
 
+def test_lm_sky_values_that_overflow_are_one_line_without_numpy_warnings(tmp_path):
+    """--beta 1e308 once wrote a sunless sky (exit 0) under numpy's overflow warning; --w-sun 1e308 warned, then
+    refused."""
+    base = ["sky", "--model", "lm", "--sun-elevation", "30", "--sun-azimuth", "0", "--turbidity", "3", "--width",
+            "16", "--out", tmp_path / "s.exr"]
+    for extra, words in ((["--beta", "1e308"], ("--beta", "1e+06")), (["--kappa", "1e308"], ("--kappa", "10")),
+                         (["--w-sun", "1e308", "1e308", "1e308"], ("non-finite", "nothing written"))):
+        r = sunlit(*base, *extra, env={"PYTHONWARNINGS": "default"})  # a subprocess: its own stderr
+        one_line(r, *words)
+        assert "Warning" not in r.stderr, r.stderr
+    assert not (tmp_path / "s.exr").exists()
+
+
 # ------------------------------------------------------------------ sizes, draft mode
 
 
@@ -323,6 +372,12 @@ def test_decompose_refuses_tiny_and_flat_images(tmp_path):
     Image.new("RGB", (200, 120), (50, 60, 70)).save(tmp_path / "flat.png")
     one_line(sunlit("decompose", tmp_path / "dot.png", "--out", tmp_path / "d"), "dot.png", "too small")
     one_line(sunlit("decompose", tmp_path / "flat.png", "--out", tmp_path / "d"), "flat.png", "flat colour")
+    from estimator.exr import write_exr
+
+    sky = np.linspace(0.05, 2.0, 200 * 120 * 3, dtype=np.float32).reshape(120, 200, 3)
+    write_exr(tmp_path / "neg.exr", -sky)  # once decomposed, exit 0, as if it were an image
+    one_line(sunlit("decompose", tmp_path / "neg.exr", "--out", tmp_path / "d"), "neg.exr", "black")
+    assert not (tmp_path / "d").exists()
 
 
 def test_decompose_reads_a_large_jpeg_in_draft_mode(tmp_path):

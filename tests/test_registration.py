@@ -142,6 +142,11 @@ def test_exif_place_time_and_focal_length(tmp_path):
     exif[0x0112] = 6
     im.save(tmp_path / "c.jpg", exif=exif)
     assert exif_metadata(tmp_path / "c.jpg")["hfov_deg"] == pytest.approx(49.74, abs=0.01)
+    # 65535 mm, a camera's "unknown": no field of view (it was once 0.03 deg, refused as if --hfov had said so)
+    exif = Image.open(tmp_path / "a.jpg").getexif()
+    exif.get_ifd(0x8769)[0xA405] = 65535
+    Image.open(tmp_path / "a.jpg").save(tmp_path / "d.jpg", exif=exif)
+    assert "hfov_deg" not in exif_metadata(tmp_path / "d.jpg")
 
 
 def test_place_and_time_fix_the_elevation_and_give_north(tmp_path):

@@ -220,6 +220,23 @@ def test_beside_a_shadow_a_sharp_pixel_cue_counts_at_most_a_sixteenth():
     assert any(r.startswith("the sky and shadow cues disagree") for r in fused.reasons)
 
 
+def test_a_vague_shadow_does_not_outvote_a_sharp_cue():
+    """Coarse clicks (or a short shadow in a small frame) give a shadow tens of degrees wide: it is then one cue
+    among the others, so a sun in view 2 deg wide is not widened to four times the shadow's width."""
+    from estimator.core.fusion import SHADOW_SHARP_DEG, under_shadow
+
+    plate = sample_plate(np.random.default_rng(4), SIZE, HFOV)
+    truth = plate.sun_world
+    vague = shadow_cue([sun_from_shadow(plate.R_world_from_camera, clicks_of(plate), floor_deg=3.0, click_px=60.0)])
+    assert vague.sigma_deg > SHADOW_SHARP_DEG
+    off = sun_vector(plate.sun_elevation_deg + 20.0, plate.sun_azimuth_deg + 30.0)
+    vague = Cue("shadow", True, off, vague.sigma_deg, vague.detail, vmf_loglik(off, vague.sigma_deg))
+    sun = Cue("visible_sun", True, truth, 2.0, {}, vmf_loglik(truth, 2.0))
+    assert under_shadow(sun, vague) is sun
+    assert angular_error_deg(fuse([network_cue(truth, "e2e", 20.0), under_shadow(sun, vague), vague]).sun_world,
+                             truth) < 1.0
+
+
 def test_a_top_off_the_vertical_is_named_and_the_floor_does_not_shrink_with_more_shadows():
     plate = sample_plate(np.random.default_rng(6), SIZE, HFOV)
     R = plate.R_world_from_camera

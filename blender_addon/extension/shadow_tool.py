@@ -18,7 +18,7 @@ from bpy.props import FloatProperty, FloatVectorProperty, IntProperty, StringPro
 from . import apply, frames
 from .estimator.core.errors import SunlitError
 from .estimator.core.fusion import CONFIDENCE_RADIUS_DEG
-from .estimator.core.shadow import DEFAULT_CLICK_PX, ShadowClicks, sun_from_shadow
+from .estimator.core.shadow import DEFAULT_CLICK_PX, MAX_CLICK_PX, ShadowClicks, sun_from_shadow
 
 STEPS = ("base (the foot of a vertical object, on the ground)", "top (of the same object)",
          "tip (the far end of its shadow on the ground)")
@@ -140,7 +140,7 @@ class SUNLIT_OT_sun_from_shadow(bpy.types.Operator):
                        description="Scene frame the points are on (0: the current frame)")
     clip: StringProperty(name="Clip", default="", options={"SKIP_SAVE", "HIDDEN"},
                          description="Movie clip (default: the panel's clip or the scene's active clip)")
-    click_px: FloatProperty(name="Click precision", default=DEFAULT_CLICK_PX, min=0.0, max=100.0,
+    click_px: FloatProperty(name="Click precision", default=DEFAULT_CLICK_PX, min=0.0, max=MAX_CLICK_PX,
                             description="One standard deviation of each clicked coordinate, in pixels")
 
     def _fail(self, msg):

@@ -345,6 +345,8 @@ def physical_cues(footage, seed: int = 0, sky_temperature: float = 1.0, shadow_s
 
 
 SHADOW_PRIORITY = 4.0  # beside a clicked shadow, every other cue's width is at least this many times its own
+SHADOW_SHARP_DEG = 10.0  # a clicked shadow wider than this (coarse clicks, a short shadow in a small frame) is
+# one cue among the others: the rule above would let the least certain cue outvote a sun in view
 
 
 def under_shadow(cue: Cue, shadow: Cue) -> Cue:
@@ -354,8 +356,9 @@ def under_shadow(cue: Cue, shadow: Cue) -> Cue:
     reported. The shadow is the artist's own measurement; the pixel cues' widths do not hold on every real sky
     (a sky fit that explains the pixels weakly, sky gaps among leaves taken for the sun), and a sky fit's
     likelihood can be steeper away from its peak than its width says: on rendered pole plates, exact clicks
-    were pulled 5.5 deg by the cues as they were, 2.4 deg with this rule at twice the shadow's width."""
-    if not cue.fired or cue.loglik is None:
+    were pulled 5.5 deg by the cues as they were, 2.4 deg with this rule at twice the shadow's width. A shadow
+    wider than ``SHADOW_SHARP_DEG`` leaves the cue as it is."""
+    if not cue.fired or cue.loglik is None or shadow.sigma_deg > SHADOW_SHARP_DEG:
         return cue
     sigma = max(cue.sigma_deg, SHADOW_PRIORITY * shadow.sigma_deg)
     if cue.sun_world is None:  # an axis of azimuths (the cast shadows): the same likelihood, widened

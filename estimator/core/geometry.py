@@ -88,6 +88,9 @@ def check_rotation(R, name: str = "R_world_from_camera") -> np.ndarray:
         raise InputError(f"{name}: expected a 3x3 matrix, got shape {R.shape}")
     if not np.all(np.isfinite(R)):
         raise InputError(f"{name}: contains NaN or infinite values")
+    if float(np.abs(R).max()) > 1.0 + ROTATION_TOL:  # no rotation's entry is larger (and R R^T could overflow)
+        raise InputError(f"{name}: not an orthonormal rotation: an entry is {float(np.abs(R).max()):.3g}, and a "
+                         f"rotation's lie within [-1, 1]")
     dev = float(np.abs(R @ R.T - np.eye(3)).max())
     if dev > ROTATION_TOL:
         raise InputError(f"{name}: not an orthonormal rotation: the largest entry of |R R^T - I| is {dev:.2g}, above "

@@ -30,10 +30,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .defaults import DEFAULT_CLICK_PX, MAX_CLICK_PX
 from .errors import InputError
 from .geometry import check_rotation, elevation_azimuth, pixel_direction_camera
-
-DEFAULT_CLICK_PX = 2.0  # one standard deviation of a careful click, per coordinate, in full-frame pixels
 MODEL_FLOOR_DEG = 1.0  # what the clicks cannot see: uneven ground, a leaning object
 MIN_BELOW_HORIZON = 1e-3  # a ground point's ray must point at least this far down (sine of its depression)
 MIN_SHADOW_PX = 2.0  # base and tip closer than this (in the image) are the same point
@@ -145,8 +144,9 @@ def sun_from_shadow(R_world_from_camera, clicks: ShadowClicks, click_px: float =
         raise InputError(f"shadow: the frame size {size} has no pixels")
     if not 1.0 < float(clicks.hfov_deg) < 179.0:
         raise InputError(f"shadow: hfov_deg {clicks.hfov_deg} is outside (1, 179) degrees")
-    if not (np.isfinite(click_px) and click_px >= 0):
-        raise InputError(f"shadow: the click precision must be a number >= 0 pixels, got {click_px}")
+    if not (0 <= click_px <= MAX_CLICK_PX):  # NaN fails too
+        raise InputError(f"shadow: the click precision must be a number of pixels from 0 to {MAX_CLICK_PX:g}, "
+                         f"got {click_px}")
     pts = np.stack([_point(clicks.base, "base", size), _point(clicks.top, "top", size),
                     _point(clicks.tip, "tip", size)])
     if np.linalg.norm(pts[0] - pts[2]) < MIN_SHADOW_PX:
