@@ -28,8 +28,9 @@ def register(sub, groups: dict) -> None:
                     "docs/formats.md.")
     e.add_argument("path", help="folder of frames, one image, or a video file")
     e.add_argument("--poses", help="poses.json with R_world_from_camera per frame (docs/formats.md); PATH must hold the same frames")
-    e.add_argument("--hfov", type=float, help="horizontal field of view in degrees (overrides poses.json; without "
-                                               "either, a photo's EXIF 35 mm equivalent focal length is used)")
+    e.add_argument("--hfov", type=float, help="horizontal field of view in degrees, between 1 and 179 (overrides "
+                                               "poses.json; without either, a photo's EXIF 35 mm equivalent focal "
+                                               "length is used)")
     e.add_argument("--method", choices=["four-stage", "e2e", "fused", "auto"], default="auto",
                    help="four-stage (Sec. 4.2.1), e2e (the Transformer of Sec. 4.2.2, which also estimates the "
                         "Lalonde-Matthews sky), fused (a network plus the physical cues: the visible sun and a "
@@ -347,6 +348,9 @@ def _place_time_args(args):
         missing = " and ".join(n for n, v in (("the place (--location)", lat), ("the time (--time)", when))
                                if v is None)
         where = " (the footage records none)" if args.place_time_from_footage else ""
+        if args.place_time_from_footage and when is None and meta.get("local_time"):
+            where = (f" (the footage records {meta['local_time']} without its UTC offset: give --time "
+                     f"{meta['local_time']}+HH:MM)")
         raise InputError(f"place and time: {missing} missing{where}; both fix the sun's elevation")
     from .core.solar import solar_position
 

@@ -325,6 +325,8 @@ def _need_hfov(hfov_deg) -> float:
 
 
 def _valid_hfov(v, where) -> float:
+    if isinstance(v, bool):  # JSON true is not 1 degree
+        raise InputError(f"{where}: hfov_deg {json.dumps(v)} is not a number")
     try:
         v = float(v)
     except (TypeError, ValueError) as exc:
@@ -341,7 +343,7 @@ def _read_poses(path: Path, hfov_override: float | None):
     if not path.is_file():
         raise InputError(f"--poses: {path} does not exist")
     try:
-        data = json.loads(path.read_text())
+        data = json.loads(path.read_text(encoding="utf-8-sig"))  # a byte-order mark, as some editors write, too
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InputError(f"--poses: {path} is not valid JSON ({exc})") from exc
     if not isinstance(data, dict) or not isinstance(data.get("frames"), list) or not data["frames"]:

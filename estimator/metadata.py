@@ -25,7 +25,8 @@ def _degrees(dms, ref) -> float | None:
 def exif_metadata(path: str | Path) -> dict:
     """``latitude``, ``longitude`` (degrees), ``time`` (ISO 8601 with its UTC offset) and ``hfov_deg`` (from the
     35 mm equivalent focal length, on the diagonal, for the width of the photo as shown) where a photo records
-    them; {} if it records none or cannot be read."""
+    them, ``local_time`` where it records a time without its UTC offset (and no GPS time); {} if it records
+    none or cannot be read."""
     from PIL import Image, UnidentifiedImageError
 
     out: dict = {}
@@ -53,6 +54,8 @@ def exif_metadata(path: str | Path) -> dict:
             h, m, s = (float(x) for x in gps[7])
             t = d + _dt.timedelta(hours=h, minutes=m, seconds=s)
             out["time"] = t.replace(microsecond=0).isoformat() + "+00:00"
+        elif stamp:  # a local clock without its UTC offset: said, not guessed
+            out["local_time"] = _dt.datetime.strptime(str(stamp).strip(), "%Y:%m:%d %H:%M:%S").isoformat()
     except (ValueError, TypeError, ZeroDivisionError):
         pass
     f35 = sub.get(FOCAL_35MM)

@@ -55,8 +55,8 @@ def check_output_file(path, flag: str, suffixes=None) -> Path:
     if real.is_dir():
         raise InputError(f"{flag}: {p} is a folder; give a file name")
     if suffixes is not None and p.suffix.lower() not in suffixes:
-        raise InputError(f"{flag}: {p}: cannot write a {p.suffix or 'file without an extension'!r} file; use "
-                         f"{', '.join(sorted(suffixes))}")
+        what = f"cannot write a {p.suffix!r} file" if p.suffix else "the name has no extension to say the file type"
+        raise InputError(f"{flag}: {p}: {what}; use {', '.join(sorted(suffixes))}")
     _check_creatable(p, real, real.parent, flag)
     if real.exists() and not os.access(real, os.W_OK):
         raise InputError(f"{flag}: cannot write {p}: the file is read-only")

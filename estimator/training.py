@@ -170,8 +170,11 @@ def load_checkpoint(path, what: str = "training checkpoint") -> dict:
         return torch.load(path, map_location="cpu", weights_only=True)
     except (pickle.UnpicklingError, RuntimeError, EOFError, AttributeError, ValueError) as exc:
         name = getattr(path, "name", path)
+        why = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        if "weights only" in why.lower() or "weights_only" in str(exc):  # torch's advice to load it unsafely: not ours
+            why = "it holds more than tensors and plain data, or is not a torch file at all"
         raise ModelError(f"{name}: not a readable {what} (sunlit loads .pt files as tensors and plain data "
-                         f"only; {str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__})") from exc
+                         f"only; {why})") from exc
 
 
 class CsvLog:

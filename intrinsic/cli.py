@@ -16,9 +16,13 @@ def register(sub, groups: dict) -> None:
     t.set_defaults(func=cmd_train)
     e = groups["eval"].add_parser("intrinsic", help="Table 3.1 statistics and decomposition errors",
                                          description="Evaluate an intrinsic checkpoint per dataset and split.")
-    e.add_argument("--checkpoint", required=True)
-    e.add_argument("--data", nargs="+", required=True)
-    e.add_argument("--out", default="eval-intrinsic")
+    e.add_argument("--checkpoint", required=True,
+                   help="the run's best.pt (a torch checkpoint with its training settings; needs sunlit[train])")
+    e.add_argument("--data", nargs="+", required=True,
+                   help="datagen triplet datasets (sunlit render intrinsic/recipes/...), each split by its index")
+    e.add_argument("--out", default="eval-intrinsic",
+                   help="report folder: report.json, the cumulative error plot and decomposition grids "
+                        "(default eval-intrinsic)")
     e.add_argument("--record-card", action="store_true",
                    help="write the validation and test figures into the card beside the checkpoint (model.json)")
     e.set_defaults(func=cmd_eval)
@@ -29,7 +33,7 @@ def register(sub, groups: dict) -> None:
     d.add_argument("images", nargs="+", help="sRGB images (.png, .jpg) or linear .exr")
     d.add_argument("--checkpoint", help="a run's model.onnx (beside its model.json) or best.pt (needs sunlit[train]); "
                                         "default: the shipped intrinsic-compact model")
-    d.add_argument("--out", required=True)
+    d.add_argument("--out", required=True, help="folder for the albedo and shading images and decompose.json")
     d.set_defaults(func=cmd_decompose)
 
 

@@ -267,6 +267,17 @@ def test_poses_that_name_a_video_say_what_to_give(copy):
         one_line(sunlit("estimate", copy, "--poses", copy / "poses.json"), "names a video", "folder of images")
 
 
+def test_a_poses_file_with_a_byte_order_mark_is_read_and_a_boolean_is_not_a_number(copy, tmp_path):
+    text = (copy / "poses.json").read_text()
+    (copy / "poses.json").write_text("\ufeff" + text, encoding="utf-8")  # as some Windows editors save it
+    r = sunlit("estimate", copy, "--poses", copy / "poses.json", "--method", "e2e")
+    assert r.returncode == 0, r.stderr
+    data = json.loads(text)
+    data["hfov_deg"] = True  # once read as 1.0 deg
+    _write_poses(copy, data)
+    one_line(sunlit("estimate", copy, "--poses", copy / "poses.json"), "hfov_deg true", "not a number")
+
+
 def test_a_frame_listed_twice_is_refused(copy):
     data = _poses(copy)
     data["frames"][2] = dict(data["frames"][0], R_world_from_camera=data["frames"][1]["R_world_from_camera"])

@@ -147,6 +147,17 @@ def test_exif_place_time_and_focal_length(tmp_path):
     exif.get_ifd(0x8769)[0xA405] = 65535
     Image.open(tmp_path / "a.jpg").save(tmp_path / "d.jpg", exif=exif)
     assert "hfov_deg" not in exif_metadata(tmp_path / "d.jpg")
+    # a local clock without its offset, and no GPS clock: said as such, not as "records none"
+    exif = Image.open(tmp_path / "b.jpg").getexif()
+    exif.get_ifd(0x8825).clear()
+    Image.open(tmp_path / "b.jpg").save(tmp_path / "e.jpg", exif=exif)
+    m = exif_metadata(tmp_path / "e.jpg")
+    assert "time" not in m and m["local_time"] == "2024-06-21T09:30:00"
+    from cli_runner import run_cli
+
+    r = run_cli(["estimate", tmp_path / "e.jpg", "--hfov", "60", "--location", "48.85,2.29",
+                 "--place-time-from-footage"])
+    assert r.returncode == 2 and "2024-06-21T09:30:00 without its UTC offset" in r.stderr, r.stderr
 
 
 def test_place_and_time_fix_the_elevation_and_give_north(tmp_path):
