@@ -118,8 +118,8 @@ shadow-edges: $(STAMP)
 # Validation is the pool VAL_DATA (panoramas at SEED, 48 of them; walks at SEED + 500 for the former test
 # splits): 71000/72000 rendered for validation, walks down the held-out village lanes (73000), and the test
 # splits of earlier releases 86000, 88000 and 96000 (village walks 97000), each scored once and spent,
-# which then joined validation (680 pieces; 98000+ with village walks 99000+ and 100000+ with 101000+ joined on
-# 2026-12-22, 1032 at the next calibration). The test split adds village walks at TEST_SEED + 1000. About 8 + 8 minutes of rendering per 48
+# which then joined validation (680 pieces; 98000+ with village walks 99000+, 100000+ with 101000+ and 102000+
+# with 103000+ joined on 2026-12-22, 1208 at the next calibration). The test split adds village walks at TEST_SEED + 1000. About 8 + 8 minutes of rendering per 48
 # panoramas and 16 walks here (a village walk takes 40-60 s), then the calibration on validation (every
 # cue's width and outlier rate and the confidence's map, per camera kind; its pieces take about 2 s each) and
 # the test split reported once. Both evaluations write their report (with the recipes, seeds and counts of the
@@ -132,32 +132,33 @@ shadow-edges: $(STAMP)
 # rendered again by the mended generator and the pool with them, to leave the session time for its test split;
 # 92000+ did not join it for the same reason (and its village walks came from the flawed generator). 96000+
 # (village walks 97000+) was scored once on 2026-12-18 and joined the pool on 2026-12-19; 98000+ (village walks
-# 99000+) was scored once on 2026-12-19 (the previous release's); 100000+ (village walks 101000+) is this
-# release's, scored once on 2026-12-22 with the previous validation's calibration (docs/cues.md has its
-# commands; `make fusion` would calibrate again on the pool first) and joined the pool the same day; the
-# default is the next release's fresh split, 102000 (94000's village walks would be drawn from the seeds 95000+
-# of the shadow-edge renders).
+# 99000+) was scored once on 2026-12-19; 100000+ (village walks 101000+) was scored once on 2026-12-22 and
+# joined the pool the same day; 102000+ (village walks 103000+) is this release's, scored once on 2026-12-22
+# (later) with the previous validation's calibration (docs/cues.md has its commands; `make fusion` would
+# calibrate again on the pool first), and joins the pool; the default is the next release's fresh split,
+# 104000 (94000's village walks would be drawn from the seeds 95000+ of the shadow-edge renders).
 # The cues read from the scene (the cast shadows) are calibrated on the training families' panoramas as well
 # (SCENE_DATA: the first 80 of the training recipe's seed 5000, cues only, no network), so that they are trusted
 # as they fare across scenes, not only in the park.
-TEST_SEED ?= 102000
+TEST_SEED ?= 104000
 SCENE_DATA := $(DATA)/scene-cue-pano
 FUSION_PATHS := pan,static,random
 VAL_DATA := $(DATA)/val-pano $(DATA)/val-walks $(DATA)/val-village $(DATA)/test-pano-86000 \
 	$(DATA)/test-walks-86000 $(DATA)/test-pano-88000 $(DATA)/test-walks-88000 $(DATA)/test-pano-96000 \
 	$(DATA)/test-walks-96000 $(DATA)/test-village-97000 $(DATA)/test-pano-98000 $(DATA)/test-walks-98000 \
-	$(DATA)/test-village-99000 $(DATA)/test-pano-100000 $(DATA)/test-walks-100000 $(DATA)/test-village-101000
+	$(DATA)/test-village-99000 $(DATA)/test-pano-100000 $(DATA)/test-walks-100000 $(DATA)/test-village-101000 \
+	$(DATA)/test-pano-102000 $(DATA)/test-walks-102000 $(DATA)/test-village-103000
 TEST_VILLAGE_SEED = $(shell echo $$(( $(TEST_SEED) + 1000 )))
 TEST_DATA = $(DATA)/test-pano-$(TEST_SEED) $(DATA)/test-walks-$(TEST_SEED) $(DATA)/test-village-$(TEST_VILLAGE_SEED)
 fusion: $(STAMP)
 	$(BIN)/sunlit render estimator/recipes/val-panoramas.yaml --out $(DATA)/val-pano --count 48 --seed 71000 --workers 2 --resume
 	$(BIN)/sunlit render estimator/recipes/val-walk-sequences.yaml --out $(DATA)/val-walks --count 16 --seed 72000 --workers 2 --resume
 	$(BIN)/sunlit render estimator/recipes/val-village-sequences.yaml --out $(DATA)/val-village --count 24 --seed 73000 --workers 2 --resume
-	for s in 86000 88000 96000 98000 100000 $(TEST_SEED); do \
+	for s in 86000 88000 96000 98000 100000 102000 $(TEST_SEED); do \
 	  $(BIN)/sunlit render estimator/recipes/val-panoramas.yaml --out $(DATA)/test-pano-$$s --count 48 --seed $$s --workers 2 --resume && \
 	  $(BIN)/sunlit render estimator/recipes/val-walk-sequences.yaml --out $(DATA)/test-walks-$$s --count 16 --seed $$(( s + 500 )) --workers 2 --resume \
 	  || exit 1; done
-	for s in 97000 99000 101000 $(TEST_VILLAGE_SEED); do \
+	for s in 97000 99000 101000 103000 $(TEST_VILLAGE_SEED); do \
 	  $(BIN)/sunlit render estimator/recipes/val-village-sequences.yaml --out $(DATA)/test-village-$$s --count 16 --seed $$s --workers 2 --resume \
 	  || exit 1; done
 	$(BIN)/sunlit render estimator/recipes/train-panoramas-v2.yaml --out $(SCENE_DATA) --count 80 --seed 5000 --workers 2 --resume

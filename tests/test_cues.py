@@ -273,6 +273,23 @@ def test_fusion_keeps_a_sharp_peak_between_grid_points():
     assert f.confidence > 0.9
 
 
+def test_the_answer_is_where_the_posterior_holds_most_not_its_thinnest_spike():
+    """A posterior of a thin spike (0.4 deg) holding 30 % beside a hump (8 deg) holding 70 %: the raw maximum
+    is the spike, the answer (the mode smoothed at ANSWER_KERNEL_DEG) the hump; a lone sharp peak stays put."""
+    from estimator.core.cues import candidate_directions, cap_directions
+    from estimator.core.fusion import smoothed_mode
+
+    dirs = np.concatenate([candidate_directions(4000, 0.0), cap_directions(sun_vector(20.0, 40.0), 2.0, 200)])
+    spike, hump = sun_vector(20.0, 40.0), sun_vector(35.0, 160.0)
+    p_spike = np.exp((dirs @ spike - 1) / np.radians(0.4) ** 2)
+    p_hump = np.exp((dirs @ hump - 1) / np.radians(8.0) ** 2)
+    p = 0.3 * p_spike / p_spike.sum() + 0.7 * p_hump / p_hump.sum()
+    assert angular_error_deg(dirs[int(np.argmax(p))], spike) < 1.0  # what the raw maximum answered
+    assert angular_error_deg(smoothed_mode(dirs, dirs, p), hump) < 3.0
+    alone = p_spike / p_spike.sum()
+    assert angular_error_deg(smoothed_mode(dirs, dirs, alone), spike) < 0.3
+
+
 def test_pixel_rays_of_the_blob_rule_match_the_pinhole_model():
     # detect_sun_blob reports pixel centres; pixel_direction_camera is the estimators' one pinhole model
     d = pixel_direction_camera(80.0, 60.0, 160, 120, 60.0)

@@ -36,7 +36,7 @@ def test_the_shipped_card_names_the_default_that_its_validation_figures_choose()
     card = fusion_card()
     assert card["default_method"] == choose_default_method(card["validation_figures"], card["fused_key"])
     assert auto_method() == card["default_method"]
-    assert card["test_split"]["status"] == "spent" and card["test_split"]["seed"] == 100000
+    assert card["test_split"]["status"] == "spent" and card["test_split"]["seed"] == 102000
     assert set(card["cue_calibration"]) == {"static", "narrow", "moving"}  # calibrated per camera kind
     assert set(card["cues"]) == {"visible_sun", "glare", "sky", "cast_shadows"}
     # the cast shadows are trusted as they fare across scene families, not in the validation family alone

@@ -5,8 +5,9 @@ Each cue is a log-likelihood over candidate sun directions (:class:`estimator.co
 uniform outlier. The network's estimate (four-stage or end-to-end) counts as a von Mises-Fisher vote whose
 width is calibrated on validation footage (the fusion card, ``assets/fusion.json``): the networks are
 confident and wrong on skies unlike their training renders, so their vote is broad and a physical cue that
-fires dominates. The fused sun is the maximum of the summed log-likelihood, integrated on the sky fit's
-near-uniform grid plus a fine cap around every sharp cue.
+fires dominates. The summed log-likelihood is integrated on the sky fit's near-uniform grid plus a fine cap
+around every sharp cue, and the fused sun is the mode of that posterior smoothed at ``ANSWER_KERNEL_DEG``
+(:func:`smoothed_mode`).
 
 ``confidence`` is the posterior probability that the sun lies within ``CONFIDENCE_RADIUS_DEG`` of the fused
 sun; ``expected_error_deg`` is the posterior's root mean square angle about it. ``uncertain`` is set when no
@@ -191,6 +192,31 @@ def _support(active: list[Cue], n_grid: int):
     return grid, np.where(inside, 0.0, w_grid), caps, w_caps
 
 
+ANSWER_KERNEL_DEG = 10.0  # the answer: the posterior's mode once smoothed by a von Mises-Fisher kernel this wide
+
+
+def smoothed_mode(candidates: np.ndarray, dirs: np.ndarray, p: np.ndarray,
+                  kernel_deg: float = ANSWER_KERNEL_DEG) -> np.ndarray:
+    """The fused answer: the direction (of ``candidates``, then refined on a 3 deg cap about the best) where the
+    posterior ``p`` over ``dirs`` (probabilities, summing to 1) is densest once smoothed by a von Mises-Fisher
+    kernel of ``kernel_deg``. A sharp peak (a sun in view) stays where it is; a thin spike beside a broad
+    hump that holds more of the probability no longer takes the answer from it, as it did when the answer was
+    the raw maximum. On the validation panoramas the release's test split had not seen (98000+, 100000+; 288
+    pans, plates and random views) against that maximum: the confidence's Brier score 0.162 -> 0.153 with the
+    card as it was, mean error 23.1 -> 22.8 deg, median 11.4 -> 11.4, within 15 deg 58.3 -> 59.0 %, the 106
+    with the sun in view 5.0 -> 4.8 deg; a kernel of 7.5 deg did a little less, and the point most likely within 15 deg (a
+    flat-topped score: it moved answers off a sun in view, 4.7 -> 8.0 deg) more for the Brier score and worse
+    elsewhere (docs/eval/fusion-variants-2026-12-22/report.txt)."""
+    kappa = 1.0 / np.radians(kernel_deg) ** 2
+
+    def density(c):
+        return np.exp(kappa * (np.clip(c @ dirs.T, -1.0, 1.0) - 1.0)) @ p
+
+    coarse = candidates[int(np.argmax(density(candidates)))]
+    fine = cap_directions(coarse, 3.0, 60)
+    return fine[int(np.argmax(density(fine)))]
+
+
 def fuse(cues: list[Cue], n_grid: int = GRID_N, calibration: dict | None = None,
          confidence_map: dict | None = None) -> Fused:
     """Fused sun, confidence and ``uncertain`` from cues (at least one must have fired). ``calibration`` and
@@ -208,12 +234,9 @@ def fuse(cues: list[Cue], n_grid: int = GRID_N, calibration: dict | None = None,
     dirs = np.concatenate([grid, caps])
     area = np.concatenate([w_grid, w_caps])
     ll = np.concatenate([total(grid), total(caps)]) if len(caps) else total(grid)
-    i = int(np.argmax(np.where(area > 0, ll, -np.inf)))
-    fine = cap_directions(dirs[i], 3.0, 60)
-    llf = total(fine)
-    best = fine[int(np.argmax(llf))]
     p = np.exp(ll - ll.max()) * area
     p /= p.sum()
+    best = smoothed_mode(dirs[area > 0], dirs, p)
     ang = np.arccos(np.clip(dirs @ best, -1, 1))
     rms = float(np.degrees(np.sqrt(np.sum(p * ang**2))))
     raw_conf = float(np.sum(p[ang <= np.radians(CONFIDENCE_RADIUS_DEG)]))
