@@ -348,6 +348,8 @@ def _place_time_args(args):
         missing = " and ".join(n for n, v in (("the place (--location)", lat), ("the time (--time)", when))
                                if v is None)
         where = " (the footage records none)" if args.place_time_from_footage else ""
+        if args.place_time_from_footage and lat is None and meta.get("no_fix"):
+            where = " (the footage records 0, 0, a GPS receiver's placeholder for no fix)"
         if args.place_time_from_footage and when is None and meta.get("local_time"):
             where = (f" (the footage records {meta['local_time']} without its UTC offset: give --time "
                      f"{meta['local_time']}+HH:MM)")

@@ -71,18 +71,23 @@ def exif_metadata(path: str | Path) -> dict:
 
 
 def footage_metadata(path: str | Path) -> dict:
-    """Place and time of a footage ``path`` (a video, one photo, or the first photo of a folder)."""
+    """Place and time of a footage ``path`` (a video, one photo, or the first photo of a folder). A place of
+    exactly 0, 0 is a GPS receiver's placeholder for "no fix": left out, and ``no_fix`` says so."""
     from .footage import IMAGE_EXTS, VIDEO_EXTS
 
     p = Path(path)
     if p.is_dir():
         first = sorted(q for q in p.iterdir() if q.is_file() and q.suffix.lower() in IMAGE_EXTS)
-        return exif_metadata(first[0]) if first else {}
-    if p.suffix.lower() in VIDEO_EXTS:
+        meta = exif_metadata(first[0]) if first else {}
+    elif p.suffix.lower() in VIDEO_EXTS:
         from .core.video import video_metadata
 
         meta = video_metadata(p)
         if "creation_time" in meta:
             meta["time"] = meta.pop("creation_time")
-        return meta
-    return exif_metadata(p)
+    else:
+        meta = exif_metadata(p)
+    if meta.get("latitude") == 0 and meta.get("longitude") == 0:  # a receiver's "no fix", not the Gulf of Guinea
+        del meta["latitude"], meta["longitude"]
+        meta["no_fix"] = True
+    return meta

@@ -158,6 +158,16 @@ def test_exif_place_time_and_focal_length(tmp_path):
     r = run_cli(["estimate", tmp_path / "e.jpg", "--hfov", "60", "--location", "48.85,2.29",
                  "--place-time-from-footage"])
     assert r.returncode == 2 and "2024-06-21T09:30:00 without its UTC offset" in r.stderr, r.stderr
+    # GPS 0, 0: a receiver's "no fix", not a place (once taken for the Gulf of Guinea)
+    from estimator.metadata import footage_metadata
+
+    exif = Image.open(tmp_path / "a.jpg").getexif()
+    exif.get_ifd(0x8825).update({2: (0.0, 0.0, 0.0), 4: (0.0, 0.0, 0.0)})
+    Image.open(tmp_path / "a.jpg").save(tmp_path / "f.jpg", exif=exif)
+    m = footage_metadata(tmp_path / "f.jpg")
+    assert "latitude" not in m and m["no_fix"] and m["time"] == "2024-06-21T09:30:00+02:00"
+    r = run_cli(["estimate", tmp_path / "f.jpg", "--hfov", "60", "--place-time-from-footage"])
+    assert r.returncode == 2 and "no fix" in r.stderr, r.stderr
 
 
 def test_place_and_time_fix_the_elevation_and_give_north(tmp_path):
