@@ -246,6 +246,22 @@ def test_a_file_without_a_video_stream_says_so(tmp_path):
     one_line(sunlit("estimate", audio, "--hfov", "60"), "sound.mp4", "no video stream", "Audio")
 
 
+def test_a_truncated_video_says_what_ffmpeg_found_wrong_in_it(tmp_path):
+    """ffmpeg's last line is about its output pipe ("Error opening output files: Invalid argument"); the line
+    about reading the file is the one to show."""
+    import imageio_ffmpeg
+
+    whole = tmp_path / "whole.mp4"
+    w = imageio_ffmpeg.write_frames(str(whole), (64, 48), fps=8)
+    w.send(None)
+    for i in range(8):
+        w.send(np.full((48, 64, 3), 20 * i, np.uint8).tobytes())
+    w.close()
+    (tmp_path / "cut.mp4").write_bytes(whole.read_bytes()[:1200])
+    msg = one_line(sunlit("estimate", tmp_path / "cut.mp4", "--hfov", "60"), "cut.mp4", "cannot read video")
+    assert "output file" not in msg.lower() and "codec" in msg, msg
+
+
 def test_the_suggested_time_is_accepted():
     msg = one_line(sunlit("sun-position", "--lat", "40", "--lon", "-105", "--time", "2024-06-21"), "--time")
     suggestion = msg.split("write e.g. ")[1].split(" ")[0]

@@ -23,9 +23,15 @@ class VideoInfo:
 
 def ffmpeg_message(exc: Exception) -> str:
     """The informative line of an ffmpeg error (no banner, no configuration dump)."""
+    import re
+
     lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
     keep = [ln for ln in lines if not ln.startswith(("ffmpeg version", "built with", "configuration:", "lib"))]
-    return (keep or lines or [type(exc).__name__])[-1][:200]
+    reading = [ln for ln in keep if ln.startswith("[in#")]  # what went wrong reading the file, not the pipe's
+    if reading:  # echo of it ("Error opening output files: Invalid argument")
+        return re.sub(r"^\[in#[^\]]*\]\s*", "", reading[-1])[:200]
+    inside = [ln for ln in keep if not ln.startswith(("Error opening output", "[out#", "Output #", "Conversion failed"))]
+    return (inside or keep or lines or [type(exc).__name__])[-1][:200]
 
 
 def video_info(path: str | Path) -> VideoInfo:
