@@ -390,7 +390,7 @@ def _place(res, footage, level, lat, lon, when, pos) -> dict:
 
 def _honour_or_refuse(args, network: str) -> None:
     """Options that would do nothing here are refused, not ignored; ``--crops`` gets its default."""
-    from .core.defaults import CROPS_PER_FRAME, DEFAULT_CLICK_PX, MAX_CLICK_PX
+    from .core.defaults import CROPS_PER_FRAME
 
     if args.crops is not None and network == "e2e":
         raise InputError(f"--crops: the network here is the end-to-end model (--method {args.method}), which cuts its "

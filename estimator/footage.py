@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -185,7 +186,7 @@ def load_footage(path: str | Path, poses: str | Path | None = None, hfov_deg: fl
     if poses:
         entries, hfovs, poses_dir = _read_poses(Path(poses), hfov_deg)
         files = [poses_dir / e["image"] for e in entries]
-        videos = [f.name for f in files if Path(f.name.rsplit("#", 1)[0]).suffix.lower() in VIDEO_EXTS]  # v.mp4#3 too
+        videos = [f.name for f in files if Path(re.sub(r"#\d+$", "", f.name)).suffix.lower() in VIDEO_EXTS]  # v.mp4#3
         if videos:  # a pose is one frame's: a movie's frames have no file of their own to name
             raise InputError(f"--poses: {Path(poses).name} names a video ({videos[0]}); poses.json lists one image "
                              f"file per frame, so give the movie's frames as a folder of images (for example "

@@ -290,6 +290,20 @@ def test_the_answer_is_where_the_posterior_holds_most_not_its_thinnest_spike():
     assert angular_error_deg(smoothed_mode(dirs, dirs, alone), spike) < 0.3
 
 
+def test_a_sun_in_view_beside_a_sky_fit_stays_on_its_disc():
+    """A 0.5 deg sun with a sky fit 3 deg from it: overlapping caps weight the posterior's samples unevenly, and
+    the smoothed pick alone landed up to 1.5 deg off the disc (a review's finding); the likelihood places it."""
+    rng = np.random.default_rng(3)
+    errors = []
+    for _ in range(30):
+        el, az = float(rng.uniform(5, 60)), float(rng.uniform(0, 360))
+        sun, sky = sun_vector(el, az), sun_vector(el + 3.0, az)
+        net = network_cue(sun_vector(el + 20.0, az + 30.0), "e2e", 20.0)
+        errors.append(angular_error_deg(fuse([net, _cue("visible_sun", sun, 0.5), _cue("sky", sky, 6.0)]).sun_world,
+                                        sun))
+    assert max(errors) < 0.5, max(errors)  # the refinement cap's spacing; the smoothed pick alone: 0.95
+
+
 def test_pixel_rays_of_the_blob_rule_match_the_pinhole_model():
     # detect_sun_blob reports pixel centres; pixel_direction_camera is the estimators' one pinhole model
     d = pixel_direction_camera(80.0, 60.0, 160, 120, 60.0)

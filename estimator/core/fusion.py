@@ -196,7 +196,7 @@ ANSWER_KERNEL_DEG = 10.0  # the answer: the posterior's mode once smoothed by a 
 
 
 def smoothed_mode(candidates: np.ndarray, dirs: np.ndarray, p: np.ndarray,
-                  kernel_deg: float = ANSWER_KERNEL_DEG) -> np.ndarray:
+                  kernel_deg: float = ANSWER_KERNEL_DEG, loglik=None) -> np.ndarray:
     """The fused answer: the direction (of ``candidates``, then refined on a 3 deg cap about the best) where the
     posterior ``p`` over ``dirs`` (probabilities, summing to 1) is densest once smoothed by a von Mises-Fisher
     kernel of ``kernel_deg``. A sharp peak (a sun in view) stays where it is; a thin spike beside a broad
@@ -214,7 +214,10 @@ def smoothed_mode(candidates: np.ndarray, dirs: np.ndarray, p: np.ndarray,
 
     coarse = candidates[int(np.argmax(density(candidates)))]
     fine = cap_directions(coarse, 3.0, 60)
-    return fine[int(np.argmax(density(fine)))]
+    # the smoothed mode picks the neighbourhood; the likelihood, where given, the point in it: the samples of
+    # ``p`` carry the solid angles of overlapping caps, so a sparse sample beside a sharp peak (a sun in view
+    # under a sky fit's wide cap) would pull the smoothed pick up to 1.5 deg off the peak
+    return fine[int(np.argmax(density(fine) if loglik is None else loglik(fine)))]
 
 
 def fuse(cues: list[Cue], n_grid: int = GRID_N, calibration: dict | None = None,
@@ -236,7 +239,7 @@ def fuse(cues: list[Cue], n_grid: int = GRID_N, calibration: dict | None = None,
     ll = np.concatenate([total(grid), total(caps)]) if len(caps) else total(grid)
     p = np.exp(ll - ll.max()) * area
     p /= p.sum()
-    best = smoothed_mode(dirs[area > 0], dirs, p)
+    best = smoothed_mode(dirs[area > 0], dirs, p, loglik=total)
     ang = np.arccos(np.clip(dirs @ best, -1, 1))
     rms = float(np.degrees(np.sqrt(np.sum(p * ang**2))))
     raw_conf = float(np.sum(p[ang <= np.radians(CONFIDENCE_RADIUS_DEG)]))
