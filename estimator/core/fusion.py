@@ -205,9 +205,9 @@ def smoothed_mode(candidates: np.ndarray, dirs: np.ndarray, p: np.ndarray,
     random views) against that maximum, with ``loglik`` as :func:`fuse` gives it: the confidence's Brier score
     0.162 -> 0.156 with the card as it was, mean error 23.1 -> 22.8 deg, median 11.4 -> 11.4, within 15 deg
     58.3 -> 58.0 %, the 106 with the sun in view 5.0 -> 4.6 deg (the smoothed pick alone: 0.153, 22.8, 59.0 %,
-    4.8, but up to 1.5 deg off a sun in view beside a sky fit); a kernel of 7.5 deg did a little less, and the point most likely within 15 deg (a
-    flat-topped score: it moved answers off a sun in view, 4.7 -> 8.0 deg) more for the Brier score and worse
-    elsewhere (docs/eval/fusion-variants-2026-12-22/report.txt)."""
+    4.8, but up to 1.5 deg off a sun in view beside a sky fit); a kernel of 7.5 deg did a little less, and the
+    point most likely within 15 deg (a flat-topped score: it moved answers off a sun in view, 5.0 -> 7.9 deg)
+    more for the Brier score and worse elsewhere (docs/eval/fusion-variants-2026-12-22/report.txt)."""
     kappa = 1.0 / np.radians(kernel_deg) ** 2
 
     def density(c):
