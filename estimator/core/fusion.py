@@ -192,13 +192,13 @@ def _support(active: list[Cue], n_grid: int):
     return grid, np.where(inside, 0.0, w_grid), caps, w_caps
 
 
-ANSWER_KERNEL_DEG = 10.0  # the answer: the posterior's mode once smoothed by a von Mises-Fisher kernel this wide
+ANSWER_KERNEL_DEG = 10.0  # the answer: the posterior's mode smoothed by a von Mises-Fisher kernel this wide
 
 
 def smoothed_mode(candidates: np.ndarray, dirs: np.ndarray, p: np.ndarray,
                   kernel_deg: float = ANSWER_KERNEL_DEG, loglik=None) -> np.ndarray:
-    """The fused answer: the direction (of ``candidates``, then refined on a 3 deg cap about the best) where the
-    posterior ``p`` over ``dirs`` (probabilities, summing to 1) is densest once smoothed by a von Mises-Fisher
+    """The fused answer: the direction (of ``candidates``, then refined on a 3 deg cap about the best) where
+    the posterior ``p`` over ``dirs`` (probabilities, summing to 1) is densest once smoothed by a von Mises-Fisher
     kernel of ``kernel_deg``. A sharp peak (a sun in view) stays where it is; a thin spike beside a broad
     hump that holds more of the probability no longer takes the answer from it, as it did when the answer was
     the raw maximum. On the validation panoramas the card had not seen (98000+, 100000+; 288 pans, plates and
