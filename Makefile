@@ -115,50 +115,44 @@ shadow-edges: $(STAMP)
 # continuous pan with its poses, a locked-off plate without poses and eight random views (--paths), plus walks
 # rendered through the park and down the lanes of the held-out village family; the camera responses are the
 # training's.
-# Validation is the pool VAL_DATA (panoramas at SEED, 48 of them; walks at SEED + 500 for the former test
-# splits): 71000/72000 rendered for validation, walks down the held-out village lanes (73000), and the test
-# splits of earlier releases 86000, 88000 and 96000 (village walks 97000), each scored once and spent,
-# which then joined validation (680 pieces; 98000+ with village walks 99000+, 100000+ with 101000+ and 102000+
-# with 103000+ joined on 2026-12-22, 1208 at the next calibration). The test split adds village walks at TEST_SEED + 1000. About 8 + 8 minutes of rendering per 48
+# Validation is the pool VAL_DATA, what one session renders (about 75 minutes here): 71000/72000 rendered for
+# validation (panoramas at SEED, walks at SEED + 500), walks down the held-out village lanes (73000), and the
+# three latest spent test splits 100000+, 102000+ and 104000+ (village walks 101000+, 103000+, 105000+), 712
+# pieces. The test split adds village walks at TEST_SEED + 1000. About 8 + 8 minutes of rendering per 48
 # panoramas and 16 walks here (a village walk takes 40-60 s), then the calibration on validation (every
-# cue's width and outlier rate and the confidence's map, per camera kind; its pieces take about 2 s each) and
-# the test split reported once. Both evaluations write their report (with the recipes, seeds and counts of the
-# footage) and propose the cards beside it (proposed-*.json, with the difference from estimator/assets/
-# printed); validation also names the default method by the rule in estimator/core/inference.py. Shipping is
-# copying the proposals over estimator/assets/ and committing them.
-# Test splits: seeds 80000+ and 81000+ are spent (81000+ was scored about seven times); 82000+, 84000+, 86000+,
-# 88000+ and 92000+ (panoramas; walks at TEST_SEED + 500; village walks 93000+) were scored once each for issue
-# #29. 82000+ and 84000+ (32 panoramas each) left the validation pool on 2026-12-18, when the village walks were
-# rendered again by the mended generator and the pool with them, to leave the session time for its test split;
-# 92000+ did not join it for the same reason (and its village walks came from the flawed generator). 96000+
-# (village walks 97000+) was scored once on 2026-12-18 and joined the pool on 2026-12-19; 98000+ (village walks
-# 99000+) was scored once on 2026-12-19; 100000+ (village walks 101000+) was scored once on 2026-12-22 and
-# joined the pool the same day; 102000+ (village walks 103000+) is this release's, scored once on 2026-12-22
-# (later) with the previous validation's calibration (docs/cues.md has its commands; `make fusion` would
-# calibrate again on the pool first), and joins the pool; the default is the next release's fresh split,
-# 104000 (94000's village walks would be drawn from the seeds 95000+ of the shadow-edge renders).
+# cue's width and outlier rate and the confidence's map, per camera kind, with its 4-fold cross-validated figures;
+# its pieces take about 3 s each) and the test split reported once. Both evaluations write their report (with
+# the recipes, seeds and counts of the footage) and propose the cards beside it (proposed-*.json, with the
+# difference from estimator/assets/ printed); validation also names the default method by the rule in
+# estimator/core/inference.py. Shipping is copying the proposals over estimator/assets/ and committing them.
+# Test splits are scored once each, then spent; the latest three join the pool, and an older one leaves it
+# as a newer one joins (on 2026-12-22 the splits 86000+, 88000+ and 96000+ left it, a pool of 1208 pieces
+# needing some 3.5 hours of renders, and the shipped card was fitted on 98000+, 100000+ and 102000+; 104000+,
+# this release's test split, then took 98000+'s place). Spent: 80000+ and 81000+ (81000+ was scored about seven times), then
+# 82000+ to 104000+ by even thousands (village walks at TEST_SEED + 1000); never 94000, whose village walks
+# would be drawn from the seeds 95000+ of the shadow-edge renders. docs/results.md lists which release scored
+# which split.
 # The cues read from the scene (the cast shadows) are calibrated on the training families' panoramas as well
 # (SCENE_DATA: the first 80 of the training recipe's seed 5000, cues only, no network), so that they are trusted
 # as they fare across scenes, not only in the park.
-TEST_SEED ?= 104000
+TEST_SEED ?= 106000
 SCENE_DATA := $(DATA)/scene-cue-pano
 FUSION_PATHS := pan,static,random
-VAL_DATA := $(DATA)/val-pano $(DATA)/val-walks $(DATA)/val-village $(DATA)/test-pano-86000 \
-	$(DATA)/test-walks-86000 $(DATA)/test-pano-88000 $(DATA)/test-walks-88000 $(DATA)/test-pano-96000 \
-	$(DATA)/test-walks-96000 $(DATA)/test-village-97000 $(DATA)/test-pano-98000 $(DATA)/test-walks-98000 \
-	$(DATA)/test-village-99000 $(DATA)/test-pano-100000 $(DATA)/test-walks-100000 $(DATA)/test-village-101000 \
-	$(DATA)/test-pano-102000 $(DATA)/test-walks-102000 $(DATA)/test-village-103000
+VAL_DATA := $(DATA)/val-pano $(DATA)/val-walks $(DATA)/val-village \
+	$(DATA)/test-pano-100000 $(DATA)/test-walks-100000 $(DATA)/test-village-101000 \
+	$(DATA)/test-pano-102000 $(DATA)/test-walks-102000 $(DATA)/test-village-103000 \
+	$(DATA)/test-pano-104000 $(DATA)/test-walks-104000 $(DATA)/test-village-105000
 TEST_VILLAGE_SEED = $(shell echo $$(( $(TEST_SEED) + 1000 )))
 TEST_DATA = $(DATA)/test-pano-$(TEST_SEED) $(DATA)/test-walks-$(TEST_SEED) $(DATA)/test-village-$(TEST_VILLAGE_SEED)
 fusion: $(STAMP)
 	$(BIN)/sunlit render estimator/recipes/val-panoramas.yaml --out $(DATA)/val-pano --count 48 --seed 71000 --workers 2 --resume
 	$(BIN)/sunlit render estimator/recipes/val-walk-sequences.yaml --out $(DATA)/val-walks --count 16 --seed 72000 --workers 2 --resume
 	$(BIN)/sunlit render estimator/recipes/val-village-sequences.yaml --out $(DATA)/val-village --count 24 --seed 73000 --workers 2 --resume
-	for s in 86000 88000 96000 98000 100000 102000 $(TEST_SEED); do \
+	for s in 100000 102000 104000 $(TEST_SEED); do \
 	  $(BIN)/sunlit render estimator/recipes/val-panoramas.yaml --out $(DATA)/test-pano-$$s --count 48 --seed $$s --workers 2 --resume && \
 	  $(BIN)/sunlit render estimator/recipes/val-walk-sequences.yaml --out $(DATA)/test-walks-$$s --count 16 --seed $$(( s + 500 )) --workers 2 --resume \
 	  || exit 1; done
-	for s in 97000 99000 101000 103000 $(TEST_VILLAGE_SEED); do \
+	for s in 101000 103000 105000 $(TEST_VILLAGE_SEED); do \
 	  $(BIN)/sunlit render estimator/recipes/val-village-sequences.yaml --out $(DATA)/test-village-$$s --count 16 --seed $$s --workers 2 --resume \
 	  || exit 1; done
 	$(BIN)/sunlit render estimator/recipes/train-panoramas-v2.yaml --out $(SCENE_DATA) --count 80 --seed 5000 --workers 2 --resume

@@ -41,7 +41,7 @@ import json  # noqa: E402
 
 from . import package_version  # noqa: E402
 from .bounds import MAX_LM_BETA, MAX_LM_KAPPA, MAX_SKY_WIDTH, int_arg  # noqa: E402
-from .core.errors import SunlitError  # noqa: E402
+from .core.errors import SunlitError, one_line  # noqa: E402
 
 # what a missing module means: the install profile (extra) that brings it
 EXTRAS = {"torch": "train", "torchvision": "train", "onnx": "train", "bpy": "render", "trimesh": "render",
@@ -356,7 +356,7 @@ def _run(args) -> int:
         return _call(args)
     except SunlitError as exc:
         _traceback(debug)
-        print(f"sunlit {args.command}: error: {exc}", file=sys.stderr)
+        print(f"sunlit {args.command}: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except ModuleNotFoundError as exc:
         top = (exc.name or "").split(".")[0]
@@ -375,13 +375,14 @@ def _run(args) -> int:
     except OSError as exc:  # a file system refused something the checks could not foresee
         _traceback(debug)
         where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
-        print(f"sunlit {args.command}: error: {exc.strerror or exc}{where}", file=sys.stderr)
+        print(one_line(f"sunlit {args.command}: error: {exc.strerror or exc}{where}"), file=sys.stderr)
         return 1
     except Exception as exc:
         _traceback(debug)
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
         hint = "" if debug else " (run with --debug for the traceback)"
-        print(f"sunlit {args.command}: error: unexpected {type(exc).__name__}: {msg}{hint}", file=sys.stderr)
+        print(one_line(f"sunlit {args.command}: error: unexpected {type(exc).__name__}: {msg}{hint}"),
+              file=sys.stderr)
         return 1
 
 

@@ -84,14 +84,14 @@ def _fuse_one(r: dict, net: str, sigma: float, temperature: float = 1.0, card: d
     """The fusion of one sequence's cached network result and cues, as :func:`estimator.core.fusion.run_estimate`
     makes it with this calibration (the same :meth:`estimator.core.cues.Cue.tempered` widening of the sky, the
     card's cue calibration and confidence map for the sequence's camera kind)."""
-    from .core.fusion import apply_cues, camera_kind, confidence_map_for
+    from .core.fusion import apply_cues, camera_kind, confidence_map_for, cue_calibration_for
 
     kind = camera_kind(r["footage"])
     card = card or {}
     names = set(card_cues(card))  # the physical cues this card fuses
     cues = [c.tempered(temperature) if c.name == "sky" else c for c in r["cues"] if c.name in names]
     return apply_cues(r["nets"][net], r["footage"], network_sigma_deg=sigma, cues=cues,
-                      calibration=(card.get("cue_calibration") or {}).get(kind),
+                      calibration=cue_calibration_for(card.get("cue_calibration"), kind),
                       confidence_map=confidence_map_for(card.get("confidence_calibration"), kind))
 
 
@@ -102,6 +102,7 @@ CONFIDENCE_MAP_FEATURES = ("log_odds", "log_rms", "visible_sun", "glare", "sky",
 CONFIDENCE_MAP_C = 0.1  # the logistic maps' inverse L2 strength (cross-validated on the validation footage)
 MIN_MAP_ANSWERS = 40  # a confidence map of its own for a camera kind with at least this many validation answers
 MIN_FIRED = 6  # a cue that fired on fewer validation sequences of a kind keeps the built-in width and rate
+CROSS_FIT_FOLDS = 4  # folds of the calibration's cross-validated figures (and of a cross-fitted map)
 
 
 def _vmf_log_density(theta, sigma_deg):
@@ -317,15 +318,57 @@ def method_errors(rows: list[dict]) -> tuple[dict, dict]:
     return errs, fired
 
 
+def piece_source(r: dict) -> str:
+    """The footage a piece was cut from (its folder and panorama or walk): the pieces of one panorama (its
+    pan, plate and random views) share a sky and a scene, so they fall in one fold together."""
+    return f"{r.get('folder') or ''}/{r['name'].split('/')[0]}"
+
+
+def fold_labels(rows: list[dict], folds: int, seed: int = 0) -> np.ndarray:
+    """Each piece's fold of ``folds`` by :func:`piece_source`, the sources dealt out in a seeded random
+    order."""
+    sources = sorted({piece_source(r) for r in rows})
+    order = np.random.default_rng(seed).permutation(len(sources))
+    fold_of = {sources[j]: i % folds for i, j in enumerate(order)}
+    return np.array([fold_of[piece_source(r)] for r in rows])
+
+
+def out_of_fold_fusion(rows: list[dict], net: str, cues=FUSED_CUES, scene_rows: list[dict] = (),
+                       folds: int = CROSS_FIT_FOLDS) -> tuple[list, np.ndarray]:
+    """Every piece fused with the cues' calibration (:func:`fit_cue_calibration`) fitted on the folds that do
+    not hold it (:func:`fold_labels`), without a confidence map: (fused results, errors). Their confidence
+    features are what a piece's features are on footage the calibration never saw, which the confidence's map
+    is fitted on (:func:`fit_calibration`)."""
+    lab = fold_labels(rows, folds)
+    fused: list = [None] * len(rows)
+    err = np.full(len(rows), np.nan)
+    for k in range(folds):
+        held = np.flatnonzero(lab == k)
+        if held.size == 0:
+            continue
+        cal = {"cues": list(cues), "sky_temperature": 1.0,
+               "cue_calibration": fit_cue_calibration([r for r, j in zip(rows, lab) if j != k], scene_rows)}
+        f, e, _ = _fused_errors([rows[i] for i in held], net, None, 1.0, cal)
+        for i, fi, ei in zip(held, f, e):
+            fused[i], err[i] = fi, ei
+    return fused, err
+
+
 def fit_calibration(rows: list[dict], near_deg: float = 0.5, cues=FUSED_CUES,
-                    scene_rows: list[dict] = ()) -> tuple[dict, list[dict]]:
+                    scene_rows: list[dict] = (), cross_fit: int = 0) -> tuple[dict, list[dict]]:
     """The fusion's calibration on the validation split: every cue's width floor and outlier rate per camera
     kind (:func:`fit_cue_calibration`); the network whose fusion scores best by
     :func:`estimator.core.inference.method_score_deg` (the mean of the median and the mean error), the e2e
     network where it is within ``near_deg`` (it keeps the default estimate fast); then the confidence's map per
-    camera kind on that fusion (:func:`fit_confidence_map`). ``scene_rows``: footage of other scene families
-    for the scene cues' widths (:func:`fit_cue_calibration`). Returns (the card's ``network``,
-    ``cue_calibration``, ``confidence_calibration`` and ``sky_temperature``, the networks' scores)."""
+    camera kind on that fusion (:func:`fit_confidence_map`), in sample. With ``cross_fit`` folds, the map is
+    fitted on the pieces' out-of-fold fusion instead (:func:`out_of_fold_fusion`): answers fused with cue
+    widths fitted on their own errors may look better than answers on new footage will. On 656 validation
+    pieces it made no difference (4-fold cross-validated Brier score 0.159 against 0.158 in sample, 0.163
+    against 0.163 on the 496 the previous card never saw; ``benchmarks/fusion_cv.py``), the cues' two
+    parameters per kind being few for their hundreds of pieces, so the card's map is fitted in sample.
+    ``scene_rows``: footage of other scene families for the scene cues' widths (:func:`fit_cue_calibration`).
+    Returns (the card's ``network``, ``cue_calibration``, ``confidence_calibration`` and ``sky_temperature``,
+    the networks' scores)."""
     from .core.inference import method_score_deg
 
     cal = {"cues": list(cues), "cue_calibration": fit_cue_calibration(rows, scene_rows), "sky_temperature": 1.0}
@@ -338,8 +381,44 @@ def fit_calibration(rows: list[dict], near_deg: float = 0.5, cues=FUSED_CUES,
     by = {c["network"]: c["score_deg"] for c in scores}
     cal["network"] = "e2e" if by["e2e"] <= by["four-stage"] + near_deg else "four-stage"
     f, e = fused[cal["network"]]
+    if cross_fit > 1:
+        f, e = out_of_fold_fusion(rows, cal["network"], cues, scene_rows, cross_fit)
     cal["confidence_calibration"] = fit_confidence_map(rows, f, e)
     return cal, scores
+
+
+def cross_validated_fusion(rows: list[dict], cues=FUSED_CUES, folds: int = CROSS_FIT_FOLDS,
+                           scene_rows: list[dict] = (), cross_fit: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """The calibration's own figures on footage it did not see: each piece fused (with the network the fold's
+    calibration picks) and its confidence stated by a calibration (:func:`fit_calibration`) fitted on the folds that do not hold its
+    source (:func:`fold_labels`, dealt with another seed than the cross-fit's inside each training fold).
+    Returns (errors, confidences)."""
+    lab = fold_labels(rows, folds, seed=1)
+    err, conf = np.full(len(rows), np.nan), np.full(len(rows), np.nan)
+    for k in range(folds):
+        held = np.flatnonzero(lab == k)
+        if held.size == 0:
+            continue
+        cal, _ = fit_calibration([r for r, j in zip(rows, lab) if j != k], cues=cues, scene_rows=scene_rows,
+                                 cross_fit=cross_fit)
+        _, e, c = _fused_errors([rows[i] for i in held], cal["network"], None, 1.0, cal)
+        err[held], conf[held] = e, c
+    return err, conf
+
+
+def cross_validated_lines(rows: list[dict], err: np.ndarray, conf: np.ndarray, folds: int) -> list[str]:
+    """The report's lines for :func:`cross_validated_fusion`, by camera kind."""
+    kinds = np.array([r["path"] for r in rows])
+    lines = [f"the calibration cross-validated ({folds} folds by panorama or walk; each fused and its "
+             "confidence stated by a calibration fitted on the other folds; median / mean deg, the confidence's "
+             "Brier score, its mean against the share within 15 deg):"]
+    for k in ["all", *dict.fromkeys(kinds)]:
+        m = np.ones(len(rows), bool) if k == "all" else kinds == k
+        cf = calibration_figures(err[m], conf[m])
+        lines.append(f"  {k:<8} n {int(m.sum()):>4}  {np.median(err[m]):5.1f} / {np.mean(err[m]):5.1f}  "
+                     f"Brier {cf['brier']:.3f}  stated {100 * np.mean(conf[m]):3.0f} %, achieved "
+                     f"{100 * np.mean(err[m] <= 15):3.0f} %")
+    return lines
 
 
 def data_provenance(data_dirs) -> list[dict]:
@@ -506,24 +585,35 @@ def evaluate_fused(
     from .core.e2e import load_e2e_model
     from .core.inference import load_model
     from .evaluate import find_sequences
-    from .plots import save_figure
-    from .stats import plot_cumulative
 
     check_record_arguments(calibrate, record)
+    card = dict(fusion_card()) if card_path is None else _read_card(card_path)
     fs_model, e2e_model = load_model(None), load_e2e_model(None)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
     jobs = eval_jobs(find_sequences(data_dirs), paths)
     rows = [_one(s, fs_model, e2e_model, seed, p)
             for s, p in tqdm(jobs, desc="eval fused", unit="seq", disable=not progress)]
-    errs, fired = method_errors(rows)
-    card = dict(fusion_card()) if card_path is None else _read_card(card_path)
-    calibration = []
     scene_rows: list[dict] = []
-    if calibrate:
-        scene_jobs = eval_jobs(find_sequences(scene_cue_data), paths) if scene_cue_data else []
+    if calibrate and scene_cue_data:
+        scene_jobs = eval_jobs(find_sequences(scene_cue_data), paths)
         scene_rows = [_scene_cue_one(s, seed, p)
                       for s, p in tqdm(scene_jobs, desc="scene cues", unit="seq", disable=not progress)]
+    return fused_report(rows, data_dirs, out_dir, seed, calibrate, record, split_name, card, card_path, paths,
+                        scene_rows, scene_cue_data)
+
+
+def fused_report(rows: list[dict], data_dirs, out_dir, seed: int, calibrate: bool, record: str | None,
+                 split_name: str | None, card: dict, card_path, paths, scene_rows: list[dict] = (),
+                 scene_cue_data=()) -> dict:
+    """:func:`evaluate_fused` from the pieces' readings (:func:`_one`, and :func:`_scene_cue_one` for
+    ``scene_rows``): the calibration where asked, the report, its plots and the proposed cards."""
+    from .plots import save_figure
+    from .stats import plot_cumulative
+
+    out = Path(out_dir)
+    errs, fired = method_errors(rows)
+    calibration = []
+    if calibrate:
         chosen, calibration = fit_calibration(rows, cues=card_cues(card), scene_rows=scene_rows)
         if scene_rows:
             chosen["scene_cue_provenance"] = {"data": data_provenance(scene_cue_data), "pieces": len(scene_rows),
@@ -535,6 +625,12 @@ def evaluate_fused(
     split = split_name or ("validation" if calibrate else "test" if record == "test" else "evaluation")
     t = {k: float(np.mean([r["time"][k] for r in rows])) for k in rows[0]["time"]}
     lines = _report_lines(rows, split, per, summary_cues, fired, fb, errs, t)
+    cross_validated = {}
+    if calibrate:
+        cv_err, cv_conf = cross_validated_fusion(rows, card_cues(card), CROSS_FIT_FOLDS, scene_rows)
+        lines += ["", *cross_validated_lines(rows, cv_err, cv_conf, CROSS_FIT_FOLDS)]
+        cross_validated = {"folds": CROSS_FIT_FOLDS, "by_kind": calibration_by_group(rows, cv_err, cv_conf),
+                           "median_deg": float(np.median(cv_err)), "mean_deg": float(np.mean(cv_err))}
     if scene_rows:
         lines += ["", f"scene cues also calibrated on {len(scene_rows)} pieces of other scene families "
                       f"({', '.join(map(str, scene_cue_data))}):"]
@@ -557,6 +653,7 @@ def evaluate_fused(
         "by_folder": by_folder(rows, errs, fb),
         "uncertain": int(fb["uncertain"].sum()),
         "calibration": calibration,
+        "cross_validated": cross_validated,
         "fusion": {"network": fb["network"], "network_sigma_deg": fb["sigmas"], "sky_temperature": fb["temperature"]},
         "timing_ms": {k: 1000 * v for k, v in t.items()},
         "sequences": _sequence_rows(rows, errs, fb),

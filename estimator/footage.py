@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, UnidentifiedImageError
 
-from .core.crops import WORK_WIDTH, resize_to_width
+from .core.crops import MIN_FRAME_SIDE_PX, WORK_WIDTH, resize_to_width
 from .core.errors import InputError
 from .core.geometry import check_rotation
 from .core.video import ffmpeg_message, video_frame, video_info
@@ -65,6 +65,21 @@ def max_megapixels() -> float:
         raise InputError(f"SUNLIT_MAX_MEGAPIXELS: must be a positive number of megapixels, got {text!r} "
                          f"(unset it for the default {MAX_MEGAPIXELS:g})")
     return value
+
+
+def check_frame_side(name: str, size: tuple[int, int], shape: tuple[int, ...]) -> None:
+    """Refuse a frame too small or too thin to read: at the working width (``shape``, as read) its shorter
+    side must hold the smallest crop (:data:`estimator.core.crops.MIN_FRAME_SIDE_PX`). ``size``: the frame's
+    own (width, height), which the message quotes."""
+    h, w = shape[:2]
+    if min(h, w) >= MIN_FRAME_SIDE_PX:
+        return
+    if (w, h) != tuple(size):
+        raise InputError(f"{name}: {size[0]}x{size[1]} pixels is too thin to read: at the working width of "
+                         f"{w} px it is {w}x{h}, and its shorter side needs at least {MIN_FRAME_SIDE_PX} px "
+                         "(crop it nearer square)")
+    raise InputError(f"{name}: {size[0]}x{size[1]} pixels is too small to read: its shorter side needs at "
+                     f"least {MIN_FRAME_SIDE_PX} px")
 
 
 def read_image(path: Path, work_width: int) -> tuple[np.ndarray, tuple[int, int]]:
@@ -136,6 +151,9 @@ def _read_video(path: Path, work_width: int, max_frames: int, warn=print) -> tup
             continue
         if fr is None:  # past the real end: the container's duration overstated the clip
             continue
+        if not frames:  # before the other frames are decoded; the size as shown (a rotation flag applied)
+            turned = (info.size[0] >= info.size[1]) != (fr.shape[1] >= fr.shape[0])
+            check_frame_side(path.name, info.size[::-1] if turned else info.size, fr.shape)
         frames.append(fr)
         names.append(f"{path.name}#{int(i)}")
     if not frames:
@@ -240,9 +258,11 @@ def load_footage(path: str | Path, poses: str | Path | None = None, hfov_deg: fl
     for f, R, h in zip(files, Rs, hfovs):
         try:
             img, size = read_image(f, work_width)
+            check_frame_side(f.name, size, img.shape)
         except InputError as exc:
             skipped.append((f.name, str(exc)))
-            warn(f"warning: skipping frame {exc}")
+            if len(files) > 1:  # one image's reason is the error itself
+                warn(f"warning: skipping frame {exc}")
             continue
         frames.append(img)
         names.append(str(f.relative_to(Path(poses).parent)) if poses else f.name)
@@ -251,6 +271,8 @@ def load_footage(path: str | Path, poses: str | Path | None = None, hfov_deg: fl
         sizes.append(size)
         files_read.append(f)
     if not frames:
+        if len(files) == 1 and skipped:  # one image: its own reason
+            raise InputError(skipped[0][1])
         raise InputError(f"{path}: no frame could be read ({len(skipped)} tried; the first: {skipped[0][1]})"
                          if skipped else f"{path}: no frame could be read")
     shared = set(one_hfov) if poses else set(files_read)  # without poses, every frame takes the one --hfov
@@ -407,4 +429,7 @@ def footage_inputs(path, poses=None) -> list[tuple[Path, str]]:
 
 
 def eprint(msg: str) -> None:
-    print(msg, file=sys.stderr)
+    """A warning on stderr, as one line (:func:`estimator.core.errors.one_line`)."""
+    from .core.errors import one_line
+
+    print(one_line(msg), file=sys.stderr)

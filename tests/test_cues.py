@@ -410,3 +410,16 @@ def test_a_bright_spot_that_the_other_frames_do_not_see_is_not_the_sun():
     # two frames that look the same way: the one without the blob refutes it (a frame never confirms itself)
     two = visible_sun_cue(imgs[:2], poses[:2], [60.0] * 2)
     assert not two.fired and two.detail["unconfirmed"] == 1
+    # a walk down a lane looks one way (one distinct view) but moves: its other frames refute the blob too,
+    # where a locked-off camera's frames, one view, cannot
+    lane = [imgs[1], dark[0][0], dark[2][0], dark[3][0]]
+    ahead = [poses[1]] * 4
+    walk = visible_sun_cue(lane, ahead, [60.0] * 4, one_view=False)
+    assert not walk.fired and walk.detail["unconfirmed"] == 1
+    assert visible_sun_cue(lane, ahead, [60.0] * 4).fired  # taken as one view: nothing to refute it with
+    from types import SimpleNamespace
+
+    from estimator.core.fusion import physical_cues
+
+    walking = SimpleNamespace(frames=lane, poses=ahead, hfovs=[60.0] * 4, static=False)
+    assert not physical_cues(walking, names=("visible_sun",))[0].fired  # posed footage is not one view

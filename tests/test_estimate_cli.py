@@ -239,7 +239,17 @@ def test_bad_inputs(seq, tiny_model, tmp_path):
     from PIL import Image
 
     Image.new("RGB", (20, 12)).save(small / "s.png")
-    _bad([small, "--hfov", 60, "--model", tiny_model], "smaller than a crop", tmp_path)
+    _bad([small, "--hfov", 60, "--model", tiny_model], "s.png: 20x12 pixels is too small to read", tmp_path)
+    Image.new("RGB", (2000, 8)).save(small / "strip.png")  # the working width makes it 160x1
+    _bad([small / "strip.png", "--hfov", 60, "--model", tiny_model], "2000x8 pixels is too thin", tmp_path)
+    # a newline in a file name does not split a warning or the error over lines
+    (small / "two\nlines.png").write_bytes(b"not an image")
+    for target in (small, small / "two\nlines.png"):
+        r = run([target, "--hfov", 60, "--model", tiny_model])
+        assert r.returncode == 2 and "two\\nlines.png: unreadable image" in r.stderr, r.stderr
+        lines = r.stderr.splitlines()
+        assert all(line.startswith(("warning:", "sunlit estimate: error:")) for line in lines), r.stderr
+    assert lines == [x for x in lines if x.startswith("sunlit estimate: error: two\\nlines.png")]  # said once
     poses = json.loads((folder / "poses.json").read_text())
     for name, edit, match in (
         ("mismatch", lambda p: p["frames"].append({"image": "frame_99.png", "R_world_from_camera": np.eye(3).tolist()}),

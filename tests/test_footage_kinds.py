@@ -140,6 +140,7 @@ def test_camera_kinds_by_how_much_sky_the_footage_sweeps():
     walk = SimpleNamespace(static=False, poses=[camera_pose(100 + 3 * k, 2.0) for k in range(8)])
     pan = SimpleNamespace(static=False, poses=[camera_pose(100 + 10 * k, 2.0) for k in range(8)])
     assert view_arc_deg(walk.poses) == pytest.approx(21.0, abs=0.1)
-    assert [camera_kind(f) for f in (plate, walk, pan)] == ["static", "narrow", "moving"]
+    turn = SimpleNamespace(static=False, poses=[camera_pose(100 + 45 * k, 2.0) for k in range(8)])
+    assert [camera_kind(f) for f in (plate, walk, pan, turn)] == ["static", "narrow", "moving", "wide"]
     # a posed camera that never turns sees one view of the sky, as a plate does
     assert camera_kind(SimpleNamespace(static=False, poses=[camera_pose(40.0)] * 8)) == "static"

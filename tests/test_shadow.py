@@ -237,6 +237,28 @@ def test_a_vague_shadow_does_not_outvote_a_sharp_cue():
                              truth) < 1.0
 
 
+def test_a_shadow_s_priority_fades_as_it_widens_without_a_cliff():
+    """The least width a pixel cue takes beside a shadow is four times a sharp shadow's, then tapers to
+    nothing at SHADOW_SHARP_DEG: no step anywhere, and an 8 deg shadow no longer widens a 2 deg sun in view to
+    32 deg, so the fused answer stays nearer the sun than the shadow."""
+    from estimator.core.fusion import SHADOW_SHARP_DEG, shadow_priority_width, under_shadow
+
+    widths = np.array([shadow_priority_width(s) for s in np.arange(0.5, 14.0, 0.05)])
+    assert np.max(np.abs(np.diff(widths))) < 0.5  # continuous
+    assert shadow_priority_width(2.0) == pytest.approx(8.0) and shadow_priority_width(SHADOW_SHARP_DEG) == 0.0
+    truth = sun_vector(30.0, 120.0)
+    off = sun_vector(40.0, 135.0)
+    sun = Cue("visible_sun", True, truth, 2.0, {}, vmf_loglik(truth, 2.0))
+    gaps = []
+    for s in (3.0, 8.0):
+        shadow = Cue("shadow", True, off, s, {}, vmf_loglik(off, s))
+        fused = fuse([under_shadow(sun, shadow), shadow])
+        gaps.append((angular_error_deg(fused.sun_world, truth), angular_error_deg(fused.sun_world, off)))
+    assert gaps[0][1] < gaps[0][0]  # a 3 deg shadow still decides
+    assert gaps[1][0] < gaps[1][1]  # beside an 8 deg one, the 2 deg sun does
+    assert under_shadow(sun, Cue("shadow", True, off, 9.9, {}, vmf_loglik(off, 9.9))).sigma_deg < 2.5
+
+
 def test_a_top_off_the_vertical_is_named_and_the_floor_does_not_shrink_with_more_shadows():
     plate = sample_plate(np.random.default_rng(6), SIZE, HFOV)
     R = plate.R_world_from_camera

@@ -31,13 +31,14 @@ def test_the_default_is_chosen_on_validation_by_the_written_rule():
 
 
 def test_the_shipped_card_names_the_default_that_its_validation_figures_choose():
+    from estimator.core.fusion import CAMERA_KINDS
     from estimator.core.inference import auto_method, choose_default_method, fusion_card
 
     card = fusion_card()
     assert card["default_method"] == choose_default_method(card["validation_figures"], card["fused_key"])
     assert auto_method() == card["default_method"]
-    assert card["test_split"]["status"] == "spent" and card["test_split"]["seed"] == 102000
-    assert set(card["cue_calibration"]) == {"static", "narrow", "moving"}  # calibrated per camera kind
+    assert card["test_split"]["status"] == "spent" and card["test_split"]["seed"] == 104000
+    assert set(card["cue_calibration"]) == set(CAMERA_KINDS)  # calibrated per camera kind
     assert set(card["cues"]) == {"visible_sun", "glare", "sky", "cast_shadows"}
     # the cast shadows are trusted as they fare across scene families, not in the validation family alone
     assert card["scene_cue_provenance"]["cues"] == ["cast_shadows"] and card["scene_cue_provenance"]["pieces"] >= 200
@@ -116,19 +117,17 @@ def test_recording_proposes_cards_beside_the_report_and_leaves_the_shipped_ones(
     assert any("test_figures" in line for line in test_lines)
 
 
-def test_the_calibration_is_fitted_per_camera_kind_and_the_split_rules_hold():
-    """A sky fit that claims 3 deg: on static plates it was 25 deg off, on moving footage 4 deg. The fitted
-    calibration widens it on static plates only; the fused answer of a static plate then follows the network,
-    which was 8 deg off there; the confidence's map is fitted per kind."""
+def _sky_and_network_rows(n: int = 60, seed: int = 0) -> list[dict]:
+    """Calibration rows: a sky fit that claims 3 deg, 25 deg off on static plates (every other row) and 4 deg
+    on moving footage; a network 8 deg off on the plates and 30 deg on moving footage."""
     from types import SimpleNamespace
 
     from estimator.core.cues import Cue, vmf_loglik
     from estimator.core.four_stage import SequenceResult
-    from estimator.core.fusion import camera_kind
-    from estimator.core.geometry import angular_error_deg, camera_pose, sun_vector
-    from estimator.eval_fused import _fused_errors, check_record_arguments, fit_calibration
+    from estimator.core.fusion import cue_poses
+    from estimator.core.geometry import camera_pose, sun_vector
 
-    rng = np.random.default_rng(0)
+    rng = np.random.default_rng(seed)
 
     def off(v, deg):  # v turned by deg about a random axis
         a = np.cross(v, rng.normal(size=3))
@@ -137,21 +136,82 @@ def test_the_calibration_is_fitted_per_camera_kind_and_the_split_rules_hold():
         return v * np.cos(t) + np.cross(a, v) * np.sin(t) + a * (a @ v) * (1 - np.cos(t))
 
     rows = []
-    for i in range(60):
+    for i in range(n):
         static = i % 2 == 0
         truth = sun_vector(rng.uniform(5, 60), rng.uniform(0, 360))
         poses = [np.eye(3)] * 4 if static else [camera_pose(30.0 * k) for k in range(4)]
         sky_sun = off(truth, abs(rng.normal(0, 25 if static else 4)))
         net_sun = off(truth, abs(rng.normal(0, 8 if static else 30)))
         footage = SimpleNamespace(static=static, poses=poses)
-        # the cues are read in the fusion frame (a static camera is taken to be level)
-        from estimator.core.fusion import cue_poses
-
-        R_f = cue_poses(footage)[1]
+        R_f = cue_poses(footage)[1]  # the cues are read in the fusion frame (a static camera: taken level)
         sky = Cue("sky", True, R_f @ sky_sun, 3.0, {}, vmf_loglik(R_f @ sky_sun, 3.0))
         net = SequenceResult(net_sun, 0.0, 0.0, 0.0, [], "e2e")
         rows.append({"footage": footage, "truth": truth, "nets": {"e2e": net, "four-stage": net}, "cues": [sky],
                      "name": f"r{i}", "path": "static" if static else "pan"})
+    return rows
+
+
+def test_the_confidence_map_is_fitted_on_answers_whose_widths_never_saw_them():
+    """The pieces of one panorama fall in one fold, and a piece's out-of-fold fusion uses cue widths fitted on
+    the other folds only: plates that all come from one panorama have no plates elsewhere to calibrate them,
+    so out of fold they are fused with the built-in widths (their sky fit, 25 deg off, believed at 3 deg),
+    while in sample the calibration has learnt from their own errors to distrust it."""
+    from estimator.eval_fused import _fused_errors, fit_calibration, fold_labels, out_of_fold_fusion
+
+    rows = _sky_and_network_rows()
+    for i, r in enumerate(rows):  # the plates are the pieces of one panorama; every moving piece its own
+        r["folder"], r["name"] = "data/pano", ("pano_000000/static" if i % 2 == 0 else f"pano_{i:06d}/pan")
+    lab = fold_labels(rows, 4)
+    assert len(set(lab[::2])) == 1 and len(set(lab)) == 4
+    per_fold = [len({r["name"].split("/")[0] for r, j in zip(rows, lab) if j == k}) for k in range(4)]
+    assert max(per_fold) - min(per_fold) <= 1  # the sources dealt out evenly
+    fused, err = out_of_fold_fusion(rows, "e2e", folds=4)
+    assert all(f is not None for f in fused) and np.isfinite(err).all()
+    plates = np.arange(0, len(rows), 2)
+    cal, _ = fit_calibration(rows)  # in sample: the plates' sky is widened by their own errors
+    _, in_sample, _ = _fused_errors(rows, "e2e", None, 1.0, cal)
+    _, built_in, _ = _fused_errors([rows[i] for i in plates], "e2e", None, 1.0, {"cues": ["sky"]})
+    np.testing.assert_allclose(err[plates], built_in)
+    assert np.median(err[plates]) > np.median(in_sample[plates]) + 3.0
+    # a cross-fitted map is fitted on the out-of-fold answers: the plates' misses, better-looking in sample,
+    # so it states less for them than the map fitted in sample
+    crossed, _ = fit_calibration(rows, cross_fit=4)
+    assert crossed["cue_calibration"] == cal["cue_calibration"]
+    stated = [_fused_errors([rows[i] for i in plates], "e2e", None, 1.0, c)[2].mean() for c in (cal, crossed)]
+    assert stated[1] < stated[0] - 0.2
+
+
+def test_the_calibration_report_gives_its_own_cross_validated_figures(tmp_path):
+    """``--calibrate``'s report (from the pieces' readings) gives, beside its in-sample figures, the figures
+    of its own procedure on pieces it did not see: each fold fused and stated by a calibration of the
+    others."""
+    from estimator.core.geometry import sun_vector
+    from estimator.eval_fused import fused_report
+
+    rows = _sky_and_network_rows()
+    for i, r in enumerate(rows):
+        r.update(folder=str(tmp_path / "pano"), name=f"pano_{i // 2:06d}/{r['path']}", elevation=30.0,
+                 static=r["footage"].static, sun_in_view=False, naive=sun_vector(90.0, 0.0),
+                 time={"cues_s": 0.0})
+    (tmp_path / "pano").mkdir()
+    report = fused_report(rows, [tmp_path / "pano"], tmp_path / "out", 0, True, None, None, {}, None, ["pan"])
+    cv = report["cross_validated"]
+    assert cv["folds"] == 4 and set(cv["by_kind"]) == {"all", "static", "pan"}
+    assert 0.0 < cv["by_kind"]["all"]["brier"] < 0.25 and cv["by_kind"]["all"]["n"] == len(rows)
+    in_sample = report["by_group"]["fused (e2e)"]["all"]["median"]
+    assert cv["median_deg"] >= in_sample - 1.0  # no better than in sample
+    assert "cross-validated (4 folds" in report["text"] and (tmp_path / "out" / "report.txt").exists()
+
+
+def test_the_calibration_is_fitted_per_camera_kind_and_the_split_rules_hold():
+    """A sky fit that claims 3 deg: on static plates it was 25 deg off, on moving footage 4 deg. The fitted
+    calibration widens it on static plates only; the fused answer of a static plate then follows the network,
+    which was 8 deg off there; the confidence's map is fitted per kind."""
+    from estimator.core.fusion import camera_kind
+    from estimator.core.geometry import angular_error_deg
+    from estimator.eval_fused import _fused_errors, check_record_arguments, fit_calibration
+
+    rows = _sky_and_network_rows()
     assert camera_kind(rows[0]["footage"]) == "static" and camera_kind(rows[1]["footage"]) == "moving"
     cal, scores = fit_calibration(rows)
     assert cal["cue_calibration"]["static"]["sky"]["sigma_deg"] >= 15.0

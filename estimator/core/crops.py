@@ -97,8 +97,13 @@ def resize_to_width(frame: np.ndarray, width: int) -> np.ndarray:
     return np.clip(np.round(out), 0, 255).astype(np.uint8)
 
 
+MIN_CROP_PX = 16  # the smallest crop the networks read
+CROP_FRACTION = (0.35, 0.7)  # a crop's side as a fraction of the frame's shorter side
+MIN_FRAME_SIDE_PX = int(np.ceil(MIN_CROP_PX / CROP_FRACTION[0]))  # a frame's shorter side, at working width
+
+
 def sample_crops(frame_shape: tuple[int, int], hfov_deg: float, n: int, rng: np.random.Generator,
-                 size_frac=(0.35, 0.7), min_pixels: int = 16) -> list[Crop]:
+                 size_frac=CROP_FRACTION, min_pixels: int = MIN_CROP_PX) -> list[Crop]:
     """``n`` random square crops of varied position and size (a fraction of the frame's shorter side)."""
     h, w = frame_shape
     side_min = min(h, w)

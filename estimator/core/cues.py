@@ -286,13 +286,15 @@ def _frame_sees(R, d_world, hfov_deg: float, shape, margin: float = 0.8) -> bool
     return abs(v[0] / -v[2]) <= margin * t and abs(v[1] / -v[2]) <= margin * t * h / w
 
 
-def consistent_hits(hits, poses, hfovs, shapes) -> tuple[list, int]:
-    """The detections that a posed sequence confirms: the sun stays put in the world, so the other frames whose
-    view holds a detection's direction must detect it there too (within :data:`SUN_AGREE_DEG`), at least
-    :data:`SUN_MIN_SUPPORT` of them. A sky gap among leaves is seen from one place only and shifts, flickers or
-    closes as the camera moves; a real disc does not. A static camera's frames are one view and confirm
-    nothing. Returns (kept hits, how many were dropped)."""
-    if distinct_views(poses) < 2:
+def consistent_hits(hits, poses, hfovs, shapes, one_view: bool | None = None) -> tuple[list, int]:
+    """The detections that a posed sequence confirms: the sun stays put in the world, so the other frames
+    whose view holds a detection's direction must detect it there too (within :data:`SUN_AGREE_DEG`), at least
+    :data:`SUN_MIN_SUPPORT` of them. A sky gap among leaves is seen from one place only and shifts, flickers
+    or closes as the camera moves; a real disc does not. ``one_view``: the frames are one view and confirm
+    nothing (a locked-off camera); by default, where the poses hold fewer than two distinct views. A camera
+    that walks down a lane looking one way has one such view but moves, and its frames do confirm. Returns
+    (kept hits, how many were dropped)."""
+    if distinct_views(poses) < 2 if one_view is None else one_view:
         return hits, 0
     kept = []
     for hit in hits:
@@ -309,7 +311,8 @@ def consistent_hits(hits, poses, hfovs, shapes) -> tuple[list, int]:
     return kept, len(hits) - len(kept)
 
 
-def visible_sun_cue(frames, poses, hfovs, min_score: float = 0.35, poses_assumed: bool = False) -> Cue:
+def visible_sun_cue(frames, poses, hfovs, min_score: float = 0.35, poses_assumed: bool = False,
+                    one_view: bool | None = None) -> Cue:
     """The visible-sun cue over a sequence: every frame's blob (if any) through its pose, kept where the other
     frames confirm it (:func:`consistent_hits`), combined as the mean of the detections; fires when at least
     one frame detects a sun with a score of ``min_score``. ``poses_assumed``: the poses are a guess (a static
@@ -321,7 +324,7 @@ def visible_sun_cue(frames, poses, hfovs, min_score: float = 0.35, poses_assumed
         b = detect_sun_blob(img, hf, R, SUN_ASSUMED_MIN_ELEVATION_DEG if poses_assumed else SUN_MIN_ELEVATION_DEG)
         if b is not None and b["score"] >= min_score:
             hits.append((b["score"], np.asarray(R) @ b["sun_camera"], R, i))
-    hits, dropped = consistent_hits(hits, poses, hfovs, [np.shape(f) for f in frames])
+    hits, dropped = consistent_hits(hits, poses, hfovs, [np.shape(f) for f in frames], one_view=one_view)
     detail = {"frames_detected": int(len(hits)), "frames": len(frames)}
     if dropped:
         detail["unconfirmed"] = int(dropped)

@@ -58,7 +58,7 @@ class SequenceResult:
     network_method: str | None = None
     expected_error_deg: float | None = None
     raw_confidence: float | None = None  # the fused posterior's own probability, before the card's map
-    camera_kind: str | None = None  # static, narrow or moving: which of the card's calibrations was used
+    camera_kind: str | None = None  # static, narrow, moving or wide: the card's calibration used
     confidence_features: dict | None = None  # what the confidence's map read (fusion.confidence_features)
 
     def as_json(self) -> dict:

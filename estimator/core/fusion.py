@@ -49,8 +49,9 @@ class Fused:
     features: dict | None = None  # what the confidence's map read (confidence_features)
 
 
-CAMERA_KINDS = ("static", "narrow", "moving")
+CAMERA_KINDS = ("static", "narrow", "moving", "wide")
 NARROW_ARC_DEG = 35.0  # footage whose views all lie within this of each other sees one arc of the sky
+WIDE_ARC_DEG = 120.0  # footage with two views this far apart sees the sky around it, not along one pan
 
 
 def view_arc_deg(poses) -> float:
@@ -62,13 +63,17 @@ def view_arc_deg(poses) -> float:
 def camera_kind(footage) -> str:
     """What the cues' calibration and the confidence's map are chosen for, on validation, per kind: ``static``
     (a locked-off camera: one view of the sky, repeated), ``narrow`` (a camera that moves but keeps looking
-    one way, as a walk down a path does: its views within :data:`NARROW_ARC_DEG`) or ``moving`` (a pan, views
-    around the sky)."""
+    one way, as a walk down a path does: its views within :data:`NARROW_ARC_DEG`), ``moving`` (a pan over one
+    arc of the sky) or ``wide`` (views :data:`WIDE_ARC_DEG` or more apart: a turn on the spot, views around
+    the sky). Pans and views around the sky shared one calibration until 2026-12-22, which stated 63 % for the
+    pans' 56 % within 15 deg and 71 % for the wide views' 80 % (4-fold cross-validated on 656 validation
+    pieces; 55 / 56 % and 79 / 79 % with a calibration of their own, the same Brier score)."""
     from .cues import distinct_views
 
     if getattr(footage, "static", False) or distinct_views(footage.poses) == 1:
         return "static"
-    return "narrow" if view_arc_deg(footage.poses) < NARROW_ARC_DEG else "moving"
+    arc = view_arc_deg(footage.poses)
+    return "narrow" if arc < NARROW_ARC_DEG else "wide" if arc >= WIDE_ARC_DEG else "moving"
 
 
 def cue_key(cue: Cue) -> str:
@@ -137,10 +142,21 @@ def map_confidence(raw_conf: float, cmap: dict | None, features: dict | None = N
     return float(1.0 / (1.0 + np.exp(-z)))
 
 
+KIND_FALLBACK = {"wide": "moving"}  # a card fitted before a kind was split off holds its parent's calibration
+
+
+def cue_calibration_for(calibrations: dict | None, kind: str) -> dict | None:
+    """The card's cue calibration of a camera kind, else (a card fitted before the kind existed) its parent's
+    (:data:`KIND_FALLBACK`)."""
+    calibrations = calibrations or {}
+    return calibrations.get(kind) or calibrations.get(KIND_FALLBACK.get(kind, kind))
+
+
 def confidence_map_for(maps: dict | None, kind: str) -> dict | None:
-    """The card's confidence map of a camera kind, else the one fitted on every kind together (``all``)."""
+    """The card's confidence map of a camera kind, else its parent's (:data:`KIND_FALLBACK`), else the one
+    fitted on every kind together (``all``)."""
     maps = maps or {}
-    return maps.get(kind) or maps.get("all")
+    return maps.get(kind) or maps.get(KIND_FALLBACK.get(kind, kind)) or maps.get("all")
 
 
 def robust_loglik(cue: Cue, dirs: np.ndarray) -> np.ndarray:
@@ -351,7 +367,8 @@ def physical_cues(footage, seed: int = 0, sky_temperature: float = 1.0, shadow_s
     poses, _ = cue_poses(footage)
     fo, cues = footage, []
     if "visible_sun" in names:
-        cues.append(visible_sun_cue(fo.frames, poses, fo.hfovs, poses_assumed=poses_assumed(fo)))
+        cues.append(visible_sun_cue(fo.frames, poses, fo.hfovs, poses_assumed=poses_assumed(fo),
+                                    one_view=bool(getattr(fo, "static", False))))
     if "glare" in names or "sky" in names:
         samples = gather_sky(fo.frames, poses, fo.hfovs, seed=seed)
         if "glare" in names:
@@ -372,22 +389,37 @@ def physical_cues(footage, seed: int = 0, sky_temperature: float = 1.0, shadow_s
 
 
 SHADOW_PRIORITY = 4.0  # beside a clicked shadow, every other cue's width is at least this many times its own
-SHADOW_SHARP_DEG = 10.0  # a clicked shadow wider than this (coarse clicks, a short shadow in a small frame) is
-# one cue among the others: the rule above would let the least certain cue outvote a sun in view
+SHADOW_FULL_PRIORITY_DEG = 4.5  # up to this width, a clicked shadow takes its full priority; wider, it tapers
+SHADOW_SHARP_DEG = 9.0  # a clicked shadow this wide or wider (coarse clicks, a short shadow in a small frame)
+# is one cue among the others: the rule above would let the least certain cue outvote a sun in view
+
+
+def shadow_priority_width(shadow_sigma_deg: float) -> float:
+    """The least width a pixel cue takes beside a clicked shadow this wide (:func:`under_shadow`):
+    ``SHADOW_PRIORITY`` times the shadow's width up to ``SHADOW_FULL_PRIORITY_DEG``, then tapering to nothing
+    at ``SHADOW_SHARP_DEG``, so that a shadow's priority fades as it widens instead of ending at a cliff (an
+    8 deg shadow once widened a 2 deg sun in view to 32 deg, and outvoted it; an 11 deg one left it as it
+    was). An exact click's shadow (3-4.5 deg) keeps its full priority; an 8 deg one widens a sharper cue to
+    7 deg, about its own width."""
+    s = float(shadow_sigma_deg)
+    taper = np.clip((SHADOW_SHARP_DEG - s) / (SHADOW_SHARP_DEG - SHADOW_FULL_PRIORITY_DEG), 0.0, 1.0)
+    return float(SHADOW_PRIORITY * s * taper)
 
 
 def under_shadow(cue: Cue, shadow: Cue) -> Cue:
-    """A cue read from pixels (the network, the visible sun, the glare, the sky) beside a clicked shadow: a von
-    Mises-Fisher vote about its own sun, at least ``SHADOW_PRIORITY`` times as wide as the shadow, so it counts
-    at most a sixteenth as much and the fused answer stays the shadow's, while its disagreement is still
-    reported. The shadow is the artist's own measurement; the pixel cues' widths do not hold on every real sky
-    (a sky fit that explains the pixels weakly, sky gaps among leaves taken for the sun), and a sky fit's
-    likelihood can be steeper away from its peak than its width says: on rendered pole plates, exact clicks
-    were pulled 5.5 deg by the cues as they were, 2.4 deg with this rule at twice the shadow's width. A shadow
-    wider than ``SHADOW_SHARP_DEG`` leaves the cue as it is."""
-    if not cue.fired or cue.loglik is None or shadow.sigma_deg > SHADOW_SHARP_DEG:
+    """A cue read from pixels (the network, the visible sun, the glare, the sky) beside a clicked shadow: a
+    von Mises-Fisher vote about its own sun, at least ``SHADOW_PRIORITY`` times as wide as a sharp shadow, so
+    it counts at most a sixteenth as much and the fused answer stays the shadow's, while its disagreement is
+    still reported. The shadow is the artist's own measurement; the pixel cues' widths do not hold on every
+    real sky (a sky fit that explains the pixels weakly, sky gaps among leaves taken for the sun), and a sky
+    fit's likelihood can be steeper away from its peak than its width says: on rendered pole plates, exact
+    clicks were pulled 5.5 deg by the cues as they were, 2.4 deg with this rule at twice the shadow's width. A
+    wider shadow's priority tapers (:func:`shadow_priority_width`); from ``SHADOW_SHARP_DEG`` on, it leaves
+    the cue as it is."""
+    least = shadow_priority_width(shadow.sigma_deg)
+    if not cue.fired or cue.loglik is None or least <= 0.0:
         return cue
-    sigma = max(cue.sigma_deg, SHADOW_PRIORITY * shadow.sigma_deg)
+    sigma = max(cue.sigma_deg, least)  # marked even where not widened: the calibration then keeps this width
     if cue.sun_world is None:  # an axis of azimuths (the cast shadows): the same likelihood, widened
         widened = cue.tempered((sigma / max(cue.sigma_deg, 0.1)) ** 2)
         return replace(widened, detail={**cue.detail, "beside_shadow": True,
@@ -502,7 +534,7 @@ def run_estimate(footage, network: str, model, fused: bool, seed: int = 0, crops
         cues = physical_cues(footage, seed, settings["sky_temperature"], suns, settings["cues"])
         kind = camera_kind(footage)
         res = apply_cues(res, footage, seed, settings["network_sigma_deg"].get(network), cues,
-                         settings["cue_calibration"].get(kind),
+                         cue_calibration_for(settings["cue_calibration"], kind),
                          confidence_map_for(settings["confidence_calibration"], kind))
     return res
 
