@@ -362,10 +362,10 @@ def fit_calibration(rows: list[dict], near_deg: float = 0.5, cues=FUSED_CUES,
     network where it is within ``near_deg`` (it keeps the default estimate fast); then the confidence's map per
     camera kind on that fusion (:func:`fit_confidence_map`), in sample. With ``cross_fit`` folds, the map is
     fitted on the pieces' out-of-fold fusion instead (:func:`out_of_fold_fusion`): answers fused with cue
-    widths fitted on their own errors may look better than answers on new footage will. On 656 validation
-    pieces it made no difference (4-fold cross-validated Brier score 0.159 against 0.158 in sample, 0.163
-    against 0.163 on the 496 the previous card never saw; ``benchmarks/fusion_cv.py``), the cues' two
-    parameters per kind being few for their hundreds of pieces, so the card's map is fitted in sample.
+    widths fitted on their own errors may look better than answers on new footage will. On the 712-piece
+    validation pool it made no difference (4-fold cross-validated Brier score 0.162 against 0.161 in sample,
+    0.164 against 0.165 on the 528 pieces the previous card never saw; ``benchmarks/fusion_cv.py``), the cues'
+    two parameters per kind being few for their hundreds of pieces, so the card's map is fitted in sample.
     ``scene_rows``: footage of other scene families for the scene cues' widths (:func:`fit_cue_calibration`).
     Returns (the card's ``network``, ``cue_calibration``, ``confidence_calibration`` and ``sky_temperature``,
     the networks' scores)."""

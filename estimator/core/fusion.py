@@ -65,9 +65,9 @@ def camera_kind(footage) -> str:
     (a locked-off camera: one view of the sky, repeated), ``narrow`` (a camera that moves but keeps looking
     one way, as a walk down a path does: its views within :data:`NARROW_ARC_DEG`), ``moving`` (a pan over one
     arc of the sky) or ``wide`` (views :data:`WIDE_ARC_DEG` or more apart: a turn on the spot, views around
-    the sky). Pans and views around the sky shared one calibration until 2026-12-22, which stated 63 % for the
-    pans' 56 % within 15 deg and 71 % for the wide views' 80 % (4-fold cross-validated on 656 validation
-    pieces; 55 / 56 % and 79 / 79 % with a calibration of their own, the same Brier score)."""
+    the sky). Pans and views around the sky shared one calibration until 2026-12-22, which stated 62 % for the
+    pans' 54 % within 15 deg and 72 % for the wide views' 80 % (4-fold cross-validated on 712 validation
+    pieces; 55 / 55 % and 78 / 79 % with a calibration of their own, at the same Brier score)."""
     from .cues import distinct_views
 
     if getattr(footage, "static", False) or distinct_views(footage.poses) == 1:
