@@ -390,9 +390,9 @@ def fit_calibration(rows: list[dict], near_deg: float = 0.5, cues=FUSED_CUES,
 def cross_validated_fusion(rows: list[dict], cues=FUSED_CUES, folds: int = CROSS_FIT_FOLDS,
                            scene_rows: list[dict] = (), cross_fit: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """The calibration's own figures on footage it did not see: each piece fused (with the network the fold's
-    calibration picks) and its confidence stated by a calibration (:func:`fit_calibration`) fitted on the folds that do not hold its
-    source (:func:`fold_labels`, dealt with another seed than the cross-fit's inside each training fold).
-    Returns (errors, confidences)."""
+    calibration picks) and its confidence stated by a calibration (:func:`fit_calibration`) fitted on the
+    folds that do not hold its source (:func:`fold_labels`, dealt with another seed than the cross-fit's
+    inside each training fold). Returns (errors, confidences)."""
     lab = fold_labels(rows, folds, seed=1)
     err, conf = np.full(len(rows), np.nan), np.full(len(rows), np.nan)
     for k in range(folds):
@@ -410,8 +410,8 @@ def cross_validated_lines(rows: list[dict], err: np.ndarray, conf: np.ndarray, f
     """The report's lines for :func:`cross_validated_fusion`, by camera kind."""
     kinds = np.array([r["path"] for r in rows])
     lines = [f"the calibration cross-validated ({folds} folds by panorama or walk; each fused and its "
-             "confidence stated by a calibration fitted on the other folds; median / mean deg, the confidence's "
-             "Brier score, its mean against the share within 15 deg):"]
+             "confidence stated by a calibration fitted on the other folds; median / mean deg, the "
+             "confidence's Brier score, its mean against the share within 15 deg):"]
     for k in ["all", *dict.fromkeys(kinds)]:
         m = np.ones(len(rows), bool) if k == "all" else kinds == k
         cf = calibration_figures(err[m], conf[m])
