@@ -65,7 +65,8 @@ def test_crop_angles_and_rotation():
         centre = pixel_direction_camera((x0 + x1) / 2, (y0 + y1) / 2, 320, 240, 60.0)
         assert angular_error_deg(c.R_camera_from_crop @ [0, 0, -1], centre) < 1e-6
         assert np.sign(c.h_angle_deg) == np.sign(centre[0]) and np.sign(c.v_angle_deg) == np.sign(centre[1])
-    with pytest.raises(InputError, match="smaller than a crop"):
+    too_small = "30x20 pixels .* too small to read: its shorter side needs at least 46 px"
+    with pytest.raises(InputError, match=too_small):
         sample_crops((20, 30), 60.0, 2, np.random.default_rng(0))
 
 

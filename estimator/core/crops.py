@@ -108,8 +108,10 @@ def sample_crops(frame_shape: tuple[int, int], hfov_deg: float, n: int, rng: np.
     h, w = frame_shape
     side_min = min(h, w)
     if side_min * size_frac[0] < min_pixels:
-        raise InputError(f"frame of {w}x{h} pixels is smaller than a crop ({min_pixels} px at "
-                         f"{size_frac[0]:.0%} of the shorter side)")
+        need = int(np.ceil(min_pixels / size_frac[0]))
+        raise InputError(f"a frame of {w}x{h} pixels (as read, at most the working width) is too small to "
+                         f"read: its shorter side needs at least {need} px (a crop of {min_pixels} px is "
+                         f"{size_frac[0]:.0%} of it)")
     f = 0.5 * w / np.tan(np.radians(hfov_deg) / 2)
     crops = []
     for _ in range(n):
