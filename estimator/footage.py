@@ -19,7 +19,7 @@ import numpy as np
 from PIL import Image, UnidentifiedImageError
 
 from .core.crops import MIN_FRAME_SIDE_PX, WORK_WIDTH, resize_to_width
-from .core.errors import InputError
+from .core.errors import InputError, one_line
 from .core.geometry import check_rotation
 from .core.video import ffmpeg_message, video_frame, video_info
 from .registration import REGISTRATION_WIDTH
@@ -430,6 +430,4 @@ def footage_inputs(path, poses=None) -> list[tuple[Path, str]]:
 
 def eprint(msg: str) -> None:
     """A warning on stderr, as one line (:func:`estimator.core.errors.one_line`)."""
-    from .core.errors import one_line
-
     print(one_line(msg), file=sys.stderr)
